@@ -1,0 +1,253 @@
+"""The ``testday.yaml`` manifest of a raw test-day folder (docs/architecture.md).
+
+Example
+-------
+.. code-block:: yaml
+
+    schema_version: 1
+    vehicle_id: V01
+    vehicle_model: volt_gen2
+    test_day: 2026-01-15_cold_mtudc_m10
+    date: "2026-01-15"
+    timezone: America/Detroit
+    site: {name: MTU APS Lab, latitude_deg: 47.11, longitude_deg: -88.55, altitude_m: 200}
+    heading_deg: 180
+    occupants: 1
+    setpoint_degC: 22.0
+    scenario: cold_mtudc
+    can_channels: {1: hs, 2: sw}
+    loggers: {EL1: instrument_panel, EL2: front_head}
+    clock_offsets_s: {EL1: 2.0}
+    test_heater: [{start_local: "10:00", end_local: "11:00", power_W: 1000}]
+    notes: ""
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+from typing import Any, Literal
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from thermid.errors import ManifestError
+
+LoggerPosition = Literal["instrument_panel", "front_head", "rear_head", "footwell", "rear_shelf"]
+BusName = Literal["hs", "sw"]
+
+
+class Site(BaseModel):
+    """Test site.
+
+    Attributes
+    ----------
+    name : site name
+    latitude_deg : latitude [deg], north positive
+    longitude_deg : longitude [deg], east positive
+    altitude_m : altitude above sea level [m]
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str
+    latitude_deg: float = Field(ge=-90, le=90)
+    longitude_deg: float = Field(ge=-180, le=180)
+    altitude_m: float = Field(ge=-500, le=9000)
+
+
+def _parse_local(value: Any) -> dt.datetime | dt.time:
+    if isinstance(value, dt.datetime | dt.time):
+        return value
+    if isinstance(value, int):  # YAML 1.1 reads 10:00 unquoted as sexagesimal minutes
+        return dt.time(value // 60 % 24, value % 60)
+    if isinstance(value, str):
+        s = value.strip()
+        try:
+            return dt.time.fromisoformat(s)
+        except ValueError:
+            pass
+        try:
+            return dt.datetime.fromisoformat(s)
+        except ValueError:
+            pass
+    raise ValueError(
+        f"{value!r} is neither a local time 'HH:MM[:SS]' nor a local date-time "
+        "'YYYY-MM-DD HH:MM:SS'"
+    )
+
+
+class TestHeaterInterval(BaseModel):
+    """One interval of the characterisation day's resistive test heater.
+
+    Attributes
+    ----------
+    start_local, end_local : local wall-clock time (``"HH:MM[:SS]"`` on the manifest's
+        date) or local date-time, in the manifest's time zone
+    power_W : heater power [W]
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    start_local: dt.datetime | dt.time
+    end_local: dt.datetime | dt.time
+    power_W: float = Field(ge=0)
+
+    @field_validator("start_local", "end_local", mode="before")
+    @classmethod
+    def _local(cls, v: Any) -> dt.datetime | dt.time:
+        return _parse_local(v)
+
+
+class TestDayManifest(BaseModel):
+    """``testday.yaml``: what was tested, where, when, and how the raw files are laid out.
+
+    Attributes
+    ----------
+    schema_version : manifest schema version (1)
+    vehicle_id : vehicle id, e.g. ``"V01"``
+    vehicle_model : folder in ``thermid/vehicles/`` (DBC and channel map), e.g. ``"volt_gen2"``
+    test_day : test-day id, e.g. ``"2026-01-15_cold_mtudc_m10"``
+    date : date of the test (ISO string in the file)
+    timezone : IANA time zone of the local timestamps, e.g. ``"America/Detroit"``
+    site : test site
+    heading_deg : vehicle heading [deg], 0 = north, clockwise
+    occupants : number of occupants
+    setpoint_degC : HVAC set point [degC]
+    scenario : scenario name
+    can_channels : CAN file channel number (1-based) -> bus name (``hs`` or ``sw``)
+    loggers : EasyLog logger name -> cabin position
+    clock_offsets_s : logger name -> logger clock minus CAN clock [s]; loggers absent here
+        get an estimated offset
+    test_heater : known resistive heater schedule (characterisation day)
+    notes : free text
+    """
+
+    __test__ = False  # not a pytest test class despite the name
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    schema_version: Literal[1]
+    vehicle_id: str = Field(min_length=1)
+    vehicle_model: str = Field(min_length=1)
+    test_day: str = Field(min_length=1)
+    date: dt.date
+    timezone: str
+    site: Site
+    heading_deg: float = Field(ge=0, le=360)
+    occupants: int = Field(ge=0, le=10)
+    setpoint_degC: float = Field(ge=5, le=40)
+    scenario: str
+    can_channels: dict[int, BusName] = Field(default_factory=dict)
+    loggers: dict[str, LoggerPosition] = Field(default_factory=dict)
+    clock_offsets_s: dict[str, float] = Field(default_factory=dict)
+    test_heater: list[TestHeaterInterval] = Field(default_factory=list)
+    notes: str = ""
+
+    @field_validator("timezone")
+    @classmethod
+    def _iana(cls, v: str) -> str:
+        try:
+            ZoneInfo(v)
+        except (ZoneInfoNotFoundError, ValueError):
+            raise ValueError(
+                f"{v!r} is not an IANA time zone (e.g. 'America/Detroit', 'Europe/Berlin')"
+            ) from None
+        return v
+
+    @field_validator("clock_offsets_s", "test_heater", "can_channels", "loggers", mode="before")
+    @classmethod
+    def _none_is_empty(cls, v: Any) -> Any:
+        if v is None:
+            return {} if not isinstance(v, list) else []
+        return v
+
+    @field_validator("vehicle_id", "test_day", "vehicle_model")
+    @classmethod
+    def _safe_name(cls, v: str) -> str:
+        bad = set(v) & set('/\\:*?"<>|= ')
+        if bad or v in {".", ".."}:
+            raise ValueError(f"{v!r} may not contain {sorted(bad)} (it names lake folders)")
+        return v
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> TestDayManifest:
+        unknown = sorted(set(self.clock_offsets_s) - set(self.loggers))
+        if unknown:
+            raise ValueError(f"clock_offsets_s names loggers not in 'loggers': {unknown}")
+        positions = list(self.loggers.values())
+        dup = sorted({p for p in positions if positions.count(p) > 1})
+        if dup:
+            raise ValueError(f"loggers: position(s) {dup} used by more than one logger")
+        for ch in self.can_channels:
+            if ch < 1:
+                raise ValueError(f"can_channels: channel {ch} must be >= 1 (1-based)")
+        return self
+
+    @property
+    def tz(self) -> ZoneInfo:
+        """The day's time zone as a :class:`zoneinfo.ZoneInfo`."""
+        return ZoneInfo(self.timezone)
+
+    def heater_intervals_utc(self) -> list[tuple[dt.datetime, dt.datetime, float]]:
+        """Test-heater schedule as (start_utc, end_utc, power_W) with aware UTC datetimes."""
+        out = []
+        for iv in self.test_heater:
+            ends = []
+            for t in (iv.start_local, iv.end_local):
+                local = t if isinstance(t, dt.datetime) else dt.datetime.combine(self.date, t)
+                if local.tzinfo is None:
+                    local = local.replace(tzinfo=self.tz)
+                ends.append(local.astimezone(dt.UTC))
+            out.append((ends[0], ends[1], float(iv.power_W)))
+        return out
+
+
+def _loc(loc: tuple) -> str:
+    return ".".join(str(p) for p in loc) if loc else "(top level)"
+
+
+def load_manifest(path: str | Path) -> TestDayManifest:
+    """Read and validate a ``testday.yaml``.
+
+    Parameters
+    ----------
+    path : the manifest file, or the day folder holding ``testday.yaml``
+
+    Returns
+    -------
+    TestDayManifest
+
+    Raises
+    ------
+    ManifestError
+        Naming the file, the field (or YAML line) and the problem.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "testday.yaml"
+    if not p.exists():
+        raise ManifestError(p, None, "manifest testday.yaml not found")
+    text = p.read_text(encoding="utf-8-sig")
+    if not text.strip():
+        raise ManifestError(p, None, "manifest is empty")
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        place = f"line {mark.line + 1}" if mark is not None else None
+        raise ManifestError(p, place, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    if not isinstance(data, dict):
+        raise ManifestError(p, None, f"expected a mapping of fields, got {type(data).__name__}")
+    try:
+        return TestDayManifest.model_validate(data)
+    except ValidationError as exc:
+        errs = exc.errors()
+        first = errs[0]
+        field = _loc(first["loc"])
+        msg = first["msg"].removeprefix("Value error, ")
+        if first["type"] == "missing":
+            msg = "required field is missing"
+        elif first["type"] == "extra_forbidden":
+            msg = "unknown field (not in TestDayManifest)"
+        more = f" (+{len(errs) - 1} more: " + ", ".join(_loc(e["loc"]) for e in errs[1:]) + ")" \
+            if len(errs) > 1 else ""
+        raise ManifestError(p, f"field '{field}'", msg + more) from None

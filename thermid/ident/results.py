@@ -1,0 +1,415 @@
+"""The fit result (architecture Contract 3): one JSON per fit, a report, an HTML view.
+
+JSON layout (``schema_version`` 1, deterministic bytes: sorted keys, floats written by
+``repr``, NaN/inf as ``null``, no timestamps; written atomically)::
+
+    {
+      "schema_version": 1, "kind": "thermid.fit_result", "code_version": "0.1.0",
+      "success": true, "message": "...", "nfev": 12, "njev": 10,
+      "statistics": {"cost", "chi2", "redchi", "aic", "bic", "n_obs", "n_eff",
+                     "n_free", "dof", "condition_number"},
+      "ci_method": "ess" | "block_bootstrap", "ci_note": "<how intervals were corrected>",
+      "parameters": [Parameter.to_dict(), ...],                # shared parameters
+      "per_day_parameters": {"<day_id>": [Parameter.to_dict(), ...]},
+      "correlation": {"names": ["C_i", "T_i0@V01/d1", ...], "matrix": [[...]]} | null,
+      "covariance": {"names": [...], "matrix": [[...]]} | null,
+      "warnings": ["C_i and UA_iw are 0.98 correlated", ...],
+      "model_structure": {...caller's dict: nodes, effects on...},
+      "days": [{"id": "<day_id>", "hash": "<sha256>" | null}, ...],
+      "settings": {...fitter settings...},
+      "metrics": {"fit": {day: {channel: {rmse, mae, ...}}}, "heldout": {...}},
+      "series": {day: {"time_s": [...], "output_names": [...],
+                       "predicted": [[...]], "residual": [[...]]}}    # residual = pred - meas
+    }
+
+Per-day parameters are named ``"<name>@<day_id>"`` in the correlation/covariance names
+and in :meth:`FitResult.flat_parameters`; a :class:`~thermid.sim.parameters.Parameter`
+keeps its plain name (Parameter names must be Python identifiers).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from thermid.errors import ConfigError
+from thermid.sim.parameters import Parameter, ParameterSet
+
+SCHEMA_VERSION = 1
+
+
+# ----------------------------------------------------------------------------- json io
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy scalars/arrays, tuples and non-finite floats to JSON-ready values."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, Path):
+        return str(obj)
+    raise ConfigError(f"cannot write {type(obj).__name__} to JSON")
+
+
+def dumps_deterministic(obj: Any) -> str:
+    """JSON text with sorted keys and shortest-repr floats (same input -> same bytes)."""
+    return json.dumps(to_jsonable(obj), sort_keys=True, indent=1, allow_nan=False) + "\n"
+
+
+def write_json_atomic(path: str | Path, obj: Any) -> Path:
+    """Write ``obj`` as deterministic JSON to ``path`` via a temporary file + ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = dumps_deterministic(obj)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def code_version() -> str:
+    """``thermid.__version__`` if defined, else the installed distribution version, else "0"."""
+    try:
+        import thermid
+
+        v = getattr(thermid, "__version__", None)
+        if v:
+            return str(v)
+        from importlib.metadata import version
+
+        return version("thermid")
+    except Exception:  # noqa: BLE001 - any failure means "unknown"
+        return "0"
+
+
+def _arr(x: Any) -> np.ndarray:
+    return np.array([[np.nan if v is None else v for v in row] for row in x], dtype=float) \
+        if x and isinstance(x[0], list) else np.array(
+            [np.nan if v is None else v for v in (x or [])], dtype=float)
+
+
+def _fmt(x: float | None, spec: str = ".6g") -> str:
+    return "n/a" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+# ----------------------------------------------------------------------------- result
+@dataclass
+class FitResult:
+    """Outcome of :meth:`thermid.ident.engine.GreyBoxFitter.fit`.
+
+    Attributes
+    ----------
+    parameters : shared parameters with ``stderr``, ``ci95`` and ``init_value`` filled in
+        (``None`` where no interval could be computed)
+    per_day_parameters : day_id -> that day's per-day parameters (plain names)
+    correlation_names : names of the free parameters, per-day ones as ``"name@day_id"``
+    correlation : (p, p) correlation matrix of the free parameters, ``None`` if not computable
+    covariance : (p, p) covariance [units of the parameters], ``None`` if not computable
+    residuals : day_id -> (T, n_out) predicted - measured [channel units], NaN where missing
+    predictions : day_id -> (T, n_out) free-run prediction [channel units]
+    time_s : day_id -> (T,) sample times [s]
+    output_names : day_id -> output channel names
+    success, message : optimiser status
+    nfev, njev : residual and Jacobian evaluations
+    cost : 0.5 * sum(loss(weighted residual^2)) as least_squares reports it
+    chi2 : sum of squared weighted residuals
+    redchi : chi2 / (n_obs - n_free)
+    aic, bic : n ln(chi2/n) + 2p, n ln(chi2/n) + p ln n (Gaussian, sigma estimated)
+    n_obs : number of residuals (non-missing samples x channels)
+    n_eff : effective number of independent residuals after the AR(1) correction
+    n_free : number of free parameters
+    dof : degrees of freedom of the t quantile (n_eff - n_free)
+    condition_number : of the column-scaled Jacobian at the solution
+    warnings : every warning raised during the fit, as text
+    ci_method : ``"ess"`` or ``"block_bootstrap"``
+    ci_note : one line saying how the intervals were corrected for correlated residuals
+    model_structure : caller's dict (nodes, effects on)
+    days : ``[{"id", "hash"}]`` of the days used
+    settings : fitter settings
+    code_version : thermid version
+    metrics : day_id -> channel -> metric dict (fit days)
+    heldout_metrics : day_id -> channel -> metric dict (held-out days), empty if not validated
+    """
+
+    parameters: ParameterSet
+    per_day_parameters: dict[str, ParameterSet]
+    correlation_names: tuple[str, ...]
+    correlation: np.ndarray | None
+    covariance: np.ndarray | None
+    residuals: dict[str, np.ndarray]
+    predictions: dict[str, np.ndarray]
+    time_s: dict[str, np.ndarray]
+    output_names: dict[str, tuple[str, ...]]
+    success: bool
+    message: str
+    nfev: int
+    njev: int
+    cost: float
+    chi2: float
+    redchi: float
+    aic: float
+    bic: float
+    n_obs: int
+    n_eff: float
+    n_free: int
+    dof: float
+    condition_number: float | None
+    warnings: list[str] = field(default_factory=list)
+    ci_method: str = "ess"
+    ci_note: str = ""
+    model_structure: dict[str, Any] = field(default_factory=dict)
+    days: list[dict[str, Any]] = field(default_factory=list)
+    settings: dict[str, Any] = field(default_factory=dict)
+    code_version: str = "0"
+    metrics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    heldout_metrics: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ access
+    def flat_parameters(self) -> dict[str, Parameter]:
+        """Every parameter keyed by its result name (per-day ones as ``"name@day_id"``)."""
+        out = {p.name: p for p in self.parameters.items_}
+        for day, ps in self.per_day_parameters.items():
+            for p in ps.items_:
+                out[f"{p.name}@{day}"] = p
+        return out
+
+    def values(self) -> dict[str, float]:
+        """Result name -> fitted value."""
+        return {k: p.value for k, p in self.flat_parameters().items()}
+
+    def __getitem__(self, name: str) -> Parameter:
+        flat = self.flat_parameters()
+        if name not in flat:
+            raise KeyError(f"no parameter {name!r}; known: {sorted(flat)}")
+        return flat[name]
+
+    # ------------------------------------------------------------------ serialise
+    def to_dict(self, include_series: bool = True) -> dict[str, Any]:
+        """JSON-ready dict (layout in the module docstring)."""
+
+        def mat(m: np.ndarray | None) -> dict[str, Any] | None:
+            return None if m is None else {"names": list(self.correlation_names),
+                                           "matrix": np.asarray(m).tolist()}
+
+        d: dict[str, Any] = {
+            "schema_version": SCHEMA_VERSION,
+            "kind": "thermid.fit_result",
+            "code_version": self.code_version,
+            "success": bool(self.success),
+            "message": self.message,
+            "nfev": int(self.nfev),
+            "njev": int(self.njev),
+            "statistics": {
+                "cost": self.cost, "chi2": self.chi2, "redchi": self.redchi,
+                "aic": self.aic, "bic": self.bic, "n_obs": int(self.n_obs),
+                "n_eff": self.n_eff, "n_free": int(self.n_free), "dof": self.dof,
+                "condition_number": self.condition_number,
+            },
+            "ci_method": self.ci_method,
+            "ci_note": self.ci_note,
+            "parameters": self.parameters.to_list(),
+            "per_day_parameters": {k: v.to_list() for k, v in self.per_day_parameters.items()},
+            "correlation": mat(self.correlation),
+            "covariance": mat(self.covariance),
+            "warnings": list(self.warnings),
+            "model_structure": self.model_structure,
+            "days": self.days,
+            "settings": self.settings,
+            "metrics": {"fit": self.metrics, "heldout": self.heldout_metrics},
+        }
+        if include_series:
+            d["series"] = {
+                day: {
+                    "time_s": self.time_s[day],
+                    "output_names": list(self.output_names[day]),
+                    "predicted": self.predictions[day],
+                    "residual": self.residuals[day],
+                }
+                for day in self.predictions
+            }
+        return to_jsonable(d)
+
+    def to_json(self, path: str | Path, include_series: bool = True) -> Path:
+        """Write :meth:`to_dict` to ``path`` (deterministic bytes, atomic replace)."""
+        return write_json_atomic(path, self.to_dict(include_series))
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> FitResult:
+        """Inverse of :meth:`to_dict`."""
+        if d.get("schema_version") != SCHEMA_VERSION:
+            raise ConfigError(
+                f"fit result schema_version {d.get('schema_version')!r} unsupported; "
+                f"this thermid reads {SCHEMA_VERSION}"
+            )
+        st = d["statistics"]
+        corr = d.get("correlation")
+        cov = d.get("covariance")
+        names = tuple((corr or cov or {"names": []})["names"])
+        series = d.get("series", {})
+
+        def nan_f(x: Any) -> float:
+            return math.nan if x is None else float(x)
+
+        return cls(
+            parameters=ParameterSet.from_list(d["parameters"]),
+            per_day_parameters={k: ParameterSet.from_list(v)
+                                for k, v in d.get("per_day_parameters", {}).items()},
+            correlation_names=names,
+            correlation=None if corr is None else _arr(corr["matrix"]),
+            covariance=None if cov is None else _arr(cov["matrix"]),
+            residuals={k: _arr(v["residual"]) for k, v in series.items()},
+            predictions={k: _arr(v["predicted"]) for k, v in series.items()},
+            time_s={k: _arr(v["time_s"]) for k, v in series.items()},
+            output_names={k: tuple(v["output_names"]) for k, v in series.items()},
+            success=bool(d["success"]),
+            message=d["message"],
+            nfev=int(d["nfev"]),
+            njev=int(d.get("njev", 0)),
+            cost=nan_f(st["cost"]),
+            chi2=nan_f(st["chi2"]),
+            redchi=nan_f(st["redchi"]),
+            aic=nan_f(st["aic"]),
+            bic=nan_f(st["bic"]),
+            n_obs=int(st["n_obs"]),
+            n_eff=nan_f(st["n_eff"]),
+            n_free=int(st["n_free"]),
+            dof=nan_f(st["dof"]),
+            condition_number=st.get("condition_number"),
+            warnings=list(d.get("warnings", [])),
+            ci_method=d.get("ci_method", "ess"),
+            ci_note=d.get("ci_note", ""),
+            model_structure=dict(d.get("model_structure", {})),
+            days=list(d.get("days", [])),
+            settings=dict(d.get("settings", {})),
+            code_version=d.get("code_version", "0"),
+            metrics=d.get("metrics", {}).get("fit", {}),
+            heldout_metrics=d.get("metrics", {}).get("heldout", {}),
+        )
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> FitResult:
+        """Read a file written by :meth:`to_json`."""
+        with open(path, encoding="utf-8") as fh:
+            return cls.from_dict(json.load(fh))
+
+    # ------------------------------------------------------------------ report
+    def _variable_lines(self) -> list[str]:
+        flat = self.flat_parameters()
+        width = max((len(k) for k in flat), default=4) + 1
+        lines = []
+        for key, p in flat.items():
+            head = f"    {key + ':':<{width}} {_fmt(p.value, '.6g')}"
+            if not p.vary:
+                lines.append(f"{head} {p.unit} (fixed)")
+                continue
+            if p.stderr is None:
+                err = " +/- n/a (no interval could be computed)"
+            else:
+                rel = abs(p.stderr / p.value) * 100 if p.value != 0 else math.inf
+                err = f" +/- {_fmt(p.stderr, '.4g')} ({_fmt(rel, '.2f')}%)"
+            ci = "" if p.ci95 is None else f" [{_fmt(p.ci95[0], '.5g')}, {_fmt(p.ci95[1], '.5g')}]"
+            init = "" if p.init_value is None else f" (init = {_fmt(p.init_value, '.6g')})"
+            lines.append(f"{head}{err}{ci}{init} {p.unit}")
+        return lines
+
+    def _correlation_pairs(self, min_abs: float = 0.1) -> list[tuple[str, str, float]]:
+        if self.correlation is None:
+            return []
+        n = len(self.correlation_names)
+        pairs = [
+            (self.correlation_names[i], self.correlation_names[j], float(self.correlation[i, j]))
+            for i in range(n) for j in range(i + 1, n)
+            if abs(self.correlation[i, j]) > min_abs
+        ]
+        return sorted(pairs, key=lambda t: (-abs(t[2]), t[0], t[1]))
+
+    @staticmethod
+    def _metric_lines(metrics: Mapping[str, Mapping[str, Mapping[str, float]]]) -> list[str]:
+        lines = []
+        for day in sorted(metrics):
+            for ch, m in metrics[day].items():
+                lines.append(
+                    f"    {day} {ch}: rmse = {_fmt(m.get('rmse'), '.4g')}, "
+                    f"mae = {_fmt(m.get('mae'), '.4g')}, bias = {_fmt(m.get('bias'), '.3g')}, "
+                    f"fit = {_fmt(m.get('nrmse_fit_percent'), '.2f')} %"
+                )
+        return lines
+
+    def report(self, min_correl: float = 0.1) -> str:
+        """Text report in the style of lmfit's ``fit_report``."""
+        L = ["[[Fit Statistics]]",
+             f"    # fitting method   = least_squares (trf), loss = {self.settings.get('loss', '?')}",
+             f"    # function evals   = {self.nfev}",
+             f"    # data points      = {self.n_obs}",
+             f"    # effective points = {_fmt(self.n_eff, '.1f')}",
+             f"    # variables        = {self.n_free}",
+             f"    chi-square         = {_fmt(self.chi2, '.6g')}",
+             f"    reduced chi-square = {_fmt(self.redchi, '.6g')}",
+             f"    Akaike info crit   = {_fmt(self.aic, '.6g')}",
+             f"    Bayesian info crit = {_fmt(self.bic, '.6g')}",
+             f"    Jacobian condition = {_fmt(self.condition_number, '.4g')}",
+             f"    success            = {self.success} ({self.message})",
+             f"    days               = {', '.join(d['id'] for d in self.days)}",
+             "[[Variables]]", *self._variable_lines()]
+        pairs = self._correlation_pairs(min_correl)
+        L.append(f"[[Correlations]] (unreported correlations are < {min_correl:.3f})")
+        if self.correlation is None:
+            L.append("    no correlation matrix could be computed")
+        L += [f"    C({a}, {b}) = {c:+.4f}" for a, b, c in pairs]
+        L.append("[[Warnings]]")
+        L += [f"    {w}" for w in self.warnings] or ["    none"]
+        if self.metrics:
+            L.append("[[Fit-day metrics]]")
+            L += self._metric_lines(self.metrics)
+        if self.heldout_metrics:
+            L.append("[[Held-out metrics]]")
+            L += self._metric_lines(self.heldout_metrics)
+        L.append(f"CI correction ({self.ci_method}): {self.ci_note}")
+        return "\n".join(L)
+
+    def _repr_html_(self) -> str:
+        e = html.escape
+        rows = []
+        for key, p in self.flat_parameters().items():
+            ci = "" if p.ci95 is None else f"[{_fmt(p.ci95[0], '.5g')}, {_fmt(p.ci95[1], '.5g')}]"
+            rows.append(
+                f"<tr><td>{e(key)}</td><td>{_fmt(p.value)}</td><td>{_fmt(p.stderr, '.4g')}</td>"
+                f"<td>{e(ci)}</td><td>{_fmt(p.init_value)}</td><td>{e(p.unit)}</td>"
+                f"<td>{'yes' if p.vary else 'fixed'}</td></tr>"
+            )
+        warn = "".join(f"<li>{e(w)}</li>" for w in self.warnings) or "<li>none</li>"
+        return (
+            "<div class='thermid-fit'><h4>Fit statistics</h4>"
+            f"<p>n_obs = {self.n_obs}, n_eff = {_fmt(self.n_eff, '.1f')}, p = {self.n_free}, "
+            f"chi2 = {_fmt(self.chi2)}, redchi = {_fmt(self.redchi)}, AIC = {_fmt(self.aic)}, "
+            f"BIC = {_fmt(self.bic)}, success = {self.success}</p>"
+            "<table><tr><th>name</th><th>value</th><th>stderr</th><th>95 % CI</th>"
+            "<th>init</th><th>unit</th><th>vary</th></tr>" + "".join(rows) + "</table>"
+            f"<h4>Warnings</h4><ul>{warn}</ul>"
+            f"<p>CI correction ({e(self.ci_method)}): {e(self.ci_note)}</p></div>"
+        )

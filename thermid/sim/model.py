@@ -1,0 +1,364 @@
+"""The whole-vehicle model: nodes + the effects switched on + parameters, simulated for a
+batch of parameter sets at once.
+
+>>> m = VehicleModel()                              # thesis structure, integrated control
+>>> res = m.simulate(inputs, dt_s=1.0)              # inputs: DataFrame of input channels
+>>> res.frame()                                     # time-indexed table of states + powers
+
+Effects not built in (a user's file) or listed in ``python_effects`` run on the numpy
+stepping path; everything else runs in the compiled kernel. Both give the same numbers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from thermid.errors import ConfigError, EffectError
+from thermid.sim import kernel as K
+from thermid.sim.blower import BlowerCurve, default_blower_curve
+from thermid.sim.builtin_effects import BUILTIN_BY_NAME, DEFAULT_EFFECTS, N_KERNEL_EFFECTS
+from thermid.sim.effects import NODES, Effect, get_effect
+from thermid.sim.layout import (
+    ALL_PARAMETERS,
+    DERIVED_NAMES,
+    IIDX,
+    INPUT_NAMES,
+    MIDX,
+    NODE_STATE,
+    OUTPUT_NAMES,
+    PIDX,
+    SIDX,
+    STATE_NAMES,
+    SUMMARY_NAMES,
+)
+from thermid.sim.parameters import ParameterSet
+from thermid.sim.solar import sky_temperature_degC
+
+CONTROL_MODES = ("integrated", "prescribed")
+
+INPUT_DEFAULTS: dict[str, float] = {
+    "solar_wall_W": 0.0,
+    "solar_glass_W": 0.0,
+    "vehicle_speed_m_s": 0.0,
+    "occupants": 0.0,
+    "vehicle_on": 1.0,
+    "test_heater_power_W": 0.0,
+    "setpoint_degC": 22.0,
+    "traction_battery_power_W": 0.0,
+    "lambda_afr": 1.0,
+}
+"""Defaults of exogenous inputs not given; ``ambient_temp_degC`` is required and
+``sky_temp_degC`` defaults to Swinbank's clear sky from it. Prescribed-mode inputs
+default to 0."""
+
+
+def _default_engine_map() -> tuple[np.ndarray, np.ndarray]:
+    try:
+        from thermid.sim.powertrain import ENGINE_MAP_EFFICIENCY, ENGINE_MAP_POWER_W
+
+        return np.asarray(ENGINE_MAP_POWER_W, float), np.asarray(ENGINE_MAP_EFFICIENCY, float)
+    except ImportError:  # pragma: no cover - powertrain ships with the package
+        pw = np.array([0.0, 5e3, 10e3, 20e3, 30e3, 40e3, 60e3, 75e3])
+        return pw, np.array([0.05, 0.22, 0.30, 0.35, 0.375, 0.38, 0.365, 0.35])
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Output of :meth:`VehicleModel.simulate`.
+
+    Attributes
+    ----------
+    time_s : (T,) sample times [s]
+    outputs : (B, T, n_out) states and derived signals, names in ``output_names``
+        (empty when ``record=False``)
+    output_names : column names (units in the names)
+    summary : (B, n_sum) trip summaries (energies in J), names in ``summary_names``
+    summary_names : names of the summary columns
+    """
+
+    time_s: np.ndarray
+    outputs: np.ndarray
+    output_names: tuple[str, ...]
+    summary: np.ndarray
+    summary_names: tuple[str, ...] = SUMMARY_NAMES
+
+    def output(self, name: str) -> np.ndarray:
+        """(B, T) array of one output channel."""
+        try:
+            return self.outputs[:, :, self.output_names.index(name)]
+        except ValueError:
+            raise ConfigError(f"no output {name!r}; have {self.output_names}") from None
+
+    def frame(self, member: int = 0) -> pd.DataFrame:
+        """Time-indexed table of every state and power of one batch member."""
+        df = pd.DataFrame(self.outputs[member], columns=list(self.output_names))
+        df.insert(0, "time_s", self.time_s)
+        return df
+
+    def summary_dict(self, member: int = 0) -> dict[str, float]:
+        return {n: float(v) for n, v in zip(self.summary_names, self.summary[member], strict=True)}
+
+
+@dataclass(frozen=True)
+class VehicleModel:
+    """Nodes + switched-on effects + parameters + controller settings.
+
+    Attributes
+    ----------
+    effects : names of the effects switched on (registry names)
+    parameters : every parameter value (built-ins + those of user effects)
+    control : ``"integrated"`` (the §3.4 controller, powertrain and HVAC drive the
+        derived signals) or ``"prescribed"`` (supply air, fuel, heater, engine state
+        come from the input table, as when replaying a measured test day)
+    blower : blower curve used by the automatic climate control [m^3/s per setting]
+    python_effects : built-in effects to run on the numpy path (for checks)
+    """
+
+    effects: tuple[str, ...] = DEFAULT_EFFECTS
+    parameters: ParameterSet = field(default_factory=lambda: ALL_PARAMETERS)
+    control: str = "integrated"
+    blower: BlowerCurve = field(default_factory=default_blower_curve)
+    python_effects: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.control not in CONTROL_MODES:
+            raise ConfigError(f"control must be one of {CONTROL_MODES}, got {self.control!r}")
+        effs = [get_effect(n) for n in self.effects]
+        if len(set(self.effects)) != len(self.effects):
+            raise ConfigError(f"effects listed twice: {self.effects}")
+        missing = [p.name for e in effs for p in e.parameters if p.name not in self.parameters]
+        if missing:
+            extra = [p for e in effs for p in e.parameters if p.name not in self.parameters]
+            object.__setattr__(self, "parameters", self.parameters.merged(extra))
+        for n in self.python_effects:
+            if n not in self.effects:
+                raise ConfigError(f"python_effects {n!r} is not switched on")
+
+    # structure ---------------------------------------------------------------------
+    def with_effects(self, *names: str, **param_values: float) -> VehicleModel:
+        """A copy with more effects switched on (their parameters added at defaults)."""
+        new = tuple(self.effects) + tuple(n for n in names if n not in self.effects)
+        m = replace(self, effects=new)
+        return m.with_parameters(**param_values) if param_values else m
+
+    def without_effects(self, *names: str) -> VehicleModel:
+        """A copy with the named effects switched off."""
+        unknown = [n for n in names if n not in self.effects]
+        if unknown:
+            raise EffectError(f"effects {unknown} are not on; on: {self.effects}")
+        return replace(
+            self,
+            effects=tuple(e for e in self.effects if e not in names),
+            python_effects=tuple(e for e in self.python_effects if e not in names),
+        )
+
+    def with_parameters(self, **values: float) -> VehicleModel:
+        """A copy with parameter values replaced."""
+        return replace(self, parameters=self.parameters.updated(**values))
+
+    @property
+    def effect_objects(self) -> tuple[Effect, ...]:
+        return tuple(get_effect(n) for n in self.effects)
+
+    def structure(self) -> dict:
+        """JSON-ready model structure: nodes, effects on, control mode."""
+        return {
+            "nodes": list(NODES),
+            "effects": list(self.effects),
+            "control": self.control,
+            "user_effects": [e.name for e in self.effect_objects if e.kernel_code is None],
+        }
+
+    # simulation ----------------------------------------------------------------------
+    def _input_matrix(self, inputs: pd.DataFrame | Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        cols = {k: np.asarray(v, dtype=np.float64) for k, v in dict(inputs).items()}
+        if "ambient_temp_degC" not in cols:
+            raise ConfigError("inputs need 'ambient_temp_degC' [degC]")
+        T = cols["ambient_temp_degC"].shape[0]
+        U = np.zeros((T, len(INPUT_NAMES)))
+        for name, j in IIDX.items():
+            if name in cols:
+                v = cols[name]
+                if v.shape != (T,):
+                    raise ConfigError(f"input {name!r} has shape {v.shape}, expected ({T},)")
+                if np.isnan(v).any():
+                    raise ConfigError(
+                        f"input {name!r} has {int(np.isnan(v).sum())} NaN values; fill or drop them first"
+                    )
+                U[:, j] = v
+            elif name == "sky_temp_degC":
+                U[:, j] = sky_temperature_degC(cols["ambient_temp_degC"])
+            else:
+                U[:, j] = INPUT_DEFAULTS.get(name, 0.0)
+        return U, cols
+
+    def parameter_matrix(self, params: Mapping[str, np.ndarray | float] | None, batch: int | None = None) -> np.ndarray:
+        """(B, n_param) kernel parameter matrix from defaults + batched overrides."""
+        params = dict(params or {})
+        sizes = {np.size(v) for v in params.values() if np.ndim(v) > 0}
+        B = batch or (max(sizes) if sizes else 1)
+        if any(s not in (1, B) for s in sizes):
+            raise ConfigError(f"batched parameters have inconsistent sizes {sorted(sizes)}")
+        base = np.array([self.parameters[n].value for n in ALL_PARAMETERS], dtype=np.float64)
+        P = np.tile(base, (B, 1))
+        for n, v in params.items():
+            if n in PIDX:
+                P[:, PIDX[n]] = np.broadcast_to(np.asarray(v, dtype=np.float64), (B,))
+            elif n not in self.parameters:
+                raise ConfigError(f"unknown parameter {n!r}")
+        return P
+
+    def initial_state(self, U: np.ndarray, initial: Mapping[str, float | np.ndarray] | None, B: int) -> np.ndarray:
+        t0 = U[0, IIDX["ambient_temp_degC"]]
+        S = np.full((B, len(STATE_NAMES)), t0)
+        S[:, SIDX["soc_frac"]] = 0.91
+        for n, v in dict(initial or {}).items():
+            if n not in SIDX:
+                raise ConfigError(f"unknown initial state {n!r}; states: {STATE_NAMES}")
+            S[:, SIDX[n]] = np.broadcast_to(np.asarray(v, dtype=np.float64), (B,))
+        if initial is None or "cabin_sensor_temp_degC" not in initial:
+            S[:, SIDX["cabin_sensor_temp_degC"]] = S[:, SIDX["cabin_air_temp_degC"]]
+        return S
+
+    def simulate(
+        self,
+        inputs: pd.DataFrame | Mapping[str, np.ndarray],
+        *,
+        dt_s: float = 1.0,
+        n_sub: int = 1,
+        params: Mapping[str, np.ndarray | float] | None = None,
+        initial: Mapping[str, float | np.ndarray] | None = None,
+        record: bool = True,
+        t_warmup_s: float = 600.0,
+    ) -> SimResult:
+        """Simulate the model over the input table for a batch of parameter sets.
+
+        Parameters
+        ----------
+        inputs : input channels (see :data:`thermid.sim.layout.INPUT_NAMES`), one row per
+            sample of ``dt_s`` [s]; extra columns are passed to numpy-path effects
+        dt_s : sample period [s]; inputs are held over a sample
+        n_sub : Euler sub-steps per sample (step = dt_s / n_sub)
+        params : parameter overrides, each a scalar or a (B,) array for a batch
+        initial : initial states by name (scalars or (B,) arrays); default: ambient,
+            SOC 0.91
+        record : keep the time series (else only the summaries)
+        t_warmup_s : summaries of cabin comfort start after this time [s]
+        """
+        if dt_s <= 0 or n_sub < 1:
+            raise ConfigError("dt_s must be > 0 and n_sub >= 1")
+        U, cols = self._input_matrix(inputs)
+        P = self.parameter_matrix(params)
+        B = P.shape[0]
+        S = self.initial_state(U, initial, B)
+        M = np.zeros((B, len(MIDX)))
+        M[:, MIDX["heat_mode"]] = -1.0
+        effs = self.effect_objects
+        py = [e for e in effs if e.kernel_code is None or e.name in self.python_effects]
+        py_heat = [e for e in py if e.kind == "heat"]
+        F = np.zeros(N_KERNEL_EFFECTS, dtype=np.bool_)
+        for e in effs:
+            if e.kernel_code is not None and e.name not in self.python_effects:
+                F[e.kernel_code] = True
+        if "sensor_lag" in self.python_effects:
+            raise ConfigError("sensor_lag is a measurement effect; it runs in the kernel only")
+        T = U.shape[0]
+        integrated = self.control == "integrated"
+        fan_grid = np.asarray(self.blower.fan_settings, dtype=np.float64)
+        flow_off = np.asarray(self.blower.flows_m3_s["face/engine_off"], dtype=np.float64)
+        flow_on = np.asarray(self.blower.flows_m3_s["face/engine_on"], dtype=np.float64)
+        pw, eff = _default_engine_map()
+        NO = len(OUTPUT_NAMES)
+        OUT = np.zeros((B, T, NO) if record else (1, 1, NO))
+        Y = np.zeros((B, len(SUMMARY_NAMES)))
+        if not py_heat:
+            K.run_batch(S, M, P, U, F, float(dt_s), int(n_sub), integrated, fan_grid, flow_off,
+                        flow_on, pw, eff, record, OUT, Y, float(t_warmup_s))
+        else:
+            self._run_stepping(py_heat, cols, S, M, P, U, F, float(dt_s), int(n_sub), integrated,
+                               fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y, float(t_warmup_s))
+        return SimResult(np.arange(T) * float(dt_s), OUT if record else OUT[:0], OUTPUT_NAMES, Y)
+
+    def _run_stepping(self, py_heat: Sequence[Effect], cols, S, M, P, U, F, dt, n_sub, integrated,
+                      fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y, t_warm) -> None:
+        B, NS = S.shape
+        D = np.zeros((B, len(DERIVED_NAMES)))
+        QX = np.zeros((B, len(NODES)))
+        Y[:, SUMMARY_NAMES.index("cabin_min_after_warmup_degC")] = 1e9
+        Y[:, SUMMARY_NAMES.index("cabin_max_after_warmup_degC")] = -1e9
+        prev_eng = M[:, MIDX["engine_on_prev"]].copy()
+        h = dt / n_sub
+        pnames = {p.name for e in py_heat for p in e.parameters}
+        extra_cols = {k: v for k, v in cols.items() if k not in IIDX}
+        for n in pnames:
+            if n not in self.parameters:
+                raise EffectError(f"parameter {n!r} of a numpy effect has no value in the model")
+        pvals: dict[str, np.ndarray] = {}
+        for n in pnames:
+            pvals[n] = P[:, PIDX[n]] if n in PIDX else np.full(B, self.parameters[n].value)
+        self._py_param_overrides(pvals, B)
+        for k in range(U.shape[0]):
+            for j in range(n_sub):
+                K.controller_step(k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, pw, eff)
+                if j == 0 and record:
+                    OUT[:, k, :NS] = S
+                    OUT[:, k, NS:] = D
+                temps = {node: S[:, idx] for node, idx in NODE_STATE.items()}
+                u = {name: np.full(B, U[k, i]) for name, i in IIDX.items()}
+                for i, name in enumerate(DERIVED_NAMES):
+                    u[name] = D[:, i].copy()
+                for name, v in extra_cols.items():
+                    u[name] = np.full(B, v[k])
+                QX[:] = 0.0
+                for e in py_heat:
+                    for node, q in e.evaluate(pvals, temps, u).items():
+                        QX[:, NODES.index(node)] += np.broadcast_to(q, (B,))
+                K.integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y, prev_eng)
+        Y[:, SUMMARY_NAMES.index("final_soc_frac")] = S[:, SIDX["soc_frac"]]
+        Y[:, SUMMARY_NAMES.index("final_coolant_degC")] = S[:, SIDX["coolant_temp_degC"]]
+
+    def _py_param_overrides(self, pvals: dict[str, np.ndarray], B: int) -> None:
+        ov = getattr(self, "_batch_overrides", None)
+        if ov:
+            for n, v in ov.items():
+                if n in pvals:
+                    pvals[n] = np.broadcast_to(np.asarray(v, float), (B,)).copy()
+
+
+def simulate_with_user_params(
+    model: VehicleModel, inputs, *, params: Mapping[str, np.ndarray | float] | None = None, **kw
+) -> SimResult:
+    """:meth:`VehicleModel.simulate` where ``params`` may include parameters of numpy-path
+    (user) effects as batched arrays too."""
+    params = dict(params or {})
+    user = {n: v for n, v in params.items() if n not in PIDX}
+    kern = {n: v for n, v in params.items() if n in PIDX}
+    if user:
+        B = max([np.size(v) for v in params.values()] + [1])
+        kern_B = dict(kern)
+        if B > 1 and not any(np.size(v) == B for v in kern.values()):
+            kern_B["C_i"] = np.full(B, model.parameters["C_i"].value) if "C_i" not in kern else kern["C_i"]
+        object.__setattr__(model, "_batch_overrides", user)
+        try:
+            return model.simulate(inputs, params=kern_B, **kw)
+        finally:
+            object.__setattr__(model, "_batch_overrides", None)
+    return model.simulate(inputs, params=kern, **kw)
+
+
+def builtin_numpy_equivalent(name: str) -> Effect:
+    """The numpy twin of a built-in effect, registered nowhere (for path-agreement checks)."""
+    e = BUILTIN_BY_NAME[name]
+    return Effect(
+        name=f"{name}_numpy", description=e.description, node=e.node, inputs=e.inputs,
+        parameters=e.parameters, heat_flow=e.heat_flow, sign=e.sign, form=e.form,
+        equation=e.equation, kernel_code=None, origin="check",
+    )
+
+
+def effects_on(model: VehicleModel, names: Iterable[str]) -> bool:
+    return all(n in model.effects for n in names)
