@@ -7,8 +7,10 @@ DBC with several 8-byte messages, then measures in the same run, on one core:
   subset (200 k frames), scaled per frame;
 * thermid ``read_can_log`` + ``decode_frames`` on all frames.
 
-Usage: ``python bench/ingest.py [--frames N] [--subset N]``. The last three lines are
-``blf_frames_per_s=``, ``blf_vs_pythoncan=`` and ``asc_vs_pythoncan=``.
+Usage: ``python bench/ingest.py [--frames N] [--subset N]``. The table gives wall-clock
+and process-CPU rates; the last three lines ``blf_frames_per_s=``, ``blf_vs_pythoncan=``
+and ``asc_vs_pythoncan=`` use CPU time (single-threaded code, so one core), which stays
+meaningful when other jobs share the machine.
 """
 
 from __future__ import annotations
@@ -84,35 +86,35 @@ def _generate(path_blf: Path, path_asc: Path, n_frames: int, seed: int = 0) -> N
         tmp.rename(path)
 
 
-def _pythoncan(path: Path, db, subset: int) -> tuple[float, int]:
-    """Seconds per frame of python-can reading + cantools decoding, and frames done."""
+def _pythoncan(path: Path, db, subset: int) -> tuple[float, float, int]:
+    """Wall and CPU seconds per frame of python-can reading + cantools decoding, frames done."""
     import can
 
     reader_cls = can.BLFReader if path.suffix == ".blf" else can.ASCReader
     decode = db.decode_message
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n = 0
     for msg in itertools.islice(reader_cls(str(path)), subset):
         decode(msg.arbitration_id, msg.data, decode_choices=False, scaling=True)
         n += 1
-    return (time.perf_counter() - t0) / n, n
+    return (time.perf_counter() - t0) / n, (time.process_time() - c0) / n, n
 
 
-def _ours(path: Path, db, repeat: int = 3) -> tuple[float, int, float, float]:
-    """Best-of-``repeat`` wall time [s] of read + decode, frame count, read and decode [s]."""
+def _ours(path: Path, db, repeat: int = 3) -> tuple[float, float, int, float, float]:
+    """Best-of-``repeat`` wall and CPU time [s] of read + decode, frames, read, decode [s]."""
     from thermid.pipelines.decode import decode_frames
     from thermid.pipelines.readers import read_can_log
 
-    best = (np.inf, 0, 0.0, 0.0)
+    best = (np.inf, np.inf, 0, 0.0, 0.0)
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         frames = read_can_log(path)
         t1 = time.perf_counter()
         result = decode_frames(frames, db)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         assert sum(len(df) for df in result.signals.values()) == len(frames)
-        if t2 - t0 < best[0]:
-            best = (t2 - t0, len(frames), t1 - t0, t2 - t1)
+        if c2 - c0 < best[1]:
+            best = (t2 - t0, c2 - c0, len(frames), t1 - t0, t2 - t1)
     return best
 
 
@@ -141,25 +143,28 @@ def main() -> None:
         decode_frames(read_can_log(path).take(slice(0, 1000)), db)
 
     rows = []
-    ratios = {}
     for label, path in (("blf", blf), ("asc", asc)):
-        pc_per_frame, pc_n = _pythoncan(path, db, args.subset)
-        wall, n, read_s, dec_s = _ours(path, db)
-        ours_per_frame = wall / n
-        ratios[label] = pc_per_frame / ours_per_frame
-        rows.append((label, n, pc_n, 1 / pc_per_frame, n / wall, read_s, dec_s, ratios[label]))
+        pc_wall, pc_cpu, pc_n = _pythoncan(path, db, args.subset)
+        wall, cpu, n, read_s, dec_s = _ours(path, db)
+        rows.append({"fmt": label, "n": n, "pc_n": pc_n, "pc_wall": 1 / pc_wall,
+                     "pc_cpu": 1 / pc_cpu, "wall": n / wall, "cpu": n / cpu, "read": read_s,
+                     "dec": dec_s, "ratio_wall": pc_wall * n / wall,
+                     "ratio_cpu": pc_cpu * n / cpu})
 
     print(f"generation/cache: {gen_s:.1f} s ({cache})")
-    print(f"{'fmt':<4} {'frames':>9} {'pc subset':>9} {'python-can+cantools':>20} "
-          f"{'thermid':>12} {'read [s]':>9} {'decode [s]':>10} {'speed-up':>9}")
-    print(f"{'':<4} {'':>9} {'':>9} {'[frames/s]':>20} {'[frames/s]':>12}")
-    for label, n, pc_n, pc_rate, our_rate, read_s, dec_s, ratio in rows:
-        print(f"{label:<4} {n:>9d} {pc_n:>9d} {pc_rate:>20.0f} {our_rate:>12.0f} "
-              f"{read_s:>9.3f} {dec_s:>10.3f} {ratio:>8.1f}x")
-    print(f"blf_frames_per_s={rows[0][4]:.0f}")
-    print(f"blf_vs_pythoncan={ratios['blf']:.1f}")
-    print(f"asc_vs_pythoncan={ratios['asc']:.1f}")
-
+    print("rates in frames/s; wall = elapsed time, cpu = process CPU time (one core; robust "
+          "when other jobs share the machine)")
+    print(f"{'fmt':<4} {'frames':>9} {'pc subset':>9} {'pc wall':>9} {'pc cpu':>9} "
+          f"{'ours wall':>10} {'ours cpu':>10} {'read[s]':>8} {'decode[s]':>9} "
+          f"{'x wall':>7} {'x cpu':>7}")
+    for r in rows:
+        print(f"{r['fmt']:<4} {r['n']:>9d} {r['pc_n']:>9d} {r['pc_wall']:>9.0f} "
+              f"{r['pc_cpu']:>9.0f} {r['wall']:>10.0f} {r['cpu']:>10.0f} {r['read']:>8.3f} "
+              f"{r['dec']:>9.3f} {r['ratio_wall']:>6.1f}x {r['ratio_cpu']:>6.1f}x")
+    blf_row, asc_row = rows
+    print(f"blf_frames_per_s={blf_row['cpu']:.0f}")
+    print(f"blf_vs_pythoncan={blf_row['ratio_cpu']:.1f}")
+    print(f"asc_vs_pythoncan={asc_row['ratio_cpu']:.1f}")
 
 if __name__ == "__main__":
     main()

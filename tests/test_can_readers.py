@@ -147,8 +147,8 @@ def test_blf_handcrafted_objects(tmp_path):
     path.write_bytes(_blf(stream, method=2))
     frames = read_can_log(path)
     start = frames.metadata["start_time"]
-    assert start == 1704121920.0  # 2024-01-01 15:12:00 UTC
-    np.testing.assert_array_equal(frames.timestamp_s - start, [1e-4, 2.0, 3.0])
+    assert start == 1705320000.0  # SYSTEMTIME 2024-01-15 12:00:00 UTC
+    np.testing.assert_allclose(frames.timestamp_s - start, [1e-4, 2.0, 3.0], rtol=0, atol=1e-6)
     np.testing.assert_array_equal(frames.arbitration_id, [0x100, 0x101, 0x123])
     np.testing.assert_array_equal(frames.is_extended, [False, False, True])
     np.testing.assert_array_equal(frames.is_fd, [False, False, True])
@@ -381,3 +381,13 @@ def test_real_mf4():
     np.testing.assert_array_equal(frames.data[:, :8], raw)
     assert np.all(np.diff(frames.timestamp_s) >= 0)
     assert frames.timestamp_s[0] == pytest.approx(1641469561.9497, abs=1e-3)
+
+
+def test_asc_crlf_line_endings(tmp_path):
+    lf = _write(tmp_path / "lf.asc", _messages(6, 100))
+    crlf = tmp_path / "crlf.asc"
+    crlf.write_bytes(lf.read_bytes().replace(b"\n", b"\r\n"))
+    a, b = read_can_log(lf), read_can_log(crlf)
+    np.testing.assert_array_equal(a.timestamp_s, b.timestamp_s)
+    np.testing.assert_array_equal(a.data, b.data)
+    _assert_equal_to_pythoncan(b, crlf)

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,7 +80,8 @@ def test_lm_fit_reaches_r_099_on_test_set(lm_fit):
 
 
 def test_lm_reaches_adam_validation_mse_in_fewer_epochs(lm_fit, adam_fit):
-    target = adam_fit.mse_W2["val"]
+    target = adam_fit.history["val"].min()  # Adam's final (best-epoch) validation MSE
+    np.testing.assert_allclose(adam_fit.mse_W2["val"], target, rtol=1e-9)
     lm_epochs = lm_fit.epochs_to_reach(target, "val")
     adam_epochs = adam_fit.epochs_to_reach(target, "val")
     print(f"\nvalidation MSE {target:.1f} W^2 reached by LM after {lm_epochs} epochs, "
@@ -125,10 +130,10 @@ def test_training_is_deterministic(data, tmp_path, lm_fit):
     X, y = data
     again = fit_compressor_network(X, y, method="lm", seed=3)
     assert again.flat_parameters.tobytes() == lm_fit.flat_parameters.tobytes()
-    a = lm_fit.save(tmp_path / "a.npz")
-    b = again.save(tmp_path / "b.npz")
+    a = lm_fit.save(tmp_path / "a" / "net.npz")
+    b = again.save(tmp_path / "b" / "net.npz")
     assert a.read_bytes() == b.read_bytes()
-    assert (tmp_path / "a.json").read_bytes() == (tmp_path / "b.json").read_bytes()
+    assert a.with_suffix(".json").read_bytes() == b.with_suffix(".json").read_bytes()
     other = fit_compressor_network(X, y, method="lm", seed=4)
     assert other.flat_parameters.tobytes() != lm_fit.flat_parameters.tobytes()
 
@@ -258,3 +263,17 @@ def test_errors_name_the_problem(data, tmp_path, lm_fit):
         CompressorNetwork.load(path)
     with pytest.raises(FileNotFoundError):
         CompressorNetwork.load(tmp_path / "missing.npz")
+
+
+def test_simulator_loader_does_not_import_torch(lm_fit, tmp_path):
+    path = lm_fit.save(tmp_path / "c.npz")
+    code = (
+        "import sys; from thermid.sim.compressor_net import CompressorNetwork; "
+        f"net = CompressorNetwork.load({str(path)!r}); net.power_W(30.0, 10.0); "
+        "assert 'torch' not in sys.modules, 'torch imported'"
+    )
+    import thermid
+
+    root = str(Path(thermid.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60, env=env)

@@ -11,7 +11,7 @@ from thermid.errors import SchemaError
 _PANDERA_DTYPES = {
     "float64": "float64",
     "int64": "int64",
-    "string": "object",
+    "string": None,  # pandas 2 object / pandas 3 str: checked element-wise below
     "category": "category",
     "bool": "bool",
     "date": "object",
@@ -25,6 +25,9 @@ def _column(channel: Channel) -> pa.Column:
         lo = channel.valid_min if channel.valid_min is not None else -float("inf")
         hi = channel.valid_max if channel.valid_max is not None else float("inf")
         checks.append(pa.Check.in_range(lo, hi, error=f"outside [{lo}, {hi}] {channel.unit}"))
+    if channel.dtype == "string":
+        checks.append(pa.Check(lambda v: isinstance(v, str), element_wise=True,
+                               error="not a string"))
     return pa.Column(
         _PANDERA_DTYPES[channel.dtype],
         checks=checks,

@@ -39,7 +39,7 @@ import math
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +62,9 @@ OUTPUT_NAME = "compressor_power_W"
 PARAMETER_LAYOUT = ("0.weight", "0.bias", "2.weight", "2.bias")
 """Order of the blocks of the flat parameter vector: ``W1`` (H x n_in, row-major),
 ``b1`` (H), ``W2`` (1 x H), ``b2`` (1); P = H (n_in + 2) + 1 (41 for 2 inputs, H = 10)."""
+
+DEFAULT_MAX_FAIL = {"lm": 6, "lbfgs": 6, "adam": 50}
+"""Validation checks before early stopping when ``TrainOptions.max_fail`` is ``None``."""
 
 SPLITS = ("train", "val", "test")
 """Names of the data divisions (MATLAB ``dividerand``)."""
@@ -117,7 +120,9 @@ class TrainOptions:
     Attributes
     ----------
     max_epochs : maximum number of epochs (``epochs``) [-]
-    max_fail : consecutive epochs without a better validation MSE before stopping [-]
+    max_fail : consecutive epochs without a better validation MSE before stopping; ``None``
+        takes :data:`DEFAULT_MAX_FAIL` of the method (6 as MATLAB for LM and LBFGS, 50 for
+        Adam, whose full-batch validation MSE plateaus for a few epochs early on) [-]
     min_grad : stop when the norm of the gradient of the scaled training MSE falls below [-]
     goal : stop when the scaled training MSE falls to or below [-]
     mu : initial Marquardt damping (``mu``) [-]
@@ -129,7 +134,7 @@ class TrainOptions:
     """
 
     max_epochs: int = 1000
-    max_fail: int = 6
+    max_fail: int | None = None
     min_grad: float = 1e-7
     goal: float = 0.0
     mu: float = 1e-3
@@ -141,7 +146,7 @@ class TrainOptions:
     max_time_s: float = math.inf
 
     def __post_init__(self) -> None:
-        if self.max_epochs < 1 or self.max_fail < 1 or self.lbfgs_history < 1:
+        if self.max_epochs < 1 or (self.max_fail or 1) < 1 or self.lbfgs_history < 1:
             raise ConfigError(
                 f"max_epochs ({self.max_epochs}), max_fail ({self.max_fail}) and "
                 f"lbfgs_history ({self.lbfgs_history}) must be >= 1"
@@ -212,7 +217,7 @@ class CompressorFit:
         ``gradient`` -> gradient norm of the scaled training MSE [-]; ``mu`` -> damping
         (LM only, NaN otherwise) [-]
     wall_time_s : training wall time, one thread [s]
-    options : the :class:`TrainOptions` used
+    options : the :class:`TrainOptions` used (``max_fail`` resolved)
     flat_parameters : trained parameters in scaled units, layout :data:`PARAMETER_LAYOUT`
     """
 
@@ -469,13 +474,28 @@ def n_parameters(n_inputs: int, hidden: int = 10) -> int:
 
 
 def unflatten(theta, n_inputs: int, hidden: int) -> dict:
-    """Flat parameter tensor -> ``{name: tensor}`` for ``torch.func.functional_call``."""
-    out, i = {}, 0
-    for name, shape in _shapes(n_inputs, hidden):
-        size = math.prod(shape)
-        out[name] = theta[i:i + size].reshape(shape)
-        i += size
-    return out
+    """Flat parameters -> ``{name: view}`` for ``torch.func.functional_call``.
+
+    Uses ``split`` (not slicing) so that differentiating w.r.t. the flat vector costs one
+    concatenation in the backward pass instead of one zero-filled (N, P) array per block.
+
+    Parameters
+    ----------
+    theta : flat parameters (P,), torch tensor or numpy array, layout
+        :data:`PARAMETER_LAYOUT` [-]
+    n_inputs, hidden : network size [-]
+
+    Returns
+    -------
+    params : name -> tensor (or array) of the block's shape
+    """
+    shapes = _shapes(n_inputs, hidden)
+    sizes = [math.prod(shape) for _, shape in shapes]
+    if isinstance(theta, np.ndarray):
+        blocks = np.split(theta, np.cumsum(sizes)[:-1])
+    else:
+        blocks = theta.split(sizes)
+    return {name: b.reshape(shape) for (name, shape), b in zip(shapes, blocks, strict=True)}
 
 
 def network_output(theta, x_scaled, module):
@@ -500,14 +520,12 @@ def network_output(theta, x_scaled, module):
 def residual_jacobian(theta, x_scaled, module):
     """Jacobian of the residuals ``e = output - target`` w.r.t. the flat parameters.
 
-    Per-sample gradients with ``torch.func`` (``vmap(grad(functional_call))``); the
-    gradient is taken w.r.t. the parameter dict and concatenated in
-    :data:`PARAMETER_LAYOUT` order, which avoids the slice-backward cost of
-    differentiating a flat vector (about 3x faster).
+    Per-sample gradients with ``torch.func``: ``vmap(grad(f), in_dims=(None, 0))`` where
+    ``f(theta, x_i)`` is the ``functional_call`` of the module on one scaled input row.
 
     Parameters
     ----------
-    theta : flat parameters, float64 tensor (P,) [-]
+    theta : flat parameters, float64 tensor (P,), layout :data:`PARAMETER_LAYOUT` [-]
     x_scaled : scaled inputs, tensor (N, n_in) [-]
     module : from :func:`make_module`
 
@@ -517,16 +535,12 @@ def residual_jacobian(theta, x_scaled, module):
     """
     from torch.func import functional_call, grad, vmap
 
-    torch = _torch()
     n_in, hidden = module[0].in_features, module[0].out_features
-    params = {k: v.detach() for k, v in unflatten(theta, n_in, hidden).items()}
 
-    def single(p, x):
-        return functional_call(module, p, (x.unsqueeze(0),))[0, 0]
+    def single(th, x):
+        return functional_call(module, unflatten(th, n_in, hidden), (x.unsqueeze(0),))[0, 0]
 
-    g = vmap(grad(single), in_dims=(None, 0))(params, x_scaled)
-    n = x_scaled.shape[0]
-    return torch.cat([g[name].reshape(n, -1) for name in PARAMETER_LAYOUT], dim=1)
+    return vmap(grad(single), in_dims=(None, 0))(theta.detach(), x_scaled)
 
 
 def initial_parameters(n_inputs: int, hidden: int, seed: int) -> np.ndarray:
@@ -607,11 +621,19 @@ class _Recorder:
         self.fails = 0
         self.t0 = time.perf_counter()
 
-    def record(self, epoch: int, theta, gradient: float, mu: float = math.nan) -> str | None:
-        """Store epoch ``epoch``; return a stop reason if validation failed too often."""
+    def record(
+        self, epoch: int, theta, gradient: float, mu: float = math.nan,
+        train_mse: float | None = None,
+    ) -> str | None:
+        """Store epoch ``epoch``; return a stop reason (early stopping, goal, time) or None.
+
+        ``train_mse`` is the scaled training MSE at ``theta`` if already known.
+        """
         with _torch().no_grad():
             for s in SPLITS:
-                self.hist[s].append(self.p.mse(theta, s) * self.p.to_W2)
+                known = train_mse if s == "train" and train_mse is not None else None
+                mse = self.p.mse(theta, s) if known is None else known
+                self.hist[s].append(mse * self.p.to_W2)
         self.hist["gradient"].append(gradient)
         self.hist["mu"].append(mu)
         val = self.hist["val"][-1]
@@ -653,7 +675,7 @@ def _train_lm(theta0, problem: _Problem) -> tuple[Any, int, str, _Recorder]:
         e = network_output(theta, x, problem.module) - y
     J = residual_jacobian(theta, x, problem.module)
     jte = J.T @ e
-    rec.record(0, theta, float(torch.linalg.vector_norm(2.0 * jte / n)), mu)
+    rec.record(0, theta, float(torch.linalg.vector_norm(2.0 * jte / n)), mu, float(e @ e) / n)
     while True:
         if epoch >= opt.max_epochs:
             reason = "max_epochs"
@@ -685,7 +707,8 @@ def _train_lm(theta0, problem: _Problem) -> tuple[Any, int, str, _Recorder]:
         epoch += 1
         J = residual_jacobian(theta, x, problem.module)
         jte = J.T @ e
-        stop = rec.record(epoch, theta, float(torch.linalg.vector_norm(2.0 * jte / n)), mu)
+        gradient = float(torch.linalg.vector_norm(2.0 * jte / n))
+        stop = rec.record(epoch, theta, gradient, mu, float(e @ e) / n)
         if stop is not None:
             reason = stop
             break
@@ -696,7 +719,6 @@ def _train_torch_optim(
     theta0, problem: _Problem, make_optimizer: Callable[[Any], Any], closure_based: bool
 ) -> tuple[Any, int, str, _Recorder]:
     """Full-batch training with a ``torch.optim`` optimizer, one step per epoch."""
-    torch = _torch()
     opt = problem.options
     theta = theta0.detach().clone().requires_grad_(True)
     optimizer = make_optimizer(theta)
@@ -844,6 +866,8 @@ def fit_compressor_network(
         raise ConfigError(f"hidden must be a positive integer, got {hidden!r}")
     hidden = int(hidden)
     options = TrainOptions() if options is None else options
+    if options.max_fail is None:
+        options = replace(options, max_fail=DEFAULT_MAX_FAIL[method])
     input_names = tuple(input_names)
     X, y = _check_data(X, y, input_names)
     units = (

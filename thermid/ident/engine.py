@@ -169,7 +169,7 @@ class _Objective:
         self.diff_step = diff_step
         self.valid, self.y, self.w, self.rows = [], [], [], []
         start = 0
-        for prob, meas, w in zip(layout.problems, measured, weights, strict=True):
+        for meas, w in zip(measured, weights, strict=True):
             m = np.asarray(meas, dtype=np.float64)
             flat = m.ravel()
             idx = np.flatnonzero(np.isfinite(flat))
@@ -254,6 +254,49 @@ def _lag1_autocorrelation(e: np.ndarray) -> float:
         return 0.0
     num = np.sum(c[1:][pair] * c[:-1][pair])
     return float(num / den * ok.sum() / max(pair.sum(), 1))
+
+
+def _ar1_apply(X: np.ndarray, rho: float) -> np.ndarray:
+    """R X with R_ij = rho^|i-j| (AR(1) correlation matrix), by two recursive filters."""
+    from scipy.signal import lfilter
+
+    f = lfilter([1.0], [1.0, -rho], X, axis=0)
+    b = lfilter([1.0], [1.0, -rho], X[::-1], axis=0)[::-1]
+    return f + b - X
+
+
+def _rho_projection_corrected(rho_hat: float, Jb: np.ndarray) -> float:
+    """Undo the downward bias of the residual lag-1 autocorrelation caused by the fit.
+
+    Residuals are r = M e with M = I - Q Q^T (Q spans the block's Jacobian columns and a
+    constant). For AR(1) noise e with parameter rho, E[r^T S r] / E[r^T r] (S = symmetric
+    lag-1 operator) has a closed form in Q; this solves E[rho_hat](rho) = rho_hat for rho.
+    """
+    n = Jb.shape[0]
+    if rho_hat <= 0.0 or n < 8:
+        return rho_hat
+    A = np.column_stack([np.ones(n), Jb])
+    A = A[:, np.linalg.norm(A, axis=0) > 0]
+    Q, Rr = np.linalg.qr(A / np.linalg.norm(A, axis=0))
+    keep = np.abs(np.diag(Rr)) > 1e-10 * np.abs(Rr).max()
+    Q = Q[:, keep]
+    SQ = np.zeros_like(Q)
+    SQ[1:] += 0.5 * Q[:-1]
+    SQ[:-1] += 0.5 * Q[1:]
+    QSQ = Q.T @ SQ
+
+    def expected(rho: float) -> float:
+        RQ = _ar1_apply(Q, rho)
+        num = (n - 1) * rho - 2.0 * np.sum(SQ * RQ) + np.sum(QSQ * (Q.T @ RQ))
+        den = n - np.sum(Q * RQ)
+        return num / den * n / (n - 1)
+
+    g_lo = expected(rho_hat) - rho_hat
+    if g_lo >= 0.0:
+        return rho_hat
+    if expected(RHO_MAX) - rho_hat <= 0.0:
+        return RHO_MAX
+    return float(optimize.brentq(lambda r: expected(r) - rho_hat, rho_hat, RHO_MAX, xtol=1e-6))
 
 
 def _loss_weights(r: np.ndarray, loss: str, f_scale: float) -> np.ndarray:
@@ -469,10 +512,12 @@ class GreyBoxFitter:
 
         def warn(msg: str, cat: type[Warning]) -> None:
             found.append(msg)
-            warnings.warn(msg, cat, stacklevel=3)
+            warnings.warn(msg, cat, stacklevel=4)
 
         r = obj.residuals_x(x)
         J = obj.jac_x(x)
+        obs_per_day = [np.unravel_index(v, pr.measured.shape)
+                       for v, pr in zip(obj.valid, problems, strict=True)]
         n, p = obj.n, L.n_free
         chi2 = float(r @ r)
         # ---- per-(day, channel) residual autocorrelation -> effective sample size
@@ -487,6 +532,9 @@ class GreyBoxFitter:
             blk = np.zeros(e.shape)
             for c in range(e.shape[1]):
                 rho = min(max(_lag1_autocorrelation(e[:, c]), 0.0), RHO_MAX)
+                sel = obs_per_day[d][1] == c
+                Jb = J[obj.rows[d]][sel][:, L.day_cols[d]]
+                rho = _rho_projection_corrected(rho, Jb)
                 rhos.append(rho)
                 nb = int(np.isfinite(e[:, c]).sum())
                 neff_b = nb * (1.0 - rho) / (1.0 + rho)

@@ -72,11 +72,27 @@ class ClockOffset:
         return asdict(self)
 
 
-def local_to_utc(local: pd.Series | pd.DatetimeIndex, tz: str | ZoneInfo) -> pd.DatetimeIndex:
-    """Naive local wall-clock times -> UTC (DST: ambiguous times inferred, gaps raise)."""
+def local_to_utc(local: pd.Series | pd.DatetimeIndex, tz: str | ZoneInfo, *,
+                 follow_dst: bool = False) -> pd.DatetimeIndex:
+    """Naive local wall-clock times -> UTC.
+
+    Parameters
+    ----------
+    local : naive local times
+    tz : IANA time zone
+    follow_dst : ``False`` (default): the logger clock was set to local time once and
+        keeps that UTC offset for the whole file, as EasyLog and Campbell loggers do (they
+        do not change their clocks for daylight saving); the offset in force at the first
+        sample applies to all. ``True``: every time is placed by the zone's rules
+        (ambiguous times inferred, non-existent times raise).
+    """
     zone = ZoneInfo(tz) if isinstance(tz, str) else tz
     idx = pd.DatetimeIndex(local).as_unit("ns")
-    return idx.tz_localize(zone, ambiguous="infer", nonexistent="raise").tz_convert("UTC")
+    if follow_dst or len(idx) == 0:
+        return idx.tz_localize(zone, ambiguous="infer", nonexistent="raise").tz_convert("UTC")
+    first = idx[0].to_pydatetime().replace(tzinfo=zone)
+    off = pd.Timedelta(first.utcoffset())
+    return (idx - off).tz_localize("UTC")
 
 
 def epoch_to_utc(seconds: np.ndarray) -> pd.DatetimeIndex:
@@ -183,7 +199,7 @@ def estimate_clock_offset(logger_times, logger_values, ref_times, ref_values, *,
     ref_times, ref_values : the CAN reference (CAN clock) [degC]
     logger : logger name, for the report
     reference : name of the reference channel, for the report
-    max_lag_s : largest offset searched [s]
+    max_lag_s : largest offset searched [s] (at most half the overlap)
     step_s : correlation grid step [s]
     min_corr : a peak below this is not trusted: ``source="none"``, offset 0
 
@@ -201,8 +217,9 @@ def estimate_clock_offset(logger_times, logger_values, ref_times, ref_values, *,
         return none
     start, end = max(tl[0], tr[0]), min(tl[-1], tr[-1])
     step = int(step_s * NS)
-    if end - start < 4 * max(step, int(max_lag_s * NS) // 4):
-        return none
+    if end - start < 60 * NS or ((tl >= start) & (tl <= end)).sum() < 10:
+        return none  # under a minute or ten logger samples of overlap: no estimate
+    max_lag_s = min(max_lag_s, (end - start) / NS / 2)
     grid = np.arange(start, end + 1, step, dtype="int64").astype(float)
     a = np.interp(grid, tl.astype(float), vl)
     b = np.interp(grid, tr.astype(float), vr)

@@ -171,11 +171,13 @@ def _physical(raw: np.ndarray, sig: Any) -> np.ndarray:
     conv = sig.conversion
     if conv.is_float:
         if length == 32:
-            value = raw.astype(np.uint32).view(np.float32).astype(np.float64)
+            with np.errstate(invalid="ignore"):  # NaN payloads are values, not errors
+                value = raw.astype(np.uint32).view(np.float32).astype(np.float64)
         elif length == 64:
             value = raw.view(np.float64)
         elif length == 16:
-            value = raw.astype(np.uint16).view(np.float16).astype(np.float64)
+            with np.errstate(invalid="ignore"):
+                value = raw.astype(np.uint16).view(np.float16).astype(np.float64)
         else:
             raise DecodeError("<dbc>", f"signal {sig.name}",
                               f"float signal of {length} bits is not supported")

@@ -42,16 +42,16 @@ CONTROL_PARAMETERS: tuple[Parameter, ...] = (
     _P("tau_loop_mix_s", 30.0, "s", 1.0, 1000.0, "mixing time of the heater loop with engine coolant (valve open)"),
     _P("UA_core_W_K", 260.0, "W/K", 1.0, 5000.0, "heater core UA (eps-NTU, §3.6)"),
     _P("m_coolant_core_kg_s", 0.12, "kg/s", 0.001, 2.0, "coolant mass flow through the heater core"),
-    _P("kp_supply", 2.0, "-", 0.0, 20.0, "climate control: supply temperature gain on the cabin error"),
-    _P("T_supply_max_degC", 60.0, "degC", 20.0, 90.0, "highest supply air temperature requested"),
+    _P("kp_supply", 8.0, "-", 0.0, 20.0, "climate control: supply temperature gain on the cabin error"),
+    _P("T_supply_max_degC", 70.0, "degC", 20.0, 90.0, "highest supply air temperature requested"),
     _P("T_supply_min_degC", 8.0, "degC", -5.0, 20.0, "lowest supply air temperature requested"),
-    _P("recirc_frac", 0.2, "-", 0.0, 1.0, "recirculated fraction of the HVAC inlet air"),
-    _P("fan_min", 2.0, "-", 0.0, 8.0, "automatic blower: lowest fan setting"),
-    _P("fan_max", 7.0, "-", 0.0, 8.0, "automatic blower: highest fan setting"),
-    _P("k_fan_per_K", 0.35, "1/K", 0.0, 5.0, "automatic blower: fan setting per K of cabin error"),
+    _P("recirc_frac", 0.5, "-", 0.0, 1.0, "recirculated fraction of the HVAC inlet air"),
+    _P("fan_min", 4.0, "-", 0.0, 8.0, "automatic blower: lowest fan setting"),
+    _P("fan_max", 8.0, "-", 0.0, 8.0, "automatic blower: highest fan setting"),
+    _P("k_fan_per_K", 0.8, "1/K", 0.0, 5.0, "automatic blower: fan setting per K of cabin error"),
     _P("Q_cool_max_W", 6000.0, "W", 0.0, 20000.0, "A/C evaporator capacity"),
     _P("eta_carnot_ac", 0.35, "-", 0.05, 1.0, "A/C second-law efficiency (compressor map)"),
-    _P("P_engine_min_W", 6000.0, "W", 0.0, 80000.0, "engine output when running for heat at low demand"),
+    _P("P_engine_min_W", 4000.0, "W", 0.0, 80000.0, "engine output when running for heat at low demand"),
     _P("P_engine_max_W", 75000.0, "W", 1000.0, 200000.0, "engine maximum output"),
     _P("rpm_idle", 1100.0, "rpm", 500.0, 3000.0, "engine speed at zero output"),
     _P("rpm_per_kW", 35.0, "rpm/kW", 0.0, 200.0, "engine speed rise per kW of output (fixed gear)"),
@@ -84,7 +84,7 @@ CATALYST_HEATUP_PARAMETERS: tuple[Parameter, ...] = (
 )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def heat_mode_next(
     mode: int,
     coolant_temp_degC: float,

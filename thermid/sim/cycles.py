@@ -256,14 +256,14 @@ def _mtudc_events() -> list[tuple]:
             ]
         )
 
-    # 1. campus and downtown: short blocks, traffic lights and stop signs (~0-750 s)
+    # 1. campus and downtown: short blocks, traffic lights and stop signs (0-940 s)
     for peak, cruise, stop in [
         (20, 25, 20), (25, 40, 30), (30, 35, 15), (25, 20, 25), (30, 50, 35),
         (35, 40, 20), (20, 15, 15), (30, 45, 30), (25, 30, 20), (35, 45, 25),
         (30, 30, 40), (20, 20, 15),
     ]:  # fmt: skip
         city_block(peak, cruise, stop)
-    # 2. arterial road, 40-45 mph with two lights (~750-1150 s)
+    # 2. arterial road, 40-45 mph with two lights (940-1260 s)
     ev.extend(
         [
             ("ramp", 40 * _MPH, 1.5, _CITY_JERK),
@@ -278,7 +278,7 @@ def _mtudc_events() -> list[tuple]:
             ("hold", 25.0),
         ]
     )
-    # 3. hard on-ramp merge and highway cruise at 60-65 mph (~1150-2000 s)
+    # 3. hard on-ramp merge and highway cruise at 58-65 mph (1260-1850 s)
     ev.extend(
         [
             # hard acceleration: 2.8 m/s^2 to 40 mph, then power-limited 1.2 m/s^2 to 62 mph
@@ -299,7 +299,7 @@ def _mtudc_events() -> list[tuple]:
             ("hold", 30.0),
         ]
     )
-    # 4. back through town, with a hard launch and a hard stop (~2000-2700 s)
+    # 4. back through town, with a hard launch and a hard stop (1850-2700 s)
     ev.extend(
         [
             ("ramp", 35 * _MPH, 2.6, _HARD_JERK),  # hard launch from the light

@@ -116,7 +116,7 @@ E_SUPPLY, E_IM, E_IW, E_EW, E_RMW, E_RWS, E_OCC, E_AUX, E_SSH, E_SGL, E_INF, E_E
 E_FUEL, E_CLOSS, E_CLBLOW, E_DRAW, E_H2C, E_CATCOOL, E_CATV2, E_BH, E_BAMB, E_BJ, E_LAG = range(13, 24)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _interp(x, xp, fp):
     n = xp.shape[0]
     if x <= xp[0]:
@@ -130,7 +130,7 @@ def _interp(x, xp, fp):
     return fp[i] + w * (fp[i + 1] - fp[i])
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _eps_counterflow(ntu, cr):
     if abs(1.0 - cr) < 1e-9:
         return ntu / (1.0 + ntu)
@@ -138,57 +138,52 @@ def _eps_counterflow(ntu, cr):
     return (1.0 - e) / (1.0 - cr * e)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Phase 1: derived signals of step k for batch member b (see module docstring)."""
-    p = P[b]
-    u = U[k]
-    s = S[b]
-    d = D[b]
-    m = M[b]
     if not integrated:
         for j in range(N_PRESCRIBED):
-            d[j] = u[u_first_prescribed + j]
-        d[d_Peng] = 0.0
-        d[d_Pbatt] = 0.0
-        d[d_mode] = -1.0
-        d[d_fan] = 0.0
-        d[d_Thc] = s[s_Thl]
-        d[d_pen] = 1.0
-        d[d_lit] = m[m_lit]
+            D[b, j] = U[k, u_first_prescribed + j]
+        D[b, d_Peng] = 0.0
+        D[b, d_Pbatt] = 0.0
+        D[b, d_mode] = -1.0
+        D[b, d_fan] = 0.0
+        D[b, d_Thc] = S[b, s_Thl]
+        D[b, d_pen] = 1.0
+        D[b, d_lit] = M[b, m_lit]
         return
-    tamb = u[u_Tamb]
-    ti = s[s_Ti]
-    tc = s[s_Tc]
-    von = u[u_von]
+    tamb = U[k, u_Tamb]
+    ti = S[b, s_Ti]
+    tc = S[b, s_Tc]
+    von = U[k, u_von]
     # heating mode (§3.4)
-    mode = heat_mode_next(int(m[m_mode]), tc, tamb, p[p_P1], p[p_P2], p[p_P3], p[p_Talone], p[p_Tassist])
-    m[m_mode] = mode
+    mode = heat_mode_next(int(M[b, m_mode]), tc, tamb, P[b, p_P1], P[b, p_P2], P[b, p_P3], P[b, p_Talone], P[b, p_Tassist])
+    M[b, m_mode] = mode
     # automatic blower and supply-temperature demand
-    err = u[u_Tset] - ti
-    fan = p[p_fanmin] + p[p_kfan] * abs(err)
-    if fan > p[p_fanmax]:
-        fan = p[p_fanmax]
+    err = U[k, u_Tset] - ti
+    fan = P[b, p_fanmin] + P[b, p_kfan] * abs(err)
+    if fan > P[b, p_fanmax]:
+        fan = P[b, p_fanmax]
     if von < 0.5:
         fan = 0.0
-    eng_prev = m[m_engprev]
+    eng_prev = M[b, m_engprev]
     if eng_prev > 0.5:
         vflow = _interp(fan, fan_grid, flow_on)
     else:
         vflow = _interp(fan, fan_grid, flow_off)
-    mdot = p[p_rho] * vflow
-    t_in = p[p_recirc] * ti + (1.0 - p[p_recirc]) * tamb
-    t_des = u[u_Tset] + p[p_kpsup] * err
-    if t_des > p[p_Tsupmax]:
-        t_des = p[p_Tsupmax]
-    if t_des < p[p_Tsupmin]:
-        t_des = p[p_Tsupmin]
+    mdot = P[b, p_rho] * vflow
+    t_in = P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb
+    t_des = U[k, u_Tset] + P[b, p_kpsup] * err
+    if t_des > P[b, p_Tsupmax]:
+        t_des = P[b, p_Tsupmax]
+    if t_des < P[b, p_Tsupmin]:
+        t_des = P[b, p_Tsupmin]
     q_need = mdot * CPA * (t_des - t_in)
     # heater core, eps-NTU (§3.6)
     valve_open = mode == MODE_ENGINE_HEAT or mode == MODE_COAST or mode == MODE_SUPPLEMENT
-    t_hc = tc if valve_open else s[s_Thl]
+    t_hc = tc if valve_open else S[b, s_Thl]
     c_air = mdot * CPA
-    c_cool = p[p_mcore] * CPC
+    c_cool = P[b, p_mcore] * CPC
     q_core = 0.0
     q_cool = 0.0
     p_comp = 0.0
@@ -196,40 +191,40 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
     if c_air > 0.0:
         c_min = min(c_air, c_cool)
         c_max = max(c_air, c_cool)
-        eps = _eps_counterflow(p[p_UAcore] / c_min, c_min / c_max)
+        eps = _eps_counterflow(P[b, p_UAcore] / c_min, c_min / c_max)
         q_max = eps * c_min * (t_hc - t_in)
         if q_need > 0.0:
             q_core = min(q_need, max(q_max, 0.0))
         elif tamb > 5.0:
-            q_cool = min(-q_need, p[p_Qcoolmax])
+            q_cool = min(-q_need, P[b, p_Qcoolmax])
     t_sup = t_in
     if c_air > 0.0:
         t_sup = t_in + (q_core - q_cool) / c_air
     if q_cool > 0.0:
         t_evap = t_sup - 8.0 + K0
         t_cond = tamb + 15.0 + K0
-        cop = p[p_etaac] * t_evap / max(t_cond - t_evap, 1.0)
+        cop = P[b, p_etaac] * t_evap / max(t_cond - t_evap, 1.0)
         cop = min(max(cop, 1.0), 6.0)
         p_comp = q_cool / cop
     # electric heater power (§3.4)
     if von > 0.5:
         if mode == MODE_COLD_START or mode == MODE_ELECTRIC:
-            p_heat = q_core + p[p_C_hl] * (p[p_Thlset] - s[s_Thl]) / p[p_tauhl]
+            p_heat = q_core + P[b, p_C_hl] * (P[b, p_Thlset] - S[b, s_Thl]) / P[b, p_tauhl]
             if p_heat < 0.0:
                 p_heat = 0.0
-            if p_heat > p[p_Phmax]:
-                p_heat = p[p_Phmax]
+            if p_heat > P[b, p_Phmax]:
+                p_heat = P[b, p_Phmax]
         elif mode == MODE_SUPPLEMENT:
-            p_heat = p[p_Phred]
+            p_heat = P[b, p_Phred]
     h2c = p_heat if valve_open else 0.0
     draw = q_core if valve_open else 0.0
     # engine on for heat or traction (§5.1)
-    p_trac = u[u_Ptrac]
-    soc = s[s_soc]
-    if soc <= p[p_soccs]:
-        m[m_cs] = 1.0
+    p_trac = U[k, u_Ptrac]
+    soc = S[b, s_soc]
+    if soc <= P[b, p_soccs]:
+        M[b, m_cs] = 1.0
     heat_req = (mode == MODE_COLD_START or mode == MODE_ENGINE_HEAT) and von > 0.5
-    trac_req = p_trac > p[p_Pevmax] or (m[m_cs] > 0.5 and (p_trac > 3000.0 or soc < p[p_soccs] - 0.005))
+    trac_req = p_trac > P[b, p_Pevmax] or (M[b, m_cs] > 0.5 and (p_trac > 3000.0 or soc < P[b, p_soccs] - 0.005))
     eng = 1.0 if (heat_req or trac_req) and von > 0.5 else 0.0
     p_eng = 0.0
     rpm = 0.0
@@ -237,65 +232,60 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
     pen = 1.0
     if eng > 0.5:
         p_eng = p_trac if p_trac > 0.0 else 0.0
-        if m[m_cs] > 0.5:
-            p_eng += p_heat + p_comp + p[p_Paux12]
-        if p_eng < p[p_Pemin]:
-            p_eng = p[p_Pemin]
-        if p_eng > p[p_Pemax]:
-            p_eng = p[p_Pemax]
-        rpm = p[p_rpm0] + p[p_rpmkw] * p_eng / 1000.0
+        if M[b, m_cs] > 0.5:
+            p_eng += p_heat + p_comp + P[b, p_Paux12]
+        if p_eng < P[b, p_Pemin]:
+            p_eng = P[b, p_Pemin]
+        if p_eng > P[b, p_Pemax]:
+            p_eng = P[b, p_Pemax]
+        rpm = P[b, p_rpm0] + P[b, p_rpmkw] * p_eng / 1000.0
         eff = _interp(p_eng, eng_pw, eng_eff)
-        mf = p[p_mfidle] + p_eng / (max(eff, 0.05) * LHV)
-        if tc < p[p_Tcs]:
-            pen += p[p_kcs]
-        if s[s_Tcat] < p[p_Tlo]:
-            pen += p[p_kcs] * p[p_kcat]
+        mf = P[b, p_mfidle] + p_eng / (max(eff, 0.05) * LHV)
+        if tc < P[b, p_Tcs]:
+            pen += P[b, p_kcs]
+        if S[b, s_Tcat] < P[b, p_Tlo]:
+            pen += P[b, p_kcs] * P[b, p_kcat]
         mf *= pen
     # battery heater with hysteresis (§3.5)
-    if s[s_Tb] < p[p_Tbh]:
-        m[m_bhon] = 1.0
-    elif s[s_Tb] >= p[p_Tbh] + p[p_bhband]:
-        m[m_bhon] = 0.0
-    p_bh = p[p_Pbh] if (m[m_bhon] > 0.5 and von > 0.5) else 0.0
-    p_batt = p_trac + p_heat + p_bh + p_comp + p[p_Paux12] * von - p_eng * p[p_etagen]
-    d[d_msup] = mdot
-    d[d_Tsup] = t_sup
-    d[d_mf] = mf
-    d[d_eng] = eng
-    d[d_rpm] = rpm
-    d[d_draw] = draw
-    d[d_h2c] = h2c
-    d[d_hon] = 1.0 if p_heat > 0.0 else 0.0
-    d[d_Vbl] = vflow
-    d[d_Pbh] = p_bh
-    d[d_Ibatt] = p_batt / p[p_Vbatt]
-    d[d_Ph] = p_heat
-    d[d_Pcomp] = p_comp
-    d[d_Peng] = p_eng
-    d[d_Pbatt] = p_batt
-    d[d_mode] = mode
-    d[d_fan] = fan
-    d[d_Thc] = t_hc
-    d[d_pen] = pen
-    d[d_lit] = m[m_lit]
+    if S[b, s_Tb] < P[b, p_Tbh]:
+        M[b, m_bhon] = 1.0
+    elif S[b, s_Tb] >= P[b, p_Tbh] + P[b, p_bhband]:
+        M[b, m_bhon] = 0.0
+    p_bh = P[b, p_Pbh] if (M[b, m_bhon] > 0.5 and von > 0.5) else 0.0
+    p_batt = p_trac + p_heat + p_bh + p_comp + P[b, p_Paux12] * von - p_eng * P[b, p_etagen]
+    D[b, d_msup] = mdot
+    D[b, d_Tsup] = t_sup
+    D[b, d_mf] = mf
+    D[b, d_eng] = eng
+    D[b, d_rpm] = rpm
+    D[b, d_draw] = draw
+    D[b, d_h2c] = h2c
+    D[b, d_hon] = 1.0 if p_heat > 0.0 else 0.0
+    D[b, d_Vbl] = vflow
+    D[b, d_Pbh] = p_bh
+    D[b, d_Ibatt] = p_batt / P[b, p_Vbatt]
+    D[b, d_Ph] = p_heat
+    D[b, d_Pcomp] = p_comp
+    D[b, d_Peng] = p_eng
+    D[b, d_Pbatt] = p_batt
+    D[b, d_mode] = mode
+    D[b, d_fan] = fan
+    D[b, d_Thc] = t_hc
+    D[b, d_pen] = pen
+    D[b, d_lit] = M[b, m_lit]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
     """Phase 2: heat flows of the switched-on effects, plus QX, then a forward-Euler step."""
-    p = P[b]
-    u = U[k]
-    s = S[b]
-    d = D[b]
-    m = M[b]
-    ti = s[s_Ti]
-    tm = s[s_Tm]
-    tw = s[s_Tw]
-    tc = s[s_Tc]
-    tcat = s[s_Tcat]
-    tb = s[s_Tb]
-    tamb = u[u_Tamb]
-    v = u[u_v]
+    ti = S[b, s_Ti]
+    tm = S[b, s_Tm]
+    tw = S[b, s_Tw]
+    tc = S[b, s_Tc]
+    tcat = S[b, s_Tcat]
+    tb = S[b, s_Tb]
+    tamb = U[k, u_Tamb]
+    v = U[k, u_v]
     qa = QX[b, 0]
     qm = QX[b, 1]
     qw = QX[b, 2]
@@ -303,136 +293,137 @@ def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
     qcat = QX[b, 5]
     qb = QX[b, 6]
     if F[E_SUPPLY]:
-        qa += d[d_msup] * CPA * (d[d_Tsup] - ti)
+        qa += D[b, d_msup] * CPA * (D[b, d_Tsup] - ti)
     if F[E_IM]:
-        q = p[p_UA_im] * (ti - tm)
+        q = P[b, p_UA_im] * (ti - tm)
         qa -= q
         qm += q
     if F[E_IW]:
-        q = p[p_UA_iw] * (ti - tw)
+        q = P[b, p_UA_iw] * (ti - tw)
         qa -= q
         qw += q
     if F[E_EW]:
-        qw += p[p_UA_ew] * (tamb - tw)
+        qw += P[b, p_UA_ew] * (tamb - tw)
     if F[E_RMW]:
-        q = SIGMA * p[p_eps_m] * A_MASS * ((tm + K0) ** 4 - (tw + K0) ** 4)
+        a4 = (tm + K0) * (tm + K0)
+        b4 = (tw + K0) * (tw + K0)
+        q = SIGMA * P[b, p_eps_m] * A_MASS * (a4 * a4 - b4 * b4)
         qm -= q
         qw += q
     if F[E_RWS]:
-        qw -= SIGMA * p[p_eps_w] * A_SHELL * ((tw + K0) ** 4 - (u[u_Tsky] + K0) ** 4)
+        a4 = (tw + K0) * (tw + K0)
+        b4 = (U[k, u_Tsky] + K0) * (U[k, u_Tsky] + K0)
+        qw -= SIGMA * P[b, p_eps_w] * A_SHELL * (a4 * a4 - b4 * b4)
     if F[E_OCC]:
-        qa += p[p_q_occ] * u[u_occ]
+        qa += P[b, p_q_occ] * U[k, u_occ]
     if F[E_AUX]:
-        qa += p[p_Q_aux] * u[u_von]
+        qa += P[b, p_Q_aux] * U[k, u_von]
     if F[E_SSH]:
-        qw += p[p_alpha_w] * u[u_Swall]
+        qw += P[b, p_alpha_w] * U[k, u_Swall]
     if F[E_SGL]:
-        qm += p[p_alpha_m] * p[p_tau_g] * u[u_Sglass]
+        qm += P[b, p_alpha_m] * P[b, p_tau_g] * U[k, u_Sglass]
     if F[E_INF]:
-        qa += p[p_k_inf] * v * CPA * (tamb - ti)
+        qa += P[b, p_k_inf] * v * CPA * (tamb - ti)
     if F[E_EXTV]:
-        qw += p[p_h_v] * A_SHELL * v * (tamb - tw)
+        qw += P[b, p_h_v] * A_SHELL * v * (tamb - tw)
     if F[E_TH]:
-        qa += p[p_eta_th] * u[u_Pth]
+        qa += P[b, p_eta_th] * U[k, u_Pth]
     if F[E_FUEL]:
-        qc += p[p_alpha_fuel] * d[d_mf] * LHV
+        qc += P[b, p_alpha_fuel] * D[b, d_mf] * LHV
     if F[E_CLOSS]:
         vv = min(max(v, V0), V3)
         if vv < V1:
-            ha = p[p_hA0] + (vv - V0) / (V1 - V0) * (p[p_hA1] - p[p_hA0])
+            ha = P[b, p_hA0] + (vv - V0) / (V1 - V0) * (P[b, p_hA1] - P[b, p_hA0])
         elif vv < V2:
-            ha = p[p_hA1] + (vv - V1) / (V2 - V1) * (p[p_hA2] - p[p_hA1])
+            ha = P[b, p_hA1] + (vv - V1) / (V2 - V1) * (P[b, p_hA2] - P[b, p_hA1])
         else:
-            ha = p[p_hA2] + (vv - V2) / (V3 - V2) * (p[p_hA3] - p[p_hA2])
-        ha = ha * (1.0 - p[p_k_hl] * d[d_hon])
+            ha = P[b, p_hA2] + (vv - V2) / (V3 - V2) * (P[b, p_hA3] - P[b, p_hA2])
+        ha = ha * (1.0 - P[b, p_k_hl] * D[b, d_hon])
         qc += ha * (tamb - tc)
     if F[E_CLBLOW]:
-        qc += p[p_k_blower] * d[d_Vbl] * (tamb - tc)
+        qc += P[b, p_k_blower] * D[b, d_Vbl] * (tamb - tc)
     if F[E_DRAW]:
-        qc -= d[d_draw]
+        qc -= D[b, d_draw]
     if F[E_H2C]:
-        qc += d[d_h2c]
-    eng = d[d_eng]
+        qc += D[b, d_h2c]
+    eng = D[b, d_eng]
     if F[E_CATCOOL]:
-        qcat += (1.0 - eng) * (p[p_hAc0] + p[p_hAcv] * v) * (1.0 + p[p_kcT] * (tamb - 20.0)) * (tamb - tcat)
+        qcat += (1.0 - eng) * (P[b, p_hAc0] + P[b, p_hAcv] * v) * (1.0 + P[b, p_kcT] * (tamb - 20.0)) * (tamb - tcat)
     if F[E_CATV2]:
-        qcat += (1.0 - eng) * p[p_hAcv2] * v * v * (tamb - tcat)
+        qcat += (1.0 - eng) * P[b, p_hAcv2] * v * v * (tamb - tcat)
     if F[E_BH]:
-        qb += d[d_Pbh]
+        qb += D[b, d_Pbh]
     if F[E_BAMB]:
-        qb += p[p_UA_b] * (tamb - tb)
+        qb += P[b, p_UA_b] * (tamb - tb)
     if F[E_BJ]:
-        qb += p[p_R_b] * d[d_Ibatt] * d[d_Ibatt]
+        qb += P[b, p_R_b] * D[b, d_Ibatt] * D[b, d_Ibatt]
     # Euler step
-    s[s_Ti] = ti + h * qa / p[p_C_i]
-    s[s_Tm] = tm + h * qm / p[p_C_m]
-    s[s_Tw] = tw + h * qw / p[p_C_w]
-    s[s_Tc] = tc + h * qc / p[p_C_cool]
-    s[s_Tb] = tb + h * qb / p[p_C_batt]
+    S[b, s_Ti] = ti + h * qa / P[b, p_C_i]
+    S[b, s_Tm] = tm + h * qm / P[b, p_C_m]
+    S[b, s_Tw] = tw + h * qw / P[b, p_C_w]
+    S[b, s_Tc] = tc + h * qc / P[b, p_C_cool]
+    S[b, s_Tb] = tb + h * qb / P[b, p_C_batt]
     if F[E_LAG]:
-        s[s_Ts] = s[s_Ts] + h * (ti - s[s_Ts]) / p[p_tau_s]
+        S[b, s_Ts] = S[b, s_Ts] + h * (ti - S[b, s_Ts]) / P[b, p_tau_s]
     else:
-        s[s_Ts] = s[s_Ti]
+        S[b, s_Ts] = S[b, s_Ti]
     # heater loop: isolated (heater heats it, core draws) or mixed with the engine coolant
     if integrated:
-        mode = int(d[d_mode])
+        mode = int(D[b, d_mode])
         if mode == MODE_COLD_START or mode == MODE_ELECTRIC:
-            s[s_Thl] = s[s_Thl] + h * (d[d_Ph] - (d[d_msup] * CPA * (d[d_Tsup] - ((p[p_recirc] * ti + (1.0 - p[p_recirc]) * tamb)))) ) / p[p_C_hl]
+            S[b, s_Thl] = S[b, s_Thl] + h * (D[b, d_Ph] - (D[b, d_msup] * CPA * (D[b, d_Tsup] - ((P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb)))) ) / P[b, p_C_hl]
         else:
-            s[s_Thl] = s[s_Thl] + h * (tc - s[s_Thl]) / p[p_taumix]
-        s[s_soc] = s[s_soc] - h * d[d_Pbatt] / p[p_Ebatt]
+            S[b, s_Thl] = S[b, s_Thl] + h * (tc - S[b, s_Thl]) / P[b, p_taumix]
+        S[b, s_soc] = S[b, s_soc] - h * D[b, d_Pbatt] / P[b, p_Ebatt]
     # catalyst: two-stage heat-up while the engine runs (Eq. (3.22)), else cool-down (3.21)
     if eng > 0.5:
-        if m[m_engprev] < 0.5:
-            m[m_tstart] = 0.0
-            m[m_catstart] = tcat
-            m[m_lit] = 1.0 if tcat > p[p_Tlo] else 0.0
-            m[m_tauoff] = 0.0
-            if m[m_lit] > 0.5:
-                base = (tcat - p[p_C8] - p[p_C7] * u[u_lam]) / p[p_C3]
-                if base > 0.0 and p[p_C4] > 0.0:
-                    m[m_tauoff] = base ** (1.0 / p[p_C4])
-        m[m_tstart] += h
-        tau = m[m_tstart]
-        if m[m_lit] < 0.5:
-            tnew = p[p_C1] * tau ** p[p_C2] + m[m_catstart]
-            if tnew > p[p_Tlo]:
-                m[m_lit] = 1.0
-            s[s_Tcat] = tnew
+        if M[b, m_engprev] < 0.5:
+            M[b, m_tstart] = 0.0
+            M[b, m_catstart] = tcat
+            M[b, m_lit] = 1.0 if tcat > P[b, p_Tlo] else 0.0
+            M[b, m_tauoff] = 0.0
+            if M[b, m_lit] > 0.5:
+                base = (tcat - P[b, p_C8] - P[b, p_C7] * U[k, u_lam]) / P[b, p_C3]
+                if base > 0.0 and P[b, p_C4] > 0.0:
+                    M[b, m_tauoff] = base ** (1.0 / P[b, p_C4])
+        M[b, m_tstart] += h
+        tau = M[b, m_tstart]
+        if M[b, m_lit] < 0.5:
+            tnew = P[b, p_C1] * tau ** P[b, p_C2] + M[b, m_catstart]
+            if tnew > P[b, p_Tlo]:
+                M[b, m_lit] = 1.0
+            S[b, s_Tcat] = tnew
         else:
-            te = tau + m[m_tauoff]
-            s[s_Tcat] = (p[p_C3] * te ** p[p_C4] + p[p_C5] * math.exp(-p[p_C6] * te) * d[d_rpm]
-                         + p[p_C7] * u[u_lam] + p[p_C8])
+            te = tau + M[b, m_tauoff]
+            S[b, s_Tcat] = (P[b, p_C3] * te ** P[b, p_C4] + P[b, p_C5] * math.exp(-P[b, p_C6] * te) * D[b, d_rpm]
+                         + P[b, p_C7] * U[k, u_lam] + P[b, p_C8])
     else:
-        s[s_Tcat] = tcat + h * qcat / p[p_C_cat]
-    m[m_engprev] = eng
+        S[b, s_Tcat] = tcat + h * qcat / P[b, p_C_cat]
+    M[b, m_engprev] = eng
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _summarise(b, k, h, t_warm, S, P, D, Y):
-    d = D[b]
-    y = Y[b]
-    p = P[b]
-    y[y_Eh] += h * d[d_Ph]
-    y[y_Ef] += h * d[d_mf] * LHV
-    y[y_Eb] += h * d[d_Pbatt]
-    y[y_Ec] += h * d[d_Pcomp]
-    y[y_Ebh] += h * d[d_Pbh]
-    if d[d_eng] > 0.5:
-        y[y_ton] += h
-        if S[b, s_Tc] < p[p_Tcs]:
-            y[y_pcs] += h
-        if S[b, s_Tcat] < p[p_Tlo]:
-            y[y_pcat] += h
+    Y[b, y_Eh] += h * D[b, d_Ph]
+    Y[b, y_Ef] += h * D[b, d_mf] * LHV
+    Y[b, y_Eb] += h * D[b, d_Pbatt]
+    Y[b, y_Ec] += h * D[b, d_Pcomp]
+    Y[b, y_Ebh] += h * D[b, d_Pbh]
+    if D[b, d_eng] > 0.5:
+        Y[b, y_ton] += h
+        if S[b, s_Tc] < P[b, p_Tcs]:
+            Y[b, y_pcs] += h
+        if S[b, s_Tcat] < P[b, p_Tlo]:
+            Y[b, y_pcat] += h
     if k * h >= t_warm:
         ti = S[b, s_Ti]
-        if ti < y[y_cmin]:
-            y[y_cmin] = ti
-        if ti > y[y_cmax]:
-            y[y_cmax] = ti
+        if ti < Y[b, y_cmin]:
+            Y[b, y_cmin] = ti
+        if ti > Y[b, y_cmax]:
+            Y[b, y_cmax] = ti
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
               record, OUT, Y, t_warm):
     """Fast path: all steps of all members (parallel over the batch).
@@ -472,14 +463,14 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
         Yb[0, y_Tc] = Sb[0, s_Tc]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 def controller_step(k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Stepping path, phase 1, for the whole batch."""
     for b in prange(S.shape[0]):
         _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
 def integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y, prev_eng):
     """Stepping path, phase 2 (plus summaries), for the whole batch."""
     for b in prange(S.shape[0]):

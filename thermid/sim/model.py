@@ -233,7 +233,7 @@ class VehicleModel:
         params: Mapping[str, np.ndarray | float] | None = None,
         initial: Mapping[str, float | np.ndarray] | None = None,
         record: bool = True,
-        t_warmup_s: float = 600.0,
+        t_warmup_s: float = 900.0,
     ) -> SimResult:
         """Simulate the model over the input table for a batch of parameter sets.
 

@@ -16,7 +16,8 @@ column             unit    meaning
 =================  ======  ================================================
 index              -       logger's sample number
 time_local         -       naive local wall-clock time as logged
-time_utc           UTC     only if ``tz`` is given
+time_utc           UTC     only if ``tz`` is given (UTC offset of the first
+                           sample for the whole file: logger clocks ignore DST)
 temperature_degC   degC    the temperature column (Fahrenheit converted)
 humidity_pct       %       relative humidity, if logged
 dew_point_degC     degC    dew point, if logged
@@ -38,6 +39,7 @@ import numpy as np
 import pandas as pd
 
 from thermid.errors import ReaderError
+from thermid.pipelines.align import local_to_utc
 from thermid.pipelines.readers._text import read_text
 from thermid.pipelines.units import convert, normalise_unit
 
@@ -235,13 +237,8 @@ def read_easylog(path: str | Path, *, tz: str | ZoneInfo | None = None,
             col = convert(col, "degF")
         data[name] = col
     if tz is not None:
-        zone = ZoneInfo(tz) if isinstance(tz, str) else tz
-        try:
-            local = pd.DatetimeIndex(data["time_local"]).tz_localize(
-                zone, ambiguous="infer", nonexistent="raise")
-        except Exception as exc:  # pytz/zoneinfo ambiguity errors have several types
-            raise ReaderError(p, None, f"local times cannot be placed in {zone}: {exc}") from None
-        data.insert(2, "time_utc", local.tz_convert("UTC"))
+        # the logger clock is set to local time at launch and ignores DST changes
+        data.insert(2, "time_utc", local_to_utc(data["time_local"], tz))
     meta: dict[str, Any] = {
         "format": layout,
         "logger": logger,

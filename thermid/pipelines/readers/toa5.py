@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from thermid.errors import ConfigError, ReaderError
+from thermid.pipelines.align import local_to_utc
 from thermid.pipelines.readers._text import read_text
 from thermid.pipelines.units import convert
 
@@ -45,7 +46,8 @@ def read_toa5(path: str | Path, *, tz: str | ZoneInfo | None = None,
     Parameters
     ----------
     path : the ``.dat`` file (opened read-only)
-    tz : time zone of the logger clock (IANA name, or ``"UTC"``); adds ``time_utc``
+    tz : time zone of the logger clock (IANA name, or ``"UTC"``); adds ``time_utc`` with
+        the UTC offset of the first record for the whole file (the clock ignores DST)
     columns : columns that must be present; a missing one raises
     lenient : skip data lines with the wrong number of fields instead of raising
 
@@ -107,10 +109,9 @@ def read_toa5(path: str | Path, *, tz: str | ZoneInfo | None = None,
                           f"{df['TIMESTAMP'].iloc[i]!r} after {df['TIMESTAMP'].iloc[i - 1]!r}")
     out = pd.DataFrame({"TIMESTAMP": ts})
     if tz is not None:
-        zone = ZoneInfo(tz) if isinstance(tz, str) else tz
-        out["time_utc"] = ts.tz_localize(zone, ambiguous="infer", nonexistent="raise"
-                                         ).tz_convert("UTC")
-    for j, n in enumerate(names):
+        # station clocks are set to local time once and do not follow DST changes
+        out["time_utc"] = local_to_utc(ts, tz)
+    for n in names:
         if n == "TIMESTAMP":
             continue
         col = df[n].replace(NA_VALUES, np.nan)

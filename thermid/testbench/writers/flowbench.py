@@ -2,7 +2,7 @@
 
 File layout (project format, UTF-8, LF)::
 
-    # thermid flow bench: sharp-edged orifice plate in a 4 in schedule-40 PVC pipe
+    # thermid flow bench, sharp-edged orifice plate in a 4 in schedule-40 PVC pipe
     # orifice_bore_m: 0.065
     # pipe_diameter_m: 0.1023
     # beta: 0.6354
@@ -43,6 +43,11 @@ FLOWBENCH_COLUMNS = [
     "air_temp_degC",
     "air_pressure_Pa",
 ]
+
+
+def _setting(value: object) -> str:
+    v = float(value)  # type: ignore[arg-type]
+    return str(int(v)) if v.is_integer() else f"{v:g}"
 
 
 def write_flowbench(
@@ -89,7 +94,7 @@ def write_flowbench(
     pres = readings["air_pressure_Pa"] if "air_pressure_Pa" in readings else pd.Series([101325.0] * n)
     beta = orifice_bore_m / pipe_diameter_m
     header = [
-        "# thermid flow bench: sharp-edged orifice plate in a 4 in schedule-40 PVC pipe",
+        "# thermid flow bench, sharp-edged orifice plate in a 4 in schedule-40 PVC pipe",
         f"# orifice_bore_m: {orifice_bore_m:g}",
         f"# pipe_diameter_m: {pipe_diameter_m:g}",
         f"# beta: {beta:.4f}",
@@ -101,7 +106,7 @@ def write_flowbench(
         rows.append(
             ",".join(
                 [
-                    str(int(readings["fan_setting"].iloc[i])),
+                    _setting(readings["fan_setting"].iloc[i]),
                     vent.iloc[i],
                     str(int(readings["engine_on"].iloc[i])),
                     f"{dp[i] + 0.0:g}",

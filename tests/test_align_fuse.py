@@ -1,0 +1,127 @@
+"""Time alignment (UTC, clock offsets, gap-aware resampling) and the fused day table."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from _daybuilder import manifest_dict
+
+from thermid.data_schema import FUSED_DAY, TestDayManifest
+from thermid.errors import SchemaError
+from thermid.pipelines.align import (
+    epoch_to_utc,
+    estimate_clock_offset,
+    local_to_utc,
+    make_grid,
+    resample,
+)
+from thermid.pipelines.fuse import Series, fuse_day
+
+T0 = pd.Timestamp("2026-01-15 15:00:00", tz="UTC")
+
+
+def _t(seconds) -> pd.DatetimeIndex:
+    return T0 + pd.to_timedelta(np.asarray(seconds, float), unit="s")
+
+
+def test_local_to_utc_fixed_offset_and_dst():
+    # logger clocks keep the offset they had when set: no jump at the DST change
+    local = pd.DatetimeIndex(["2026-03-08 01:30", "2026-03-08 02:30", "2026-03-08 03:30"])
+    fixed = local_to_utc(local, "America/Detroit")
+    assert (np.diff(fixed.asi8) == 3600 * 10**9).all()
+    with pytest.raises(Exception):  # 02:30 does not exist on that day in Detroit
+        local_to_utc(local, "America/Detroit", follow_dst=True)
+    assert local_to_utc(pd.DatetimeIndex(["2026-07-01 12:00"]), "Europe/Berlin")[0] == \
+        pd.Timestamp("2026-07-01 10:00", tz="UTC")
+    assert epoch_to_utc(np.array([T0.value / 1e9]))[0] == T0
+
+
+def test_make_grid_on_whole_seconds():
+    g = make_grid(T0 + pd.Timedelta("0.3s"), T0 + pd.Timedelta("10.7s"), 1.0)
+    assert g[0] == T0 + pd.Timedelta("1s") and g[-1] == T0 + pd.Timedelta("10s")
+    assert len(make_grid(T0, T0 + pd.Timedelta("10s"), 0.5)) == 21
+
+
+def test_resample_never_bridges_long_gaps():
+    t = np.r_[np.arange(0, 40), np.arange(80, 100)].astype(float)
+    grid = make_grid(_t([0])[0], _t([99])[0])
+    y, gaps = resample(_t(t), 2 * t, grid, channel="x", max_gap_s=30)
+    assert np.isnan(y[40:80]).all() and np.isfinite(y[:40]).all() and np.isfinite(y[80:]).all()
+    np.testing.assert_allclose(y[:40], 2 * np.arange(40))
+    (gap,) = gaps
+    assert gap.channel == "x" and gap.duration_s == 41.0
+    assert gap.start == _t([39])[0].isoformat() and gap.end == _t([80])[0].isoformat()
+    # a short hole is interpolated
+    y, gaps = resample(_t(t), 2 * t, grid, channel="x", max_gap_s=60)
+    assert not gaps and np.isfinite(y).all()
+
+
+def test_resample_slow_logger_interval_is_not_a_gap_and_previous_kind():
+    t = np.arange(0, 601, 60.0)  # a one-minute station
+    grid = make_grid(_t([0])[0], _t([600])[0])
+    y, gaps = resample(_t(t), t, grid, max_gap_s=30)
+    assert not gaps and np.isfinite(y).all()
+    y, _ = resample(_t([0, 10]), [0.0, 1.0], make_grid(T0, _t([10])[0]), kind="previous")
+    assert y[:10].tolist() == [0.0] * 10 and y[10] == 1.0
+
+
+@pytest.mark.parametrize("offset", [-41.0, 0.0, 17.0])
+def test_clock_offset_estimate_recovers_known_offset(offset):
+    rng = np.random.default_rng(1)
+    n = 3600
+    t = np.arange(n, dtype=float)
+    x = np.convolve(np.cumsum(rng.normal(size=n)), np.ones(60) / 60, "same") * 0.2 + 20
+    ref = np.round(x * 2) / 2  # CAN quantum 0.5 degC
+    tl = t[::10]
+    logger = np.round(np.interp(tl, t, x) + 0.7, 1)  # biased sensor, 0.1 degC, 10 s
+    est = estimate_clock_offset(_t(tl + offset), logger, _t(t), ref, logger="EL_IP")
+    assert est.source == "estimated" and est.peak_corr > 0.5
+    assert est.offset_s == pytest.approx(offset, abs=1.5)
+
+
+def test_clock_offset_without_overlap_is_none():
+    est = estimate_clock_offset(_t([0, 10, 20, 30]), [1, 2, 3, 4.0], _t([1000, 1001, 1002,
+                                1003]), [1, 2, 3, 4.0])
+    assert est.source == "none" and est.offset_s == 0.0
+
+
+def _manifest(**over) -> TestDayManifest:
+    return TestDayManifest.model_validate(manifest_dict("V01", "d1", **over))
+
+
+def test_fuse_day_builds_every_channel():
+    t = np.arange(0, 600, 0.1)
+    can = {
+        "engine_speed_rpm": Series(_t(t), np.where(t > 300, 1500.0, 0.0), "CAN"),
+        "can_cabin_air_temp_degC": Series(_t(t), 10 + t / 60, "CAN"),
+        "vent_mode": Series(_t(t), (t > 200).astype(float), "CAN"),
+    }
+    tl = np.arange(0, 600, 10.0)
+    easy = {name: Series(_t(tl), 10 + tl / 60 + k, "EasyLog") for k, name in
+            enumerate(["EL_IP", "EL_FH", "EL_RH", "EL_FW", "EL_RS"])}
+    m = _manifest(clock_offsets_s={"EL_IP": 0.0, "EL_FH": 0.0, "EL_RH": 0.0, "EL_FW": 0.0,
+                                   "EL_RS": 0.0})
+    wx = pd.DataFrame({"time_utc": _t(np.arange(60, 601, 60)), "ghi_W_m2": 300.0,
+                       "weather_air_temp_degC": -2.0})
+    df, rep = fuse_day(m, can=can, easylog=easy, weather=wx, weather_interval_s=60.0)
+    assert list(df.columns) == FUSED_DAY.names
+    assert (np.diff(df["time_utc"].astype("int64")) == 10**9).all()
+    assert df["time_s"].iloc[0] == 0.0
+    row = df.set_index("time_s").loc[100.0]
+    assert row["cabin_air_temp_degC"] == pytest.approx(10 + 100 / 60 + 2)  # mean of biases
+    assert row["engine_on"] == 0.0 and df.set_index("time_s").loc[400.0, "engine_on"] == 1.0
+    assert set(df["vent_mode"].dropna().unique()) <= {0.0, 1.0}
+    # heater 10:05-10:10 local = 15:05-15:10 UTC, 1000 W
+    on = df["test_heater_power_W"] > 0
+    assert on.sum() == 300 and df.loc[on, "test_heater_power_W"].eq(1000.0).all()
+    assert df.loc[on, "time_utc"].iloc[0] == T0 + pd.Timedelta("5min")
+    assert np.isnan(df["ghi_W_m2"].iloc[0])  # first record covers 15:00-15:01 -> centre 15:00:30
+    assert rep.clock_offsets["EL_IP"].source == "manifest"
+    assert "blower_pct" in rep.missing_channels and df["blower_pct"].isna().all()
+
+
+def test_fuse_day_rejects_out_of_range_values():
+    can = {"coolant_temp_degC": Series(_t(np.arange(100.0)), np.full(100, 400.0), "CAN")}
+    with pytest.raises(SchemaError, match=r"coolant_temp_degC.*degC"):
+        fuse_day(_manifest(), can=can, where="day d1")

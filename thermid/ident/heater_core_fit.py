@@ -1,0 +1,271 @@
+"""Heater-core effectiveness and UA from supply-air and coolant temperatures (§3.6).
+
+Per sample, Eq. (3.14)-(3.18):
+``eps = C_air (T_air,out - T_air,in) / (C_min (T_coolant,in - T_air,in))`` with
+``C = m_dot c_p`` and ``C_min = min(C_air, C_coolant)``.
+
+The heater-core conductance UA [W K^-1] is then fitted so that the counter-flow
+epsilon-NTU relation (:func:`thermid.sim.heater_core.effectiveness_counterflow`,
+NTU = UA / C_min) reproduces the measured supply-air temperature
+T_air,out = T_air,in + eps C_min / C_air (T_coolant,in - T_air,in) (Eq. (3.20), printed
+with a minus sign in the thesis; the air gains heat). The fit is a one-parameter
+:class:`~thermid.ident.engine.GreyBoxFitter` problem, so it gets the same intervals
+(with the autocorrelation correction), warnings and JSON as every other fit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from thermid.errors import ConfigError
+from thermid.ident.engine import GreyBoxFitter
+from thermid.ident.results import FitResult, to_jsonable, write_json_atomic
+from thermid.sim.blower import BlowerCurve, blower_pct_to_setting
+from thermid.sim.geometry import CP_AIR_J_KG_K, CP_COOLANT_J_KG_K
+from thermid.sim.heater_core import effectiveness_counterflow, heater_core
+from thermid.sim.parameters import Parameter, ParameterSet
+
+OUTPUT = "supply_air_temp_degC"
+
+
+def measured_effectiveness(
+    air_in_temp_degC: np.ndarray,
+    air_out_temp_degC: np.ndarray,
+    coolant_in_temp_degC: np.ndarray,
+    air_mass_flow_kg_s: np.ndarray | float,
+    coolant_mass_flow_kg_s: np.ndarray | float,
+    *,
+    cp_air_J_kg_K: float = CP_AIR_J_KG_K,
+    cp_coolant_J_kg_K: float = CP_COOLANT_J_KG_K,
+    min_delta_K: float = 5.0,
+) -> np.ndarray:
+    """Per-sample heater-core effectiveness, Eq. (3.14)-(3.18) [-].
+
+    Parameters
+    ----------
+    air_in_temp_degC : air temperature entering the core T_air,in [degC]
+    air_out_temp_degC : supply-air temperature T_air,out [degC]
+    coolant_in_temp_degC : coolant temperature at the core inlet T_coolant,in [degC]
+    air_mass_flow_kg_s : air mass flow [kg s^-1]
+    coolant_mass_flow_kg_s : coolant mass flow [kg s^-1]
+    cp_air_J_kg_K, cp_coolant_J_kg_K : specific heats [J kg^-1 K^-1]
+    min_delta_K : samples with T_coolant,in - T_air,in below this are NaN [K]
+
+    Returns
+    -------
+    eps per sample, NaN where undefined (no flow, small driving difference, missing data)
+    """
+    t_in = np.asarray(air_in_temp_degC, dtype=float)
+    t_out = np.asarray(air_out_temp_degC, dtype=float)
+    t_c = np.asarray(coolant_in_temp_degC, dtype=float)
+    c_air = np.broadcast_to(np.asarray(air_mass_flow_kg_s, float), t_in.shape) * cp_air_J_kg_K
+    c_cool = np.broadcast_to(np.asarray(coolant_mass_flow_kg_s, float), t_in.shape) * \
+        cp_coolant_J_kg_K
+    c_min = np.minimum(c_air, c_cool)
+    dt = t_c - t_in
+    ok = (c_min > 0) & (dt >= min_delta_K) & np.isfinite(t_out)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        eps = c_air * (t_out - t_in) / (c_min * dt)
+    return np.where(ok, eps, np.nan)
+
+
+class HeaterCoreProblem:
+    """Static heater-core map as a :class:`~thermid.ident.problem.DayProblem` (one output,
+    ``supply_air_temp_degC``; parameter ``UA_hc`` [W K^-1])."""
+
+    def __init__(self, day_id: str, time_s: np.ndarray, air_in_temp_degC: np.ndarray,
+                 coolant_in_temp_degC: np.ndarray, air_mass_flow_kg_s: np.ndarray,
+                 coolant_mass_flow_kg_s: float | np.ndarray, measured: np.ndarray) -> None:
+        self.day_id = day_id
+        self.output_names = (OUTPUT,)
+        self.time_s = np.asarray(time_s, dtype=float)
+        self.t_in = np.asarray(air_in_temp_degC, dtype=float)
+        self.t_c = np.asarray(coolant_in_temp_degC, dtype=float)
+        self.m_air = np.broadcast_to(np.asarray(air_mass_flow_kg_s, float), self.t_in.shape)
+        self.m_cool = np.broadcast_to(np.asarray(coolant_mass_flow_kg_s, float), self.t_in.shape)
+        self.measured = np.asarray(measured, dtype=float).reshape(-1, 1)
+
+    def simulate(self, params: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Supply-air temperature (B, T, 1) [degC] for ``UA_hc`` (B,) [W K^-1]."""
+        ua = np.asarray(params["UA_hc"], dtype=float)[:, None]
+        out = heater_core(self.m_air, self.m_cool, self.t_in, self.t_c, ua)
+        return np.broadcast_to(out["air_out_temp_degC"], (ua.shape[0], self.t_in.size))[..., None]
+
+    def simulate_k_step(self, params: Mapping[str, np.ndarray], k: int) -> np.ndarray:
+        """Static map: identical to :meth:`simulate`."""
+        return self.simulate(params)
+
+
+@dataclass
+class HeaterCoreFitResult:
+    """Outcome of :func:`fit_heater_core_ua`.
+
+    Attributes
+    ----------
+    ua : fitted ``UA_hc`` parameter (value, stderr, ci95) [W K^-1]
+    fit : the underlying :class:`FitResult`
+    effectiveness_measured : per-sample eps from Eq. (3.18), NaN where unused [-]
+    effectiveness_model : eps(NTU, C_r) at the fitted UA [-]
+    ntu : UA / C_min per sample [-]
+    used : mask of the samples in the fit
+    """
+
+    ua: Parameter
+    fit: FitResult
+    effectiveness_measured: np.ndarray
+    effectiveness_model: np.ndarray
+    ntu: np.ndarray
+    used: np.ndarray
+
+    def summary(self) -> dict[str, Any]:
+        em, ef = self.effectiveness_measured[self.used], self.effectiveness_model[self.used]
+        return {
+            "ua_W_K": self.ua.value, "ua_stderr_W_K": self.ua.stderr,
+            "ua_ci95_W_K": None if self.ua.ci95 is None else list(self.ua.ci95),
+            "n_used": int(self.used.sum()),
+            "effectiveness_measured_median": float(np.nanmedian(em)) if em.size else None,
+            "effectiveness_model_median": float(np.median(ef)) if ef.size else None,
+            "ntu_median": float(np.median(self.ntu[self.used])) if em.size else None,
+        }
+
+    def report(self) -> str:
+        s = self.summary()
+        head = ["[[Heater core (counter-flow eps-NTU, §3.6)]]",
+                f"    samples used         = {s['n_used']}",
+                f"    median eps measured  = {s['effectiveness_measured_median']}",
+                f"    median eps model     = {s['effectiveness_model_median']}",
+                f"    median NTU           = {s['ntu_median']}"]
+        return "\n".join(head) + "\n" + self.fit.report()
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_jsonable({"schema_version": 1, "kind": "thermid.heater_core_fit",
+                            "summary": self.summary(),
+                            "fit": self.fit.to_dict(include_series=False)})
+
+    def to_json(self, path: str | Path) -> Path:
+        """Write :meth:`to_dict` (deterministic bytes, atomic replace)."""
+        return write_json_atomic(path, self.to_dict())
+
+
+def fit_heater_core_ua(
+    air_in_temp_degC: np.ndarray,
+    air_out_temp_degC: np.ndarray,
+    coolant_in_temp_degC: np.ndarray,
+    air_mass_flow_kg_s: np.ndarray | float,
+    coolant_mass_flow_kg_s: float,
+    *,
+    time_s: np.ndarray | None = None,
+    ua_init_W_K: float = 150.0,
+    ua_bounds_W_K: tuple[float, float] = (1.0, 1.0e4),
+    min_delta_K: float = 5.0,
+    loss: str = "linear",
+    f_scale_K: float = 1.0,
+    day_id: str = "heater_core",
+) -> HeaterCoreFitResult:
+    """Fit the heater-core UA [W K^-1] to supply-air temperatures.
+
+    Parameters
+    ----------
+    air_in_temp_degC : T_air,in per sample [degC]
+    air_out_temp_degC : measured supply-air temperature T_air,out [degC]
+    coolant_in_temp_degC : T_coolant,in per sample [degC]
+    air_mass_flow_kg_s : air mass flow per sample or constant (from the blower curve) [kg s^-1]
+    coolant_mass_flow_kg_s : coolant mass flow through the core [kg s^-1]
+    time_s : sample times [s]; default 0, 1, 2, ...
+    ua_init_W_K : start value [W K^-1]
+    ua_bounds_W_K : (min, max) of UA [W K^-1]
+    min_delta_K : samples with T_coolant,in - T_air,in below this are left out [K]
+    loss : least_squares loss (``"soft_l1"`` for outlier-robust)
+    f_scale_K : inlier scale of a robust loss [K]
+    day_id : id written to the fit result
+
+    Returns
+    -------
+    :class:`HeaterCoreFitResult`
+    """
+    t_in = np.asarray(air_in_temp_degC, dtype=float)
+    t_out = np.asarray(air_out_temp_degC, dtype=float)
+    t_c = np.asarray(coolant_in_temp_degC, dtype=float)
+    if not (t_in.shape == t_out.shape == t_c.shape) or t_in.ndim != 1:
+        raise ConfigError("heater-core temperatures must be 1-D arrays of one length")
+    m_air = np.broadcast_to(np.asarray(air_mass_flow_kg_s, float), t_in.shape)
+    eps_meas = measured_effectiveness(t_in, t_out, t_c, m_air, coolant_mass_flow_kg_s,
+                                      min_delta_K=min_delta_K)
+    used = np.isfinite(eps_meas) & np.isfinite(t_in) & np.isfinite(t_c) & np.isfinite(m_air)
+    if used.sum() < 3:
+        raise ConfigError(
+            f"only {int(used.sum())} usable heater-core samples (need coolant - air >= "
+            f"{min_delta_K} K, air flow > 0 and all temperatures present)"
+        )
+    t = np.arange(t_in.size, dtype=float) if time_s is None else np.asarray(time_s, float)
+    # unused samples get harmless finite inputs; their measurement is NaN (no residual)
+    prob = HeaterCoreProblem(
+        day_id, t, np.where(used, t_in, 0.0), np.where(used, t_c, 10.0),
+        np.where(used, m_air, 0.1), coolant_mass_flow_kg_s, np.where(used, t_out, np.nan))
+    params = ParameterSet.of([Parameter("UA_hc", ua_init_W_K, "W/K", *ua_bounds_W_K,
+                                        description="heater-core conductance")])
+    fitter = GreyBoxFitter(params, loss=loss, f_scale=f_scale_K)
+    res = fitter.fit([prob], model_structure={"model": "heater_core_counterflow_eps_ntu",
+                                              "equations": "thesis Eq. (3.14)-(3.20)"})
+    ua = res.parameters["UA_hc"]
+    c_air = m_air * CP_AIR_J_KG_K
+    c_cool = np.broadcast_to(np.asarray(coolant_mass_flow_kg_s, float), t_in.shape) * \
+        CP_COOLANT_J_KG_K
+    c_min, c_max = np.minimum(c_air, c_cool), np.maximum(c_air, c_cool)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ntu = np.where(c_min > 0, ua.value / c_min, np.nan)
+        cr = np.where(c_max > 0, c_min / c_max, np.nan)
+    eps_model = effectiveness_counterflow(ntu, cr)
+    return HeaterCoreFitResult(ua, res, eps_meas, eps_model, ntu, used)
+
+
+def fit_heater_core_from_frame(
+    df: pd.DataFrame,
+    blower_curve: BlowerCurve,
+    coolant_mass_flow_kg_s: float,
+    *,
+    air_in_column: str = "ambient_temp_degC",
+    n_fan_settings: int = 8,
+    **kwargs: Any,
+) -> HeaterCoreFitResult:
+    """:func:`fit_heater_core_ua` on a fused lake table.
+
+    Uses ``supply_air_temp_degC``, ``heater_core_inlet_temp_degC``, ``air_in_column``
+    (fresh-air mode: ambient), ``blower_pct`` and, if present, ``vent_mode`` (0 face,
+    1 defrost) and ``engine_on``; air mass flow = blower curve at the inlet-air density.
+
+    Parameters
+    ----------
+    df : fused table (canonical channels)
+    blower_curve : fan setting -> volume flow
+    coolant_mass_flow_kg_s : coolant flow through the core [kg s^-1]
+    air_in_column : column holding T_air,in [degC]
+    n_fan_settings : fan settings spanned by ``blower_pct`` 0..100 % [-]
+    kwargs : passed to :func:`fit_heater_core_ua`
+    """
+    need = ["supply_air_temp_degC", "heater_core_inlet_temp_degC", air_in_column, "blower_pct"]
+    missing = [c for c in need if c not in df.columns]
+    if missing:
+        raise ConfigError(f"heater-core fit needs columns {missing}")
+    setting = blower_pct_to_setting(df["blower_pct"].to_numpy(float), n_fan_settings)
+    t_in = df[air_in_column].to_numpy(float)
+    vent = df["vent_mode"].to_numpy(float) if "vent_mode" in df else np.zeros(len(df))
+    eng = df["engine_on"].to_numpy(float) if "engine_on" in df else np.zeros(len(df))
+    m_air = np.full(len(df), np.nan)
+    for v in (0, 1):
+        for e in (0, 1):
+            sel = (np.nan_to_num(vent, nan=0) == v) & (np.nan_to_num(eng, nan=0) == e)
+            if sel.any():
+                m_air[sel] = blower_curve.mass_flow_kg_s(
+                    setting[sel], "face" if v == 0 else "defrost", bool(e),
+                    np.nan_to_num(t_in[sel], nan=20.0))
+    t = df["time_s"].to_numpy(float) if "time_s" in df else None
+    return fit_heater_core_ua(t_in, df["supply_air_temp_degC"].to_numpy(float),
+                              df["heater_core_inlet_temp_degC"].to_numpy(float), m_air,
+                              coolant_mass_flow_kg_s, time_s=t, **kwargs)

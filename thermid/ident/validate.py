@@ -1,0 +1,180 @@
+"""Leave-one-day-out validation of a :class:`~thermid.ident.engine.GreyBoxFitter`.
+
+For each day: fit on all the other days (warm-started from the fit on all days), then
+predict the held-out day by free-run simulation. The held-out day's per-day parameters
+(initial states) are not fitted on its evaluation data:
+
+* ``"initial_guess"``: every per-day parameter has a value from
+  ``problem.initial_guess(name)`` (e.g. the first measured sample); metrics use all samples.
+* ``"calibrate_first_10pct"``: otherwise, only the per-day parameters are fitted (shared
+  parameters fixed at the fold's values) on the first 10 % of the day's samples; metrics
+  use the remaining 90 %.
+
+The strategy used is recorded per day in :attr:`ValidationResult.strategy`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from thermid.errors import ConfigError
+from thermid.ident.engine import GreyBoxFitter, predict_day
+from thermid.ident.metrics import channel_metrics
+from thermid.ident.problem import DayProblem
+from thermid.ident.results import FitResult, dumps_deterministic, to_jsonable, write_json_atomic
+from thermid.sim.parameters import ParameterSet
+
+CALIBRATION_FRACTION = 0.10
+
+
+class _MaskedProblem:
+    """A day whose measurements after ``n_keep`` samples are hidden (set to NaN)."""
+
+    def __init__(self, problem: DayProblem, n_keep: int) -> None:
+        self._p = problem
+        self.day_id = problem.day_id
+        self.output_names = problem.output_names
+        self.time_s = problem.time_s
+        m = np.array(problem.measured, dtype=float, copy=True)
+        m[n_keep:] = np.nan
+        self.measured = m
+
+    def simulate(self, params):  # noqa: D102 - forwards
+        return self._p.simulate(params)
+
+    def simulate_k_step(self, params, k):  # noqa: D102 - forwards
+        return self._p.simulate_k_step(params, k)
+
+
+@dataclass
+class ValidationResult:
+    """Outcome of :func:`leave_one_day_out`.
+
+    Attributes
+    ----------
+    fit : fit on all days, with ``heldout_metrics`` filled in from the folds
+    folds : held-out day -> fit on the other days
+    predictions : held-out day -> (T, n_out) free-run prediction [channel units]
+    eval_start : held-out day -> first sample index used in the metrics
+    strategy : held-out day -> ``"initial_guess"`` or ``"calibrate_first_10pct"``
+    heldout_metrics : held-out day -> channel -> metric dict
+    overall_metrics : channel -> metric dict over all held-out evaluation samples pooled
+    """
+
+    fit: FitResult
+    folds: dict[str, FitResult]
+    predictions: dict[str, np.ndarray]
+    eval_start: dict[str, int]
+    strategy: dict[str, str]
+    heldout_metrics: dict[str, dict[str, dict[str, float]]]
+    overall_metrics: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (the full fit, strategies, held-out and overall metrics)."""
+        return to_jsonable({
+            "schema_version": 1,
+            "kind": "thermid.validation_result",
+            "method": "leave_one_day_out",
+            "fit": self.fit.to_dict(include_series=False),
+            "strategy": self.strategy,
+            "eval_start": self.eval_start,
+            "heldout_metrics": self.heldout_metrics,
+            "overall_metrics": self.overall_metrics,
+        })
+
+    def to_json(self, path) -> Any:
+        """Write :meth:`to_dict` (deterministic bytes, atomic)."""
+        return write_json_atomic(path, self.to_dict())
+
+    def report(self) -> str:
+        """Fit report of the all-days fit followed by the overall held-out metrics."""
+        lines = [self.fit.report(), "[[Leave-one-day-out overall]]"]
+        for ch, m in self.overall_metrics.items():
+            lines.append(f"    {ch}: rmse = {m['rmse']:.4g}, mae = {m['mae']:.4g}, "
+                         f"bias = {m['bias']:.3g}, fit = {m['nrmse_fit_percent']:.2f} %")
+        lines += [f"    {d}: per-day parameters by {s}" for d, s in self.strategy.items()]
+        return "\n".join(lines)
+
+    def __str__(self) -> str:  # pragma: no cover - convenience
+        return dumps_deterministic(self.to_dict())
+
+
+def _fold(fitter: GreyBoxFitter, problems: Sequence[DayProblem], i: int,
+          warm: FitResult) -> tuple[FitResult, np.ndarray, int, str]:
+    held = problems[i]
+    train = [p for j, p in enumerate(problems) if j != i]
+    fold = fitter.fit(train, warm_start=warm)
+    template = fitter.parameters
+    perday = [p for p in template.items_ if p.per_day]
+    guess = getattr(held, "initial_guess", None)
+    guesses = {p.name: (guess(p.name) if callable(guess) else None) for p in perday}
+    if all(g is not None and math.isfinite(g) for g in guesses.values()):
+        # predict_day takes per-day values from initial_guess (the fold lacks this day)
+        return fold, predict_day(fold, held, template), 0, "initial_guess"
+    # calibrate the per-day parameters on the first 10 % with the shared ones fixed
+    n = held.measured.shape[0]
+    n_cal = max(int(math.ceil(CALIBRATION_FRACTION * n)), 2)
+    cal_params = ParameterSet(tuple(replace(p, vary=False) for p in fold.parameters.items_)
+                              + tuple(perday))
+    if not any(p.vary for p in cal_params.items_):
+        return fold, predict_day(fold, held, template), 0, "initial_guess"
+    settings = fitter.get_params()  # a clone of the fitter for the per-day parameters
+    settings.update(parameters=cal_params, ci_method="ess")
+    cal_fitter = type(fitter)(**settings)
+    cal_res = cal_fitter.fit([_MaskedProblem(held, n_cal)])
+    pred = predict_day(cal_res, held, template)  # shared fixed at the fold's values
+    return fold, pred, n_cal, "calibrate_first_10pct"
+
+
+def _fold_star(args):
+    return _fold(*args)
+
+
+def leave_one_day_out(fitter: GreyBoxFitter, problems: Sequence[DayProblem], *,
+                      n_jobs: int = 1) -> ValidationResult:
+    """Leave-one-day-out cross-validation.
+
+    Parameters
+    ----------
+    fitter : configured fitter (its ``parameters`` are the template)
+    problems : at least two days
+    n_jobs : worker processes; 1 (default) runs serially. Results are identical and in
+        day order either way (problems must be picklable for ``n_jobs > 1``).
+
+    Returns
+    -------
+    :class:`ValidationResult`
+    """
+    problems = list(problems)
+    if len(problems) < 2:
+        raise ConfigError("leave_one_day_out needs at least two days")
+    full = fitter.fit(problems)
+    args = [(fitter, problems, i, full) for i in range(len(problems))]
+    if n_jobs == 1:
+        outs = [_fold_star(a) for a in args]
+    else:
+        with ProcessPoolExecutor(max_workers=n_jobs) as ex:
+            outs = list(ex.map(_fold_star, args))
+    folds, preds, starts, strat, held_m = {}, {}, {}, {}, {}
+    pooled: dict[str, tuple[list, list]] = {}
+    for prob, (fold, pred, start, how) in zip(problems, outs, strict=True):
+        d = prob.day_id
+        folds[d], preds[d], starts[d], strat[d] = fold, pred, start, how
+        held_m[d] = {}
+        for c, ch in enumerate(prob.output_names):
+            y, yh = prob.measured[start:, c], pred[start:, c]
+            held_m[d][ch] = channel_metrics(y, yh, n_params=fold.n_free)
+            acc = pooled.setdefault(ch, ([], []))
+            acc[0].append(y)
+            acc[1].append(yh)
+    p_free = full.n_free
+    overall = {ch: channel_metrics(np.concatenate(a), np.concatenate(b), n_params=p_free)
+               for ch, (a, b) in pooled.items()}
+    full = replace(full, heldout_metrics=held_m)
+    return ValidationResult(full, folds, preds, starts, strat, held_m, overall)

@@ -1,0 +1,59 @@
+"""The ``thermid ingest`` command body (wired into the typer CLI by ``thermid.cli``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from thermid.errors import ConfigError
+from thermid.pipelines.ingest import IngestSummary, find_day_dirs, ingest_all
+
+
+def ingest_command(paths: list[Path], lake: Path, all_: bool, lenient: bool, executor: str,
+                   address: str | None, *, n_workers: int | None = None,
+                   grid_s: float = 1.0, max_gap_s: float = 30.0,
+                   console=None) -> IngestSummary:
+    """Ingest day folders (``thermid ingest DAYDIR…``) or every day under roots (``--all``).
+
+    Parameters
+    ----------
+    paths : day folders, or with ``all_`` root folders searched for ``testday.yaml``
+    lake : lake root
+    all_ : treat ``paths`` as roots (``thermid ingest --all data/raw``)
+    lenient : skip malformed lines/frames instead of rejecting the day
+    executor : ``serial``, ``process`` or ``dask``
+    address : Dask scheduler address (``dask`` only)
+    n_workers : worker processes
+    grid_s, max_gap_s : grid step and longest bridged gap [s]
+    console : ``rich.console.Console`` to print the summary table on (default: stdout)
+
+    Returns
+    -------
+    IngestSummary
+        The caller exits non-zero if ``summary.rejected`` is non-empty.
+
+    Raises
+    ------
+    ConfigError
+        No day folder found, or a path that is not a day folder.
+    """
+    from rich.console import Console
+
+    days: list[Path] = []
+    for p in paths:
+        p = Path(p)
+        if all_:
+            found = find_day_dirs(p)
+            if not found:
+                raise ConfigError(f"{p}: no day folders (with testday.yaml) found under it")
+            days.extend(found)
+        else:
+            if not (p / "testday.yaml").is_file():
+                raise ConfigError(f"{p}: not a day folder (no testday.yaml); use --all to "
+                                  "search a folder tree")
+            days.append(p)
+    if not days:
+        raise ConfigError("no day folders given")
+    summary = ingest_all(days, lake, executor=executor, address=address, n_workers=n_workers,
+                         lenient=lenient, grid_s=grid_s, max_gap_s=max_gap_s)
+    (console or Console()).print(summary.table())
+    return summary
