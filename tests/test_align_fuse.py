@@ -30,7 +30,7 @@ def test_local_to_utc_fixed_offset_and_dst():
     local = pd.DatetimeIndex(["2026-03-08 01:30", "2026-03-08 02:30", "2026-03-08 03:30"])
     fixed = local_to_utc(local, "America/Detroit")
     assert (np.diff(fixed.asi8) == 3600 * 10**9).all()
-    with pytest.raises(Exception):  # 02:30 does not exist on that day in Detroit
+    with pytest.raises(Exception, match="02:30"):  # noqa: B017 - no such local time
         local_to_utc(local, "America/Detroit", follow_dst=True)
     assert local_to_utc(pd.DatetimeIndex(["2026-07-01 12:00"]), "Europe/Berlin")[0] == \
         pd.Timestamp("2026-07-01 10:00", tz="UTC")

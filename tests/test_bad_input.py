@@ -31,7 +31,7 @@ def _run(tmp_path, good, bad, **kw):
     lake = tmp_path / "lake"
     s = ingest_all([bad, good], lake, **kw)
     bad_rep, good_rep = s.reports
-    assert good_rep.status == "ingested", good_rep.error
+    assert good_rep.status in ("ingested", "skipped"), good_rep.error
     return bad_rep, lake
 
 

@@ -236,3 +236,14 @@ def test_engine_overhead_small():
         leave_one_day_out(fitter, days)
         t_loo = time.perf_counter() - t0
     assert t_one < 1.0 and t_loo < 10.0, (t_one, t_loo)
+
+
+def test_leave_one_day_out_parallel_matches_serial():
+    days = [Const(f"V/d{i}", v) for i, v in enumerate([1.0, 2.0, 4.0])]
+    ps = ParameterSet.of([Parameter("b", 0.0, "-", -100.0, 100.0)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        serial = leave_one_day_out(GreyBoxFitter(ps), days)
+        par = leave_one_day_out(GreyBoxFitter(ps), days, n_jobs=2)
+    assert par.heldout_metrics == serial.heldout_metrics
+    assert par.overall_metrics == serial.overall_metrics

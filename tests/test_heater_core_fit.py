@@ -4,6 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from thermid.errors import IdentifiabilityWarning
 from thermid.ident.heater_core_fit import (
     fit_heater_core_from_frame,
     fit_heater_core_ua,
@@ -23,7 +24,7 @@ def _data(n=600, seed=0, noise=0.2):
     t = np.arange(n, dtype=float)
     m_air = 0.03 + 0.07 * (0.5 + 0.5 * np.sin(t / 60.0))
     t_in = -5.0 + 0.5 * np.sin(t / 200.0)
-    t_c = 20.0 + 50.0 * (1 - np.exp(-t / 150.0))  # coolant warming up
+    t_c = -4.0 + 74.0 * (1 - np.exp(-t / 150.0))  # coolant warming up from cold
     out = heater_core(m_air, M_COOL, t_in, t_c, UA)["air_out_temp_degC"]
     return t, m_air, t_in, t_c, out + ar1_noise(n, noise, 0.7, rng)
 
@@ -65,5 +66,7 @@ def test_from_frame_with_blower_curve():
     df = pd.DataFrame({"time_s": t, "blower_pct": pct, "ambient_temp_degC": t_in,
                        "heater_core_inlet_temp_degC": t_c, "supply_air_temp_degC": out,
                        "vent_mode": 0, "engine_on": 0})
-    res = fit_heater_core_from_frame(df, curve, M_COOL)
+    with pytest.warns(IdentifiabilityWarning, match="no interval could be computed"):
+        res = fit_heater_core_from_frame(df, curve, M_COOL)  # noise-free: no interval
     assert res.ua.value == pytest.approx(UA, rel=1e-4)
+    assert res.ua.stderr is None and res.ua.ci95 is None

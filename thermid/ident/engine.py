@@ -586,9 +586,14 @@ class GreyBoxFitter:
                 f"{dof:.1f} dof"
             )
             if cov is not None:
-                if dof <= 0:
-                    warn(f"no interval could be computed: n_eff = {n_eff_total:.1f} <= "
-                         f"{p} free parameters", IdentifiabilityWarning)
+                if dof < 1:
+                    warn(f"no interval could be computed: n_eff = {n_eff_total:.1f} leaves "
+                         f"< 1 degree of freedom for {p} free parameters (strongly "
+                         "autocorrelated residuals: model error?)", IdentifiabilityWarning)
+                    cov = None
+                elif chi2 == 0.0:
+                    warn("no interval could be computed: the residuals are exactly zero "
+                         "(noise-free data)", IdentifiabilityWarning)
                     cov = None
                 else:
                     stderr = np.sqrt(np.maximum(np.diag(cov), 0.0))

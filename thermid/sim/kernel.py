@@ -395,8 +395,11 @@ def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
             S[b, s_Tcat] = tnew
         else:
             te = tau + M[b, m_tauoff]
-            S[b, s_Tcat] = (P[b, p_C3] * te ** P[b, p_C4] + P[b, p_C5] * math.exp(-P[b, p_C6] * te) * D[b, d_rpm]
-                         + P[b, p_C7] * U[k, u_lam] + P[b, p_C8])
+            tr = 0.0
+            if M[b, m_catstart] <= P[b, p_Tlo]:
+                # light-off transient only after a cold activation stage (Eq. (3.22))
+                tr = P[b, p_C5] * math.exp(-P[b, p_C6] * te) * D[b, d_rpm]
+            S[b, s_Tcat] = P[b, p_C3] * te ** P[b, p_C4] + tr + P[b, p_C7] * U[k, u_lam] + P[b, p_C8]
     else:
         S[b, s_Tcat] = tcat + h * qcat / P[b, p_C_cat]
     M[b, m_engprev] = eng

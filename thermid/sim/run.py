@@ -1,0 +1,51 @@
+"""Writing a simulated trip to disk: parquet table, energy JSON and the Fig. 5.7 figure."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from thermid.sim.trip import TripResult
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_parquet_deterministic(df, path: Path) -> None:
+    """Parquet with no pandas metadata timestamps, fixed row groups: same data, same bytes."""
+    table = pa.Table.from_pandas(df, preserve_index=True)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd", row_group_size=1 << 20, write_statistics=True)
+    atomic_write_bytes(path, sink.getvalue().to_pybytes())
+
+
+def write_trip_outputs(res: TripResult, out: Path) -> list[Path]:
+    """Write ``trip.parquet``, ``energy.json`` and ``trip.svg`` / ``trip.png`` (Fig. 5.7 style)."""
+    from thermid.reports.trip_figures import trip_figure
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    p_table = out / "trip.parquet"
+    write_parquet_deterministic(res.table, p_table)
+    p_energy = out / "energy.json"
+    doc = {"energy": res.energy, "model": res.model_structure}
+    atomic_write_bytes(p_energy, (json.dumps(doc, indent=2, sort_keys=True) + "\n").encode())
+    paths = [p_table, p_energy]
+    paths += trip_figure(res.table, out / "trip", title="Integrated trip simulation (cf. Fig. 5.7)")
+    return paths
