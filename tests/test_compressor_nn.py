@@ -277,3 +277,13 @@ def test_simulator_loader_does_not_import_torch(lm_fit, tmp_path):
     root = str(Path(thermid.__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60, env=env)
+
+
+def test_train_benchmark_smoke():
+    from thermid.ident.compressor_nn import train_benchmark
+
+    result = train_benchmark(n_points=2000, seed=1)
+    assert result["threads"] == 1 and result["n_points"] == 2000
+    assert result["lm_seconds"] > 0 and result["adam_seconds"] > 0
+    assert result["lm_epochs_to_adam_val_mse"] < result["adam_epochs"]
+    json.dumps(result)

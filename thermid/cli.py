@@ -25,7 +25,7 @@ console = Console()
 def _main() -> None:
     """thermid: ingest test days, fit thermal models, diagnose them and report."""
 
-_AREAS = ("cli_testbench", "cli_ingest", "cli_fit", "cli_diagnose", "cli_report")
+_AREAS = ("cli_testbench", "cli_ingest", "cli_fit", "cli_fit_powertrain", "cli_diagnose", "cli_report")
 
 
 @app.command()

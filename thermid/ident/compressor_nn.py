@@ -36,6 +36,7 @@ the weights of the best validation epoch.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
@@ -1032,7 +1033,8 @@ def train_benchmark(n_points: int = 170_000, seed: int = 0) -> dict[str, Any]:
         ``lm_best_epoch``, ``lm_stop_reason``, ``lm_test_r``, ``lm_test_mse_W2`` [W^2],
         ``adam_seconds`` [s], ``adam_epochs``, ``adam_best_epoch``, ``adam_stop_reason``,
         ``adam_val_mse_W2`` [W^2], ``lm_epochs_to_adam_val_mse`` (first LM epoch at or
-        below Adam's best validation MSE), ``lm_seconds_per_epoch`` [s]
+        below Adam's best validation MSE), ``lm_seconds_per_epoch`` [s],
+        ``load_average_1min`` (machine load while timing; timings scale with it) [-]
     """
     X, y = synthetic_compressor_data(n_points, seed)
     lm = fit_compressor_network(X, y, method="lm", seed=seed)
@@ -1053,5 +1055,6 @@ def train_benchmark(n_points: int = 170_000, seed: int = 0) -> dict[str, Any]:
         "adam_stop_reason": adam.stop_reason,
         "adam_val_mse_W2": adam.mse_W2["val"],
         "adam_test_r": adam.regression["test"].r,
-        "lm_epochs_to_adam_val_mse": lm.epochs_to_reach(adam.mse_W2["val"], "val"),
+        "lm_epochs_to_adam_val_mse": lm.epochs_to_reach(adam.history["val"].min(), "val"),
+        "load_average_1min": float(os.getloadavg()[0]) if hasattr(os, "getloadavg") else None,
     }

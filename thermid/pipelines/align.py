@@ -207,6 +207,13 @@ def estimate_clock_offset(logger_times, logger_values, ref_times, ref_values, *,
     -------
     ClockOffset
         ``offset_s`` = logger clock minus CAN clock [s], with the correlation peak.
+
+    Notes
+    -----
+    Cross-correlation cannot tell a clock offset from the sensor's own response lag: a
+    first-order probe with time constant tau lags the air by about tau, so the estimate is
+    the clock offset plus roughly tau (EasyLog probes: ~20 s). Put measured offsets in the
+    manifest's ``clock_offsets_s`` where they are known.
     """
     tl, vl = _ns(logger_times), np.asarray(logger_values, float)
     tr, vr = _ns(ref_times), np.asarray(ref_values, float)

@@ -252,7 +252,9 @@ class VehicleModel:
         if dt_s <= 0 or n_sub < 1:
             raise ConfigError("dt_s must be > 0 and n_sub >= 1")
         U, cols = self._input_matrix(inputs)
-        P = self.parameter_matrix(params)
+        sizes = [np.size(v) for v in dict(initial or {}).values() if np.ndim(v) > 0]
+        sizes += [np.size(v) for v in dict(params or {}).values() if np.ndim(v) > 0]
+        P = self.parameter_matrix(params, batch=max(sizes) if sizes else None)
         B = P.shape[0]
         S = self.initial_state(U, initial, B)
         M = np.zeros((B, len(MIDX)))

@@ -1,0 +1,38 @@
+# thermid: two-command set-up.  `make demo` then `make test`.
+PY ?= python3.11
+VENV ?= .venv
+BIN := $(VENV)/bin
+export DVC_NO_ANALYTICS := 1
+export PYTHONHASHSEED := 0
+
+.PHONY: demo test bench lint install clean-data
+
+$(BIN)/thermid: pyproject.toml
+	@command -v $(PY) >/dev/null 2>&1 || { echo "python3.11 not found; set PY=/path/to/python3.11"; exit 1; }
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e ".[dev,dask]"
+	@touch $(BIN)/thermid
+
+install: $(BIN)/thermid
+
+## demo: create .venv, install, write the sample fleet, run the pipeline (dvc repro), print the report path
+demo: install
+	$(BIN)/python -m thermid.demo
+
+## test: the test suite
+test: install
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile -p no:cacheprovider
+
+## bench: benchmark scripts (ratios against peers measured in the same run)
+bench: install
+	$(BIN)/python bench/sim.py
+	$(BIN)/python bench/ingest.py
+	$(BIN)/python bench/fit.py
+
+## lint: ruff
+lint: install
+	$(BIN)/ruff check thermid tests bench
+
+clean-data:
+	rm -rf data lake results reports_out runs
