@@ -131,6 +131,22 @@ def _interp(x, xp, fp):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _interp_uniform(x, xp, fp):
+    """Linear interpolation on a uniform grid ``xp`` (O(1) lookup), clipped at the ends."""
+    n = xp.shape[0]
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    pos = (x - xp[0]) / (xp[1] - xp[0])
+    i = int(pos)
+    if i > n - 2:
+        i = n - 2
+    w = pos - i
+    return fp[i] + w * (fp[i + 1] - fp[i])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _eps_counterflow(ntu, cr):
     if abs(1.0 - cr) < 1e-9:
         return ntu / (1.0 + ntu)
@@ -168,9 +184,9 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
         fan = 0.0
     eng_prev = M[b, m_engprev]
     if eng_prev > 0.5:
-        vflow = _interp(fan, fan_grid, flow_on)
+        vflow = _interp_uniform(fan, fan_grid, flow_on)
     else:
-        vflow = _interp(fan, fan_grid, flow_off)
+        vflow = _interp_uniform(fan, fan_grid, flow_off)
     mdot = P[b, p_rho] * vflow
     t_in = P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb
     t_des = U[k, u_Tset] + P[b, p_kpsup] * err
@@ -239,7 +255,7 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
         if p_eng > P[b, p_Pemax]:
             p_eng = P[b, p_Pemax]
         rpm = P[b, p_rpm0] + P[b, p_rpmkw] * p_eng / 1000.0
-        eff = _interp(p_eng, eng_pw, eng_eff)
+        eff = _interp_uniform(p_eng, eng_pw, eng_eff)
         mf = P[b, p_mfidle] + p_eng / (max(eff, 0.05) * LHV)
         if tc < P[b, p_Tcs]:
             pen += P[b, p_kcs]
@@ -426,9 +442,8 @@ def _summarise(b, k, h, t_warm, S, P, D, Y):
             Y[b, y_cmax] = ti
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
-def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-              record, OUT, Y, t_warm):
+def _run_batch_py(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+                  record, OUT, Y, t_warm):
     """Fast path: all steps of all members (parallel over the batch).
 
     S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, U (T, NI) inputs,
@@ -464,6 +479,18 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
                 _integrate(0, k, h, integrated, Sb, Mb, Pb, U, D, F, QX)
         Yb[0, y_soc] = Sb[0, s_soc]
         Yb[0, y_Tc] = Sb[0, s_Tc]
+
+
+run_batch_parallel = numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")(_run_batch_py)
+run_batch_serial = numba.njit(cache=True, fastmath=True, error_model="numpy")(_run_batch_py)
+
+
+def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+              record, OUT, Y, t_warm):
+    """Run the fast path; small batches run serially (thread start-up would dominate)."""
+    fn = run_batch_parallel if S.shape[0] >= 4 else run_batch_serial
+    fn(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+       record, OUT, Y, t_warm)
 
 
 @numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")

@@ -57,13 +57,12 @@ default to 0."""
 
 
 def _default_engine_map() -> tuple[np.ndarray, np.ndarray]:
-    try:
-        from thermid.sim.powertrain import ENGINE_MAP_EFFICIENCY, ENGINE_MAP_POWER_W
+    """Engine efficiency map resampled to a uniform 500 W grid (the kernel looks it up in O(1))."""
+    from thermid.sim.powertrain import ENGINE_MAP_EFFICIENCY, ENGINE_MAP_POWER_W
 
-        return np.asarray(ENGINE_MAP_POWER_W, float), np.asarray(ENGINE_MAP_EFFICIENCY, float)
-    except ImportError:  # pragma: no cover - powertrain ships with the package
-        pw = np.array([0.0, 5e3, 10e3, 20e3, 30e3, 40e3, 60e3, 75e3])
-        return pw, np.array([0.05, 0.22, 0.30, 0.35, 0.375, 0.38, 0.365, 0.35])
+    pw = np.asarray(ENGINE_MAP_POWER_W, float)
+    grid = np.arange(0.0, pw[-1] + 1.0, 500.0)
+    return grid, np.interp(grid, pw, np.asarray(ENGINE_MAP_EFFICIENCY, float))
 
 
 @dataclass(frozen=True)
@@ -270,9 +269,11 @@ class VehicleModel:
             raise ConfigError("sensor_lag is a measurement effect; it runs in the kernel only")
         T = U.shape[0]
         integrated = self.control == "integrated"
-        fan_grid = np.asarray(self.blower.fan_settings, dtype=np.float64)
-        flow_off = np.asarray(self.blower.flows_m3_s["face/engine_off"], dtype=np.float64)
-        flow_on = np.asarray(self.blower.flows_m3_s["face/engine_on"], dtype=np.float64)
+        # blower curve on a uniform fan-setting grid (O(1) lookup in the kernel)
+        settings = np.asarray(self.blower.fan_settings, dtype=np.float64)
+        fan_grid = np.linspace(settings[0], settings[-1], 8 * int(round(settings[-1] - settings[0])) + 1)
+        flow_off = np.interp(fan_grid, settings, self.blower.flows_m3_s["face/engine_off"])
+        flow_on = np.interp(fan_grid, settings, self.blower.flows_m3_s["face/engine_on"])
         pw, eff = _default_engine_map()
         NO = len(OUTPUT_NAMES)
         OUT = np.zeros((B, T, NO) if record else (1, 1, NO))

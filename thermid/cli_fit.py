@@ -1,0 +1,183 @@
+"""``thermid fit ...`` and ``thermid validate``: thin shells over :mod:`thermid.ident`.
+
+``fit_app`` is the typer sub-app behind ``thermid fit``; other areas add their commands
+to it (``from thermid.cli_fit import fit_app`` then ``@fit_app.command("coolant")``).
+Every command prints the fit's readable report and writes its JSON atomically
+(deterministic bytes).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from thermid.errors import ThermidError
+
+fit_app = typer.Typer(
+    name="fit",
+    help="Fit model parameters to lake days (cabin, blower, heater core, ...).",
+    no_args_is_help=True,
+    add_completion=False,
+)
+
+
+def _fail(exc: Exception) -> None:
+    typer.echo(f"error: {exc}", err=True)
+    raise typer.Exit(1)
+
+
+def _blower(path: Path | None):
+    if path is None:
+        return None
+    from thermid.ident.blower_fit import blower_curve_from_json
+
+    return blower_curve_from_json(path)
+
+
+@fit_app.command("cabin")
+def fit_cabin_cmd(
+    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
+    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
+                             "characterisation (thermal_mass) day in the lake"),
+    out: Path = typer.Option(Path("results/fits/cabin.json"), help="fit result JSON"),
+    step_s: float = typer.Option(10.0, help="fit step [s] (1 Hz data averaged to it)"),
+    free: str = typer.Option(None, help="comma-separated free parameters; default "
+                             "C_i,C_m,C_w,UA_ew"),
+    sensor_lag: bool = typer.Option(False, help="fit through a first-order sensor lag"),
+    blower: Path = typer.Option(None, help="blower fit JSON (thermid fit blower); default curve"),
+    no_validate: bool = typer.Option(False, help="skip leave-one-day-out on several days"),
+    jobs: int = typer.Option(1, help="worker processes for the leave-one-day-out folds"),
+) -> None:
+    """Cabin thermal masses and UA terms from characterisation days (§4.1, Table 4.1)."""
+    import warnings
+
+    from thermid.ident.cabin import THERMAL_MASS_FREE, ThermalMassFitter, fit_cabin
+
+    try:
+        fitter = ThermalMassFitter(
+            free=tuple(f.strip() for f in free.split(",") if f.strip()) if free else THERMAL_MASS_FREE,
+            step_s=step_s, sensor_lag=sensor_lag, blower=_blower(blower))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # they are in the report and the JSON
+            res = fit_cabin(lake, days, fitter=fitter, validate=not no_validate, n_jobs=jobs)
+    except (ThermidError, FileNotFoundError) as exc:
+        _fail(exc)
+    typer.echo(res.report())
+    res.to_json(out)
+    typer.echo(f"wrote {out}")
+
+
+@fit_app.command("blower")
+def fit_blower_cmd(
+    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
+    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>' flow-bench days; "
+                             "default: every day with a flow-bench table"),
+    out: Path = typer.Option(Path("results/fits/blower.json"), help="blower fit JSON"),
+) -> None:
+    """Blower volume flow per fan setting from flow-bench days (§2.4, §4.2, Fig. 4.2)."""
+    import pandas as pd
+
+    from thermid.ident.blower_fit import fit_blower_curve
+    from thermid.ident.cabin import _parse_days
+    from thermid.pipelines.lake import list_days, partition_dir, read_flowbench
+
+    try:
+        keys = _parse_days(days)
+        if keys is None:
+            keys = [(k.vehicle, k.test_day) for k in list_days(lake)
+                    if (partition_dir(lake, "flowbench", k.vehicle, k.test_day)
+                        / "part-0.parquet").exists()]
+        if not keys:
+            raise ThermidError(f"no flow-bench table in {lake}; ingest a flow_bench day first")
+        df = pd.concat([read_flowbench(lake, v, t) for v, t in keys], ignore_index=True)
+        res = fit_blower_curve(df, source=",".join(f"{v}/{t}" for v, t in keys))
+    except (ThermidError, FileNotFoundError) as exc:
+        _fail(exc)
+    typer.echo(res.report())
+    res.to_json(out)
+    typer.echo(f"wrote {out}")
+
+
+@fit_app.command("heater-core")
+def fit_heater_core_cmd(
+    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
+    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
+                             "day with supply-air and heater-core inlet temperatures"),
+    out: Path = typer.Option(Path("results/fits/heater_core.json"), help="heater-core fit JSON"),
+    blower: Path = typer.Option(None, help="blower fit JSON; default curve"),
+    coolant_flow_kg_s: float = typer.Option(None, help="coolant mass flow through the core "
+                                            "[kg/s]; default the simulator's m_coolant_core_kg_s"),
+) -> None:
+    """Heater-core UA and effectiveness from supply-air and coolant temperatures (§3.6)."""
+    import warnings
+
+    import numpy as np
+    import pandas as pd
+
+    from thermid.ident.cabin import _parse_days, load_day
+    from thermid.ident.heater_core_fit import fit_heater_core_from_frame
+    from thermid.pipelines.lake import list_days
+    from thermid.sim.blower import default_blower_curve
+    from thermid.sim.layout import ALL_PARAMETERS
+
+    need = ("supply_air_temp_degC", "heater_core_inlet_temp_degC", "blower_pct")
+    try:
+        keys = _parse_days(days)
+        keys = keys if keys is not None else [(k.vehicle, k.test_day) for k in list_days(lake)]
+        frames, used = [], []
+        offset = 0.0
+        for v, t in keys:
+            df, _ = load_day(lake, v, t)
+            if not all(c in df.columns and np.isfinite(df[c].to_numpy(float)).any() for c in need):
+                continue
+            df = df.copy()
+            df["time_s"] = df["time_s"].to_numpy(float) + offset
+            offset = float(df["time_s"].iloc[-1]) + 1.0
+            frames.append(df)
+            used.append(f"{v}/{t}")
+        if not frames:
+            raise ThermidError(f"no day in {lake} has {', '.join(need)}")
+        curve = _blower(blower) or default_blower_curve()
+        m_cool = (coolant_flow_kg_s if coolant_flow_kg_s is not None
+                  else ALL_PARAMETERS["m_coolant_core_kg_s"].value)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = fit_heater_core_from_frame(pd.concat(frames, ignore_index=True), curve, m_cool,
+                                             day_id=",".join(used))
+    except (ThermidError, FileNotFoundError) as exc:
+        _fail(exc)
+    typer.echo(res.report())
+    res.to_json(out)
+    typer.echo(f"wrote {out}")
+
+
+def validate_cmd(
+    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
+    fit: Path = typer.Option(Path("results/fits/cabin.json"), help="cabin fit result JSON"),
+    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
+                             "cold-drive and soak day (not thermal_mass, not flow_bench)"),
+    out: Path = typer.Option(Path("results/validation/cabin.json"), help="validation JSON"),
+    blower: Path = typer.Option(None, help="blower fit JSON; default curve"),
+) -> None:
+    """Held-out cabin metrics: the fitted model run on days with their measured inputs
+    (Fig. 4.4 heat-up/cool-down, Fig. 4.5 solar soak)."""
+    import warnings
+
+    from thermid.ident.cabin import validate_cabin
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = validate_cabin(lake, fit, days, blower=_blower(blower))
+    except (ThermidError, FileNotFoundError) as exc:
+        _fail(exc)
+    typer.echo(res.report())
+    res.to_json(out)
+    typer.echo(f"wrote {out}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``thermid fit ...`` (the :data:`fit_app` sub-app) and ``thermid validate``."""
+    app.add_typer(fit_app, name="fit")
+    app.command("validate")(validate_cmd)

@@ -1,0 +1,62 @@
+"""``thermid report`` and ``thermid metrics``: the HTML validation report and metrics.json."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+_STEPS = ("inputs", "provenance", "metrics", "thesis figures", "held-out figures",
+          "encode figures", "render")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``report`` and ``metrics`` to the thermid CLI."""
+
+    @app.command()
+    def report(
+        results: Path = typer.Option(Path("results"), help="results root (fits/, validation/, diagnosis/)"),
+        lake: Path = typer.Option(Path("lake"), help="lake root"),
+        out: Path = typer.Option(Path("reports_out/report.html"), help="HTML file to write"),
+        root: Path = typer.Option(Path("."), help="project root (git, dvc.lock, params.yaml)"),
+        max_heldout_days: int = typer.Option(6, help="held-out overlays drawn per model"),
+        progress: bool = typer.Option(True, help="show a progress bar"),
+    ) -> None:
+        """Write one self-contained HTML report (figures inlined) from the results."""
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        from thermid.reports.html import ReportSettings, write_report
+
+        console = Console(stderr=True)
+        with Progress(TextColumn("report: {task.description}"), BarColumn(),
+                      TimeElapsedColumn(), console=console, disable=not progress,
+                      transient=True) as bar:
+            task = bar.add_task("reading results", total=len(_STEPS))
+
+            def tick(name: str) -> None:
+                bar.update(task, advance=1, description=name)
+
+            rep = write_report(out, results, lake, root=root, progress=tick,
+                               settings=ReportSettings(max_heldout_days=max_heldout_days))
+        n_thesis = sum(1 for f in rep.figures if f.section == "thesis")
+        missing = ", ".join(m[0] for m in rep.missing) or "none"
+        typer.echo(f"thermid report: {len(rep.figures)} figures ({n_thesis} thesis figures; "
+                   f"not yet regenerated: {missing}); wrote {out}")
+
+    @app.command()
+    def metrics(
+        results: Path = typer.Option(Path("results"), help="results root"),
+        lake: Path = typer.Option(Path("lake"), help="lake root"),
+        out: Path = typer.Option(Path("metrics.json"), help="metrics file for dvc metrics diff"),
+    ) -> None:
+        """Write metrics.json (held-out MAEs, heater energy error, compressor R)."""
+        from thermid.reports.inputs import load_inputs
+        from thermid.reports.tables import LAST_METRICS, compute_metrics, write_metrics
+
+        inp = load_inputs(results, lake)
+        path, kept = write_metrics(inp, out)
+        vals = compute_metrics(inp)
+        body = ", ".join(f"{k} = {v:.4g}" for k, v in vals.items()) or "no metrics yet"
+        extra = f"; previous kept as {results / LAST_METRICS}" if kept else ""
+        typer.echo(f"thermid metrics: {body}; wrote {path}{extra}")

@@ -1,0 +1,674 @@
+"""Cabin thermal model identification: thermal masses, UA terms and their validation.
+
+The three-node cabin of §3.2 (interior air ``i``, interior mass ``m``, walls ``w``),
+Eq. (3.1)-(3.3)::
+
+    C_i dT_i/dt = Q_sup + Q_aux + Q_occ + Q_heater - UA_im (T_i - T_m) - UA_iw (T_i - T_w)
+    C_m dT_m/dt = UA_im (T_i - T_m) + alpha_m tau_g sum G' A_g - Q_(m-w)
+    C_w dT_w/dt = UA_iw (T_i - T_w) + UA_ew (T_e - T_w) + alpha_w sum G' A_w + Q_(m-w)
+                  - Q_(w-sky)
+
+with the supply heat flow m_dot c_p (T_sup - T_i) (Eq. (3.4), prescribed from data), the
+convective/conductive terms of Eq. (3.5), the radiation of Eq. (3.6)-(3.7), occupants
+Eq. (3.8), auxiliaries §3.2.5 and the solar loads Eq. (3.9)-(3.10).
+
+Which parameters are free
+-------------------------
+* Characterisation day (scenario ``thermal_mass``, §2.5, §4.1, Table 4.1, Fig. 4.1): the
+  vehicle is off, indoors, closed, empty, and a known resistive heater runs 1 h then is
+  off 1 h. Free (:data:`THERMAL_MASS_FREE`): ``C_i``, ``C_m``, ``C_w`` [J K^-1] (Table
+  4.1, as in the thesis, which fits the thermal masses) and the envelope conductance
+  ``UA_ew`` [W K^-1] (Eq. (3.5); it sets the heat-up plateau and the cool-down
+  asymptote). ``UA_im`` and ``UA_iw`` stay at their prior (geometry-based U A_x) values:
+  with one measured air temperature and a 2 h heat-up/cool-down, freeing all six
+  (:data:`THERMAL_MASS_FREE_ALL`) leaves five of them with relative standard errors
+  above 100 % (Jacobian condition ~1e5; only ``C_i`` stays sharp) and the engine's
+  correlation and width warnings name them. Per day, ``T_m0``, ``T_w0`` [degC] (initial
+  interior-mass and wall temperatures) are fixed at the first cabin measurement (the car
+  soaked indoors; ``T_i0`` is the first measurement); freeing them
+  (``vary_initial_states=True``) makes them non-identifiable on a soaked day. Fixed: the
+  emissivities ``eps_m``, ``eps_w`` (they only enter through the linearised radiative
+  conductances, confounded with ``UA_im``/``UA_ew``), the heater efficiency
+  ``eta_test_heater = 1`` (a free heater efficiency scales every C and UA together: not
+  identifiable, :func:`thermid.ident.engine.GreyBoxFitter` flags it), ``tau_g`` (enters
+  only as the product ``alpha_m tau_g``), and everything that is zero on this day
+  (solar, occupants, auxiliaries: vehicle off). The sky is the room (``sky_temp =
+  "ambient"``).
+* Solar soak (``solar_soak``, §4.3, Fig. 4.5): validation only; optionally
+  ``alpha_w``, ``alpha_m`` free (:data:`SOLAR_FREE`) with the thermal masses fixed.
+* Cold drives (``cold_*``, Fig. 4.4) and heat-up/cool-down days: validation only, with
+  the measured supply air, the blower curve (§2.4, Fig. 4.2), occupants and auxiliaries.
+
+Validation
+----------
+:func:`fit_cabin` fits on the characterisation days and, with two or more days, runs
+leave-one-day-out (:func:`thermid.ident.validate.leave_one_day_out`): the result's
+``heldout_metrics`` are those of each day predicted by the fit on the others.
+:func:`validate_cabin` runs a fitted model on held-out days (cold drives, soaks) with
+their measured inputs; per-day initial states come from ``initial_guess`` (soaked car:
+T_m0 = T_w0 = first cabin measurement).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from thermid.errors import ConfigError, FitError, NotFittedError
+from thermid.ident.engine import GreyBoxFitter, predict_day
+from thermid.ident.metrics import channel_metrics
+from thermid.ident.problem import ar1_noise
+from thermid.ident.results import FitResult, to_jsonable, write_json_atomic
+from thermid.ident.sim_problem import CABIN_OUTPUT, SimDayProblem, parameters_for
+from thermid.ident.validate import ValidationResult, leave_one_day_out
+from thermid.sim.blower import BlowerCurve
+from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
+from thermid.sim.parameters import ParameterSet
+
+THERMAL_MASS_SCENARIO = "thermal_mass"
+THERMAL_MASS_FREE: tuple[str, ...] = ("C_i", "C_m", "C_w", "UA_ew")
+"""Free by default on the characterisation day: the Table 4.1 capacities and the
+envelope conductance UA_ew of Eq. (3.5)."""
+THERMAL_MASS_FREE_ALL: tuple[str, ...] = ("C_i", "C_m", "C_w", "UA_im", "UA_iw", "UA_ew")
+"""All three capacities and all three conductances (practically not identifiable from
+one characterisation day: the engine flags it)."""
+THERMAL_MASS_PER_DAY: tuple[str, ...] = ("T_m0", "T_w0")
+"""Per-day initial states [degC] (T_i0 is the first measurement); fixed at the first
+cabin measurement (soaked car) unless ``vary_initial_states=True``."""
+SOLAR_FREE: tuple[str, ...] = ("alpha_w", "alpha_m")
+"""Free on a solar soak if it is fitted (Eq. (3.9)-(3.10)); T_m, T_w capacities fixed."""
+CABIN_PARAMETERS: tuple[str, ...] = THERMAL_MASS_FREE_ALL + (
+    "eps_m", "eps_w", "q_occupant_W", "Q_aux_W", "alpha_w", "alpha_m", "tau_g",
+    "eta_test_heater", "tau_sensor_s",
+)
+"""Every cabin parameter carried from a fit to validation days."""
+INDOOR_SCENARIOS: tuple[str, ...] = (THERMAL_MASS_SCENARIO,)
+"""Scenarios run indoors (the radiative 'sky' is the room at ambient temperature)."""
+NOT_CABIN_SCENARIOS: tuple[str, ...] = ("flow_bench",)
+
+
+# ----------------------------------------------------------------------------- fitter
+class ThermalMassFitter:
+    """Fit cabin capacities and UA terms to characterisation days (§4.1, Table 4.1).
+
+    sklearn style: ``__init__`` only stores; :meth:`fit` does the work.
+
+    Parameters
+    ----------
+    free : parameters left free (default :data:`THERMAL_MASS_FREE`)
+    per_day : per-day initial-state parameters (default :data:`THERMAL_MASS_PER_DAY`)
+    vary_initial_states : fit the per-day initial states (default: fixed at the first
+        cabin measurement, a soaked car)
+    fixed_values : values of fixed (or start values of free) parameters [their units]
+    step_s : fit step [s]; the 1 Hz data are averaged to it
+    n_sub : Euler sub-steps per fit step; ``None`` = ceil(step_s / 2 s)
+    sensor_lag : fit through a first-order sensor lag (``tau_sensor_s`` fixed unless
+        listed in ``free``)
+    effects : cabin effects switched on (default
+        :data:`thermid.sim.builtin_effects.CABIN_EFFECTS_DEFAULT`)
+    sky_temp : ``"ambient"`` (indoors, the default for characterisation) or ``"swinbank"``
+    blower : blower curve for days with the blower on (default curve if ``None``)
+    loss, f_scale, ci_method, n_bootstrap, max_nfev, diff_step, random_state : passed to
+        :class:`~thermid.ident.engine.GreyBoxFitter`
+
+    Attributes
+    ----------
+    result_ : :class:`~thermid.ident.results.FitResult` of the last :meth:`fit`
+    params_ : fitted parameter values by name (shared ones) [their units]
+    fitter_ : the :class:`GreyBoxFitter` used
+    problems_ : the day problems of the last fit
+    """
+
+    def __init__(
+        self,
+        *,
+        free: Sequence[str] = THERMAL_MASS_FREE,
+        per_day: Sequence[str] = THERMAL_MASS_PER_DAY,
+        vary_initial_states: bool = False,
+        fixed_values: Mapping[str, float] | None = None,
+        step_s: float = 10.0,
+        n_sub: int | None = None,
+        sensor_lag: bool = False,
+        effects: Sequence[str] = CABIN_EFFECTS_DEFAULT,
+        sky_temp: str = "ambient",
+        blower: BlowerCurve | None = None,
+        loss: str = "linear",
+        f_scale: float = 1.0,
+        ci_method: str = "ess",
+        n_bootstrap: int = 200,
+        max_nfev: int = 200,
+        diff_step: float = 1e-4,
+        random_state: int = 0,
+    ) -> None:
+        self.free = free
+        self.per_day = per_day
+        self.vary_initial_states = vary_initial_states
+        self.fixed_values = fixed_values
+        self.step_s = step_s
+        self.n_sub = n_sub
+        self.sensor_lag = sensor_lag
+        self.effects = effects
+        self.sky_temp = sky_temp
+        self.blower = blower
+        self.loss = loss
+        self.f_scale = f_scale
+        self.ci_method = ci_method
+        self.n_bootstrap = n_bootstrap
+        self.max_nfev = max_nfev
+        self.diff_step = diff_step
+        self.random_state = random_state
+
+    # -------------------------------------------------------------- building blocks
+    def make_problem(self, frame: pd.DataFrame, manifest: Any = None, *,
+                     day_id: str | None = None, data_hash: str | None = None,
+                     sky_temp: str | None = None) -> SimDayProblem:
+        """A :class:`SimDayProblem` of one day with this fitter's settings.
+
+        Parameters
+        ----------
+        frame : fused day table (canonical channels)
+        manifest : the day's manifest or lake day report
+        day_id : default from the manifest
+        data_hash : hash written to the result (default: hash of ``frame``)
+        sky_temp : override of the fitter's ``sky_temp``
+        """
+        return SimDayProblem.from_frame(
+            frame, manifest, day_id=day_id, step_s=self.step_s, outputs=(CABIN_OUTPUT,),
+            effects=tuple(self.effects), sensor_lag=self.sensor_lag, blower=self.blower,
+            sky_temp=sky_temp or self.sky_temp, n_sub=self.n_sub, data_hash=data_hash)
+
+    def parameter_set(self, problem: SimDayProblem) -> ParameterSet:
+        """The fit's :class:`ParameterSet` (free, fixed and per-day) for ``problem``'s effects."""
+        vals = dict(self.fixed_values or {})
+        for name in CABIN_PARAMETERS:
+            if name in problem.model.parameters:
+                vals.setdefault(name, problem.model.parameters[name].value)
+        return parameters_for(problem, tuple(self.free), vals, tuple(self.per_day),
+                              per_day_vary=self.vary_initial_states)
+
+    def _grey_box(self, params: ParameterSet) -> GreyBoxFitter:
+        return GreyBoxFitter(params, loss=self.loss, f_scale=self.f_scale,
+                             ci_method=self.ci_method, n_bootstrap=self.n_bootstrap,
+                             random_state=self.random_state, max_nfev=self.max_nfev,
+                             diff_step=self.diff_step)
+
+    def settings(self) -> dict[str, Any]:
+        """JSON-ready settings of this fitter (``blower`` as its source)."""
+        return {
+            "free": list(self.free), "per_day": list(self.per_day),
+            "vary_initial_states": bool(self.vary_initial_states),
+            "fixed_values": {k: float(v) for k, v in sorted((self.fixed_values or {}).items())},
+            "step_s": float(self.step_s), "n_sub": self.n_sub, "sensor_lag": bool(self.sensor_lag),
+            "effects": list(self.effects), "sky_temp": self.sky_temp,
+            "blower": None if self.blower is None else self.blower.source,
+        }
+
+    def model_structure(self, problem: SimDayProblem) -> dict[str, Any]:
+        """Model structure written to the fit result."""
+        s = problem.model.structure()
+        s.update({"model": "cabin_3node", "equations": "thesis Eq. (3.1)-(3.10)",
+                  "outputs": dict(problem.model_outputs), "sensor_lag": bool(self.sensor_lag),
+                  "step_s": float(self.step_s), "n_sub": int(problem.n_sub)})
+        return s
+
+    # -------------------------------------------------------------- fit
+    def fit(self, problems: Sequence[SimDayProblem]) -> ThermalMassFitter:
+        """Fit the free parameters to the days (output error, §4.1).
+
+        Parameters
+        ----------
+        problems : day problems (e.g. from :meth:`make_problem`)
+
+        Returns
+        -------
+        self, with ``result_``, ``params_``, ``fitter_``, ``problems_``
+        """
+        problems = list(problems)
+        if not problems:
+            raise FitError("ThermalMassFitter.fit needs at least one day")
+        fitter = self._grey_box(self.parameter_set(problems[0]))
+        res = fitter.fit(problems, model_structure=self.model_structure(problems[0]))
+        self.result_ = replace(res, settings={**res.settings, "cabin": self.settings()})
+        self.fitter_ = fitter
+        self.problems_ = problems
+        self.params_ = {p.name: p.value for p in self.result_.parameters.items_}
+        return self
+
+    def leave_one_day_out(self, problems: Sequence[SimDayProblem], *, n_jobs: int = 1
+                          ) -> ValidationResult:
+        """Leave-one-day-out validation (:func:`thermid.ident.validate.leave_one_day_out`);
+        also sets ``result_`` to the all-days fit with ``heldout_metrics`` filled in."""
+        problems = list(problems)
+        fitter = self._grey_box(self.parameter_set(problems[0]))
+        vr = leave_one_day_out(fitter, problems, n_jobs=n_jobs)
+        full = replace(vr.fit, model_structure=self.model_structure(problems[0]),
+                       settings={**vr.fit.settings, "cabin": self.settings(),
+                                 "validation": "leave_one_day_out"})
+        vr = replace(vr, fit=full)
+        self.result_ = full
+        self.fitter_ = fitter
+        self.problems_ = problems
+        self.params_ = {p.name: p.value for p in full.parameters.items_}
+        return vr
+
+    def predict(self, problem: SimDayProblem, k: int | None = None) -> np.ndarray:
+        """Prediction (T, n_out) [degC] of a day with the fitted parameters (free run, or
+        k-step-ahead)."""
+        if not hasattr(self, "result_"):
+            raise NotFittedError("ThermalMassFitter is not fitted; call fit first")
+        return predict_day(self.result_, problem, self.fitter_.parameters, k=k)
+
+
+# ----------------------------------------------------------------------------- lake days
+def _parse_days(days: str | Sequence[str] | None) -> list[tuple[str, str]] | None:
+    if days is None:
+        return None
+    items = [d.strip() for d in days.split(",")] if isinstance(days, str) else list(days)
+    out = []
+    for d in items:
+        if not d:
+            continue
+        if "/" not in d:
+            raise ConfigError(f"day {d!r} must be written '<vehicle>/<test_day>'")
+        v, t = d.split("/", 1)
+        out.append((v, t))
+    return out
+
+
+def _scenario(report: Mapping[str, Any]) -> str:
+    m = report.get("manifest", report)
+    return str(m.get("scenario", ""))
+
+
+def lake_days(lake: str | Path, scenarios: Sequence[str] | None = None,
+              exclude: Sequence[str] = ()) -> list[tuple[str, str]]:
+    """Days of the lake whose manifest scenario is in ``scenarios`` (all if ``None``)
+    and not in ``exclude``, sorted.
+
+    Parameters
+    ----------
+    lake : lake root
+    scenarios : scenario names to keep
+    exclude : scenario names to drop
+    """
+    from thermid.pipelines.lake import list_days, read_day_report
+
+    out = []
+    for key in list_days(lake):
+        try:
+            sc = _scenario(read_day_report(lake, key.vehicle, key.test_day))
+        except FileNotFoundError:
+            sc = ""
+        if (scenarios is None or sc in scenarios) and sc not in exclude:
+            out.append((key.vehicle, key.test_day))
+    return out
+
+
+def load_day(lake: str | Path, vehicle: str, test_day: str) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """(fused table, day report) of one lake day."""
+    from thermid.pipelines.lake import read_day, read_day_report
+
+    try:
+        report = read_day_report(lake, vehicle, test_day)
+    except FileNotFoundError:
+        report = {"manifest": {"vehicle_id": vehicle, "test_day": test_day}}
+    return read_day(lake, vehicle, test_day), report
+
+
+def _day_hash(report: Mapping[str, Any]) -> str | None:
+    h = report.get("raw_sha256")
+    return str(h) if h else None
+
+
+def lake_problems(fitter: ThermalMassFitter, lake: str | Path,
+                  days: Sequence[tuple[str, str]]) -> list[SimDayProblem]:
+    """One :class:`SimDayProblem` per lake day, built with ``fitter``'s settings (indoor
+    scenarios get ``sky_temp="ambient"``, outdoor ones ``"swinbank"``)."""
+    probs = []
+    for v, t in days:
+        frame, rep = load_day(lake, v, t)
+        sky = "ambient" if _scenario(rep) in INDOOR_SCENARIOS else "swinbank"
+        probs.append(fitter.make_problem(frame, rep, day_id=f"{v}/{t}",
+                                         data_hash=_day_hash(rep), sky_temp=sky))
+    return probs
+
+
+def fit_cabin(
+    lake: str | Path,
+    days: str | Sequence[str] | None = None,
+    *,
+    fitter: ThermalMassFitter | None = None,
+    validate: bool = True,
+    n_jobs: int = 1,
+) -> FitResult:
+    """Fit the cabin thermal masses and UA terms on lake days (§4.1, Table 4.1).
+
+    Parameters
+    ----------
+    lake : lake root
+    days : ``"V01/<day>,V01/<day>"`` or a list of ``"<vehicle>/<test_day>"``; default
+        every characterisation day (scenario ``thermal_mass``) in the lake
+    fitter : configured :class:`ThermalMassFitter` (default settings if ``None``)
+    validate : with >= 2 days, leave-one-day-out held-out metrics in the result
+    n_jobs : worker processes of the leave-one-day-out folds
+
+    Returns
+    -------
+    :class:`FitResult` (``heldout_metrics`` filled with >= 2 days and ``validate``)
+    """
+    keys = _parse_days(days)
+    if keys is None:
+        keys = lake_days(lake, (THERMAL_MASS_SCENARIO,))
+        if not keys:
+            raise FitError(f"no characterisation day (scenario {THERMAL_MASS_SCENARIO!r}) in "
+                           f"{lake}; pass --days explicitly")
+    fitter = fitter or ThermalMassFitter()
+    probs = lake_problems(fitter, lake, keys)
+    if validate and len(probs) >= 2:
+        return fitter.leave_one_day_out(probs, n_jobs=n_jobs).fit
+    return fitter.fit(probs).result_
+
+
+# ----------------------------------------------------------------------------- validation
+@dataclass
+class CabinValidation:
+    """Cabin model run on held-out days with measured inputs (Fig. 4.4, Fig. 4.5).
+
+    Attributes
+    ----------
+    parameters : parameter values used, by name [their units]
+    fit_source : where they come from (fit JSON path or ``"FitResult"``)
+    days : ``[{"id", "hash", "scenario"}]``
+    metrics : day_id -> channel -> metric dict (:func:`thermid.ident.metrics.channel_metrics`)
+    overall : channel -> metrics over all held-out samples pooled
+    series : day_id -> ``{"time_s", "output_names", "measured", "predicted"}``
+    initial_states : day_id -> per-day initial states used [degC]
+    settings : step, effects, blower source
+    """
+
+    parameters: dict[str, float]
+    fit_source: str
+    days: list[dict[str, Any]]
+    metrics: dict[str, dict[str, dict[str, float]]]
+    overall: dict[str, dict[str, float]]
+    series: dict[str, dict[str, Any]] = field(default_factory=dict)
+    initial_states: dict[str, dict[str, float]] = field(default_factory=dict)
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self, include_series: bool = True) -> dict[str, Any]:
+        """JSON-ready dict (``kind = "thermid.cabin_validation"``)."""
+        d = {"schema_version": 1, "kind": "thermid.cabin_validation",
+             "fit_source": self.fit_source, "parameters": self.parameters, "days": self.days,
+             "metrics": {"heldout": self.metrics, "overall": self.overall},
+             "initial_states": self.initial_states, "settings": self.settings}
+        if include_series:
+            d["series"] = self.series
+        return to_jsonable(d)
+
+    def to_json(self, path: str | Path, include_series: bool = True) -> Path:
+        """Write :meth:`to_dict` atomically (deterministic bytes)."""
+        return write_json_atomic(path, self.to_dict(include_series))
+
+    def report(self) -> str:
+        """Readable report: parameters used, per-day and overall held-out metrics."""
+        L = ["[[Cabin validation on held-out days]]", f"    parameters from {self.fit_source}"]
+        for k, v in self.parameters.items():
+            L.append(f"    {k:<16} = {v:.6g}")
+        L.append("[[Held-out metrics]]")
+        for d in self.days:
+            for ch, m in self.metrics[d["id"]].items():
+                L.append(f"    {d['id']} ({d.get('scenario') or '?'}) {ch}: "
+                         f"mae = {m['mae']:.3f}, rmse = {m['rmse']:.3f}, bias = {m['bias']:+.3f}, "
+                         f"max = {m['max_abs_error']:.3f}, n = {m['n']}")
+        L.append("[[Overall]]")
+        for ch, m in self.overall.items():
+            L.append(f"    {ch}: mae = {m['mae']:.3f}, rmse = {m['rmse']:.3f}, "
+                     f"bias = {m['bias']:+.3f}, n = {m['n']}")
+        return "\n".join(L)
+
+
+def _fit_values(fit: FitResult | Mapping[str, Any] | str | Path) -> tuple[dict[str, float], str,
+                                                                          dict[str, Any]]:
+    if isinstance(fit, FitResult):
+        return ({p.name: p.value for p in fit.parameters.items_}, "FitResult",
+                dict(fit.settings.get("cabin", {})))
+    if isinstance(fit, str | Path):
+        d = json.loads(Path(fit).read_text(encoding="utf-8"))
+        src = str(fit)
+    else:
+        d, src = dict(fit), "dict"
+    if d.get("kind") != "thermid.fit_result":
+        raise ConfigError(f"{src}: not a fit result (kind {d.get('kind')!r})")
+    vals = {p["name"]: float(p["value"]) for p in d["parameters"]}
+    return vals, src, dict(d.get("settings", {}).get("cabin", {}))
+
+
+def validate_cabin(
+    lake: str | Path,
+    fit: FitResult | Mapping[str, Any] | str | Path,
+    days: str | Sequence[str] | None = None,
+    *,
+    step_s: float | None = None,
+    blower: BlowerCurve | None = None,
+    problems: Sequence[SimDayProblem] | None = None,
+) -> CabinValidation:
+    """Run the fitted cabin model on held-out days with their measured inputs.
+
+    Parameters
+    ----------
+    lake : lake root (unused when ``problems`` is given)
+    fit : :class:`FitResult`, its JSON dict, or the path of its JSON
+    days : ``"<vehicle>/<test_day>"`` list or comma-separated string; default every day
+        that is neither a characterisation nor a flow-bench day (cold drives, soaks)
+    step_s : fit step [s]; default the fit's
+    blower : blower curve for the supply mass flow (default curve if ``None``)
+    problems : ready-made day problems instead of lake days
+
+    Returns
+    -------
+    :class:`CabinValidation`
+    """
+    vals, src, cab = _fit_values(fit)
+    fitter = ThermalMassFitter(
+        step_s=float(step_s or cab.get("step_s", 10.0)), n_sub=cab.get("n_sub"),
+        sensor_lag=bool(cab.get("sensor_lag", False)),
+        effects=tuple(cab.get("effects", CABIN_EFFECTS_DEFAULT)), blower=blower)
+    scen: dict[str, str] = {}
+    if problems is None:
+        keys = _parse_days(days)
+        if keys is None:
+            keys = lake_days(lake, None, exclude=(THERMAL_MASS_SCENARIO,) + NOT_CABIN_SCENARIOS)
+        if not keys:
+            raise FitError(f"no held-out cabin days in {lake}; pass --days")
+        problems = lake_problems(fitter, lake, keys)
+        for v, t in keys:
+            try:
+                scen[f"{v}/{t}"] = _scenario(load_day(lake, v, t)[1])
+            except FileNotFoundError:
+                scen[f"{v}/{t}"] = ""
+    metrics, series, init, day_rows = {}, {}, {}, []
+    pooled: dict[str, tuple[list, list]] = {}
+    used: dict[str, float] = {}
+    for prob in problems:
+        params = {k: np.array([v]) for k, v in vals.items() if k in prob.model.parameters}
+        used.update({k: float(v[0]) for k, v in params.items()})
+        guesses = {}
+        for name in THERMAL_MASS_PER_DAY:
+            g = prob.initial_guess(name)
+            if g is not None and math.isfinite(g):
+                params[name] = np.array([g])
+                guesses[name] = float(g)
+        pred = np.asarray(prob.simulate(params))[0]
+        d = prob.day_id
+        metrics[d] = {}
+        for c, ch in enumerate(prob.output_names):
+            metrics[d][ch] = channel_metrics(prob.measured[:, c], pred[:, c],
+                                             n_params=len(THERMAL_MASS_FREE))
+            acc = pooled.setdefault(ch, ([], []))
+            acc[0].append(prob.measured[:, c])
+            acc[1].append(pred[:, c])
+        series[d] = {"time_s": prob.time_s, "output_names": list(prob.output_names),
+                     "measured": prob.measured, "predicted": pred}
+        init[d] = guesses
+        day_rows.append({"id": d, "hash": prob.data_hash, "scenario": scen.get(d, "")})
+    overall = {ch: channel_metrics(np.concatenate(a), np.concatenate(b),
+                                   n_params=len(THERMAL_MASS_FREE))
+               for ch, (a, b) in pooled.items()}
+    return CabinValidation(
+        parameters=dict(sorted(used.items())), fit_source=src, days=day_rows, metrics=metrics,
+        overall=overall, series=series, initial_states=init,
+        settings={"step_s": float(fitter.step_s), "effects": list(fitter.effects),
+                  "sensor_lag": bool(fitter.sensor_lag),
+                  "blower": "default" if blower is None else blower.source})
+
+
+# ----------------------------------------------------------------------------- synthetic days
+SYNTH_T0_UTC = pd.Timestamp("2026-01-15 14:00:00", tz="UTC")
+SYNTH_SITE = {"name": "MTU APSRC", "latitude_deg": 47.11, "longitude_deg": -88.55,
+              "altitude_m": 200.0}
+SYNTH_TRUTH: dict[str, float] = {
+    "C_i": 4.2e4, "C_m": 1.4e5, "C_w": 9.0e4, "UA_im": 60.0, "UA_iw": 40.0, "UA_ew": 45.0,
+}
+"""Truth values of the synthetic days [J K^-1, W K^-1]: the capacities and UA_ew differ
+from the simulator defaults (a fit has to move them); UA_im, UA_iw equal their priors."""
+
+
+def synthetic_cabin_day(
+    scenario: str,
+    *,
+    seed: int = 0,
+    truth: Mapping[str, float] | None = None,
+    noise_std_K: float = 0.05,
+    noise_rho: float = 0.9,
+    vehicle: str = "V01",
+    t0_utc: pd.Timestamp = SYNTH_T0_UTC,
+) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """A 1 Hz fused-like day simulated by the cabin model (for tests and benchmarks).
+
+    The truth is :class:`thermid.sim.model.VehicleModel` in prescribed mode at 1 s with
+    the cabin effects; the measured ``cabin_air_temp_degC`` gets stationary AR(1) noise.
+
+    Parameters
+    ----------
+    scenario : ``"thermal_mass"`` (2 h 5 min indoors: 5 min soaked, 1500 W heater for 1 h,
+        1 h cool-down, §2.5/§4.1),
+        ``"cold_drive"`` (1 h at about -10 degC, blower and heater on, one occupant,
+        Fig. 4.4(a)), ``"cool_down"`` (1 h, warm cabin cooling with the blower on fresh
+        ambient air, Fig. 4.4(b)) or ``"solar_soak"`` (24 h outdoors, clear sky, 8-22
+        degC, vehicle off, Fig. 4.5)
+    seed : seed of the noise and of the small random variations of the day
+    truth : parameter values [their units]; default :data:`SYNTH_TRUTH`
+    noise_std_K : marginal std of the AR(1) measurement noise at 1 Hz [K]
+    noise_rho : lag-1 autocorrelation of the noise at 1 Hz [-]
+    vehicle : vehicle id of the manifest
+    t0_utc : start of the day (UTC)
+
+    Returns
+    -------
+    (frame, report) : fused-like table and a lake-style day report ``{"manifest": ...}``
+    """
+    from thermid.sim.model import VehicleModel
+    from thermid.sim.solar import cabin_solar_inputs, clear_sky_ghi, sky_temperature_degC
+
+    rng = np.random.default_rng(seed)
+    tr = dict(SYNTH_TRUTH if truth is None else truth)
+    day = f"{t0_utc:%Y-%m-%d}_{scenario}_s{seed}"
+    man: dict[str, Any] = {"vehicle_id": vehicle, "test_day": day, "scenario": scenario,
+                           "site": dict(SYNTH_SITE), "heading_deg": 180.0, "occupants": 0,
+                           "setpoint_degC": 22.0, "timezone": "America/Detroit"}
+    if scenario == "thermal_mass":
+        n = 7500
+        t = np.arange(n, dtype=float)
+        amb = 20.0 + rng.uniform(-2, 2) + 0.5 * np.sin(2 * np.pi * t / 9000.0 + rng.uniform(0, 6))
+        heater = np.where((t >= 300.0) & (t < 3900.0), 1500.0, 0.0)
+        u = {"ambient_temp_degC": amb, "sky_temp_degC": amb, "test_heater_power_W": heater,
+             "vehicle_on": np.zeros(n)}
+        cols = {"weather_air_temp_degC": amb, "test_heater_power_W": heater}
+        t_start = amb[0] + rng.uniform(-0.3, 0.3)
+        init = {"cabin_air_temp_degC": t_start, "interior_mass_temp_degC": t_start,
+                "walls_temp_degC": t_start}
+    elif scenario in ("cold_drive", "cool_down"):
+        n = 3600
+        t = np.arange(n, dtype=float)
+        amb = -10.0 + rng.uniform(-3, 3) + 0.3 * np.sin(2 * np.pi * t / 2000.0)
+        speed = np.clip(12.0 + 6.0 * np.sin(2 * np.pi * t / 300.0 + rng.uniform(0, 6)), 0, None)
+        speed[:60] = 0.0
+        if scenario == "cold_drive":
+            sup = amb + (55.0 - amb) * (1.0 - np.exp(-t / 240.0))
+            blower = np.full(n, 62.5)
+            occ = 1
+            t_start = amb[0] + 1.0
+            init = {"cabin_air_temp_degC": t_start, "interior_mass_temp_degC": t_start,
+                    "walls_temp_degC": t_start}
+        else:
+            sup = amb + 2.0
+            blower = np.full(n, 75.0)
+            occ = 1
+            t_start = 25.0 + rng.uniform(-1, 1)  # soaked warm (garage), then driven out
+            init = {"cabin_air_temp_degC": t_start, "interior_mass_temp_degC": t_start,
+                    "walls_temp_degC": t_start}
+        man["occupants"] = occ
+        from thermid.ident.sim_problem import supply_mass_flow_from_blower
+        from thermid.sim.blower import default_blower_curve
+
+        mdot = supply_mass_flow_from_blower(blower, default_blower_curve(),
+                                            inlet_air_temp_degC=amb)
+        t_utc = t0_utc + pd.to_timedelta(t, unit="s")
+        ghi = np.clip(clear_sky_ghi(pd.DatetimeIndex(t_utc), SYNTH_SITE["latitude_deg"],
+                                    SYNTH_SITE["longitude_deg"]) * 0.6, 0, None)
+        sol = cabin_solar_inputs(pd.DatetimeIndex(t_utc), ghi, SYNTH_SITE["latitude_deg"],
+                                 SYNTH_SITE["longitude_deg"], 180.0, 0.2)
+        u = {"ambient_temp_degC": amb, "supply_air_temp_degC": sup,
+             "supply_mass_flow_kg_s": mdot, "vehicle_speed_m_s": speed,
+             "occupants": np.full(n, float(occ)), "vehicle_on": np.ones(n),
+             "solar_wall_W": sol["solar_wall_W"].to_numpy(),
+             "solar_glass_W": sol["solar_glass_W"].to_numpy(),
+             "sky_temp_degC": sky_temperature_degC(amb)}
+        cols = {"ambient_temp_degC": amb, "supply_air_temp_degC": sup, "blower_pct": blower,
+                "vehicle_speed_m_s": speed, "ghi_W_m2": ghi, "albedo_frac": np.full(n, 0.2)}
+    elif scenario == "solar_soak":
+        n = 86400
+        t0_utc = pd.Timestamp(f"{t0_utc:%Y}-06-15 04:00:00", tz="UTC")  # midnight local
+        day = f"{t0_utc:%Y-%m-%d}_{scenario}_s{seed}"
+        man["test_day"] = day
+        t = np.arange(n, dtype=float)
+        t_utc = pd.DatetimeIndex(t0_utc + pd.to_timedelta(t, unit="s"))
+        amb = 15.0 - 7.0 * np.cos(2 * np.pi * (t - 3600.0 * 3) / 86400.0) + rng.uniform(-1, 1)
+        ghi = clear_sky_ghi(t_utc, SYNTH_SITE["latitude_deg"], SYNTH_SITE["longitude_deg"])
+        sol = cabin_solar_inputs(t_utc, ghi, SYNTH_SITE["latitude_deg"],
+                                 SYNTH_SITE["longitude_deg"], 180.0, 0.2)
+        u = {"ambient_temp_degC": amb, "vehicle_on": np.zeros(n),
+             "solar_wall_W": sol["solar_wall_W"].to_numpy(),
+             "solar_glass_W": sol["solar_glass_W"].to_numpy(),
+             "sky_temp_degC": sky_temperature_degC(amb)}
+        cols = {"weather_air_temp_degC": amb, "ghi_W_m2": ghi, "albedo_frac": np.full(n, 0.2)}
+        init = {"cabin_air_temp_degC": amb[0], "interior_mass_temp_degC": amb[0],
+                "walls_temp_degC": amb[0] - 1.0}
+    else:
+        raise ConfigError(f"unknown synthetic scenario {scenario!r}; use thermal_mass, "
+                          "cold_drive, cool_down or solar_soak")
+    model = VehicleModel(effects=CABIN_EFFECTS_DEFAULT, control="prescribed")
+    res = model.simulate(u, dt_s=1.0, n_sub=1, params={k: float(v) for k, v in tr.items()},
+                         initial=init)
+    cabin = res.output("cabin_air_temp_degC")[0]
+    meas = cabin + ar1_noise(n, noise_std_K, noise_rho, rng)
+    man["test_day"] = day
+    frame = pd.DataFrame({"time_utc": t0_utc + pd.to_timedelta(t, unit="s"), "time_s": t})
+    for k, v in cols.items():
+        frame[k] = np.asarray(v, dtype=float)
+    frame["cabin_air_temp_degC"] = meas
+    return frame, {"vehicle_id": vehicle, "test_day": day, "manifest": man,
+                   "truth": {"parameters": tr, "initial": init}}
+
+
+__all__ = ["CABIN_PARAMETERS", "SOLAR_FREE", "THERMAL_MASS_FREE", "THERMAL_MASS_FREE_ALL",
+           "THERMAL_MASS_PER_DAY",
+           "CabinValidation", "ThermalMassFitter", "fit_cabin", "lake_days", "lake_problems",
+           "load_day", "synthetic_cabin_day", "validate_cabin"]

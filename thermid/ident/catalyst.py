@@ -1,0 +1,530 @@
+"""Identification of the three-way-catalyst temperature model (thesis §3.7, §4.5).
+
+Cool-down (engine off), Eq. (3.21), with the ``catalyst_cooldown`` effect of
+:mod:`thermid.sim.builtin_effects`:
+
+.. math::
+
+    C_{cat} \\frac{dT}{dt} = (h_0 + h_v v)(1 + k_T (T_e - 20)) (T_e - T)
+
+Only ``hA / C_cat`` is identifiable from a cool-down (no known heat input), so ``C_cat``
+stays at its default and ``hA_cat_0``, ``hA_cat_v``, ``k_cat_T`` are fitted with
+:class:`~thermid.ident.engine.GreyBoxFitter` on the engine-off segments of the days, each
+segment a :class:`~thermid.ident.coolant.PowertrainDayProblem` started from its first
+measured sample.
+
+Heat-up (engine on), Eq. (3.22), with t the time since engine start [s]:
+
+.. math::
+
+    T = \\begin{cases} C_1 t^{C_2} + T_{start}, & T \\le T_{light-off} \\\\
+    C_3 t^{C_4} + C_5 e^{-C_6 t} \\omega_e + C_7 \\lambda + C_8, & T > T_{light-off}
+    \\end{cases}
+
+is algebraic in t, so :func:`fit_heatup` fits it directly on engine-on segments that
+start below light-off: stage 1 by nonlinear least squares of ``T - T_start`` on
+``C1 t^C2`` (start from the log-log line), stage 2 by variable projection (C3, C5, C7, C8
+enter linearly; ``C4`` and ``C6`` are found by bounded least squares from a grid start).
+``C7`` is held at its start value when lambda does not vary in the data (it is then
+collinear with ``C8``). The kernel's sample alignment is kept: the state at sample
+``k0 + j`` (engine on since sample ``k0``) uses ``t = j dt`` and the engine speed and
+lambda of sample ``k0 + j - 1``.
+
+Validation replays whole held-out days through the simulator with the fitted
+parameters (:func:`validate_catalyst`).
+
+Glossary
+--------
+``hA_cat_0`` [W K^-1]; ``hA_cat_v`` [W s K^-1 m^-1]; ``k_cat_T`` [K^-1]; ``C1`` [K s^-C2];
+``C2`` [-]; ``C3`` [K s^-C4]; ``C4`` [-]; ``C5`` [K rpm^-1]; ``C6`` [s^-1]; ``C7`` [K];
+``C8`` [degC]; ``T_cat0`` [degC] initial catalyst temperature (per day/segment).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import optimize
+
+from thermid.errors import ConfigError, FitError, IdentifiabilityWarning
+from thermid.ident.coolant import (
+    PowertrainDayProblem,
+    day_time_s,
+    heldout_metrics,
+    pooled_mae,
+    prescribed_inputs,
+)
+from thermid.ident.engine import GreyBoxFitter
+from thermid.ident.metrics import channel_metrics
+from thermid.ident.results import FitResult
+from thermid.sim.layout import ALL_PARAMETERS
+from thermid.sim.parameters import Parameter, ParameterSet
+
+CATALYST_OUTPUT = "catalyst_temp_degC"
+CATALYST_EFFECTS: tuple[str, ...] = ("catalyst_cooldown",)
+"""Effects of the thesis cool-down model, Eq. (3.21)."""
+CATALYST_OPTIONAL_EFFECTS: tuple[str, ...] = ("catalyst_cooldown_speed_sq",)
+CATALYST_SCENARIOS: tuple[str, ...] = ("catalyst",)
+"""Manifest scenarios whose days feed the catalyst fit."""
+HEATUP_NAMES = ("C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8")
+T_LIGHT_OFF_DEGC = float(ALL_PARAMETERS["T_light_off_degC"].value)
+"""Light-off temperature of §4.5 [degC] (300 degC)."""
+
+
+# ----------------------------------------------------------------------------- segments
+def engine_segments(engine_on: np.ndarray, value: int, min_len: int) -> list[tuple[int, int]]:
+    """Runs ``[start, stop)`` where ``engine_on == value`` lasting >= ``min_len`` samples."""
+    e = (np.asarray(engine_on) > 0.5).astype(int)
+    edges = np.flatnonzero(np.diff(np.r_[-1, e, -1]) != 0)
+    out = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if e[a] == value and b - a >= min_len:
+            out.append((int(a), int(b)))
+    return out
+
+
+def cooldown_problems(
+    day_id: str,
+    day: pd.DataFrame,
+    *,
+    min_len_s: float = 300.0,
+    extra_effects: Sequence[str] = (),
+    data_hash: str | None = None,
+) -> list[PowertrainDayProblem]:
+    """Engine-off segments of a day as cool-down DayProblems (``"<day>#off<k>"``).
+
+    Parameters
+    ----------
+    day_id : ``"<vehicle>/<test_day>"``
+    day : fused day table with ``catalyst_temp_degC``
+    min_len_s : shortest segment kept [s]
+    extra_effects : optional effects (e.g. ``catalyst_cooldown_speed_sq``)
+    data_hash : lake hash of the day
+    """
+    if CATALYST_OUTPUT not in day.columns:
+        raise ConfigError(f"{day_id}: no {CATALYST_OUTPUT} channel")
+    t = day_time_s(day)
+    u = prescribed_inputs(day)
+    y = day[CATALYST_OUTPUT].to_numpy(float)
+    dt = float(np.median(np.diff(t)))
+    out = []
+    for k, (a, b) in enumerate(engine_segments(u["engine_on"], 0, int(min_len_s / dt))):
+        seg = slice(a, b)
+        if not np.isfinite(y[seg]).any() or np.nanmax(y[seg]) - np.nanmean(u["ambient_temp_degC"][seg]) < 20.0:
+            continue  # nothing to cool down
+        out.append(PowertrainDayProblem(
+            f"{day_id}#off{k}", t[seg] - t[a], {n: v[seg] for n, v in u.items()}, y[seg],
+            output_name=CATALYST_OUTPUT, effects=CATALYST_EFFECTS + tuple(extra_effects),
+            data_hash=data_hash))
+    return out
+
+
+def catalyst_day_problem(day_id: str, day: pd.DataFrame, *, extra_effects: Sequence[str] = (),
+                         base_parameters: Mapping[str, float] | None = None,
+                         data_hash: str | None = None) -> PowertrainDayProblem:
+    """The whole day (heat-up and cool-down) as one catalyst DayProblem (for validation)."""
+    if CATALYST_OUTPUT not in day.columns:
+        raise ConfigError(f"{day_id}: no {CATALYST_OUTPUT} channel")
+    return PowertrainDayProblem(
+        day_id, day_time_s(day), prescribed_inputs(day), day[CATALYST_OUTPUT].to_numpy(float),
+        output_name=CATALYST_OUTPUT, effects=CATALYST_EFFECTS + tuple(extra_effects),
+        base_parameters=base_parameters, data_hash=data_hash)
+
+
+def cooldown_parameters(extra_effects: Sequence[str] = ()) -> ParameterSet:
+    """Free cool-down parameters (Eq. (3.21)) plus the per-segment initial temperature."""
+    names = ["hA_cat_0", "hA_cat_v", "k_cat_T"]
+    if "catalyst_cooldown_speed_sq" in extra_effects:
+        names.append("hA_cat_v2")
+    ps = [replace(ALL_PARAMETERS[n], vary=True) for n in names]
+    ps.append(replace(ALL_PARAMETERS["C_cat"], vary=False))
+    ps.append(Parameter("T_cat0", 300.0, "degC", -50.0, 1200.0, per_day=True,
+                        description="initial catalyst temperature"))
+    return ParameterSet.of(ps)
+
+
+# ----------------------------------------------------------------------------- heat-up
+@dataclass
+class HeatupSegment:
+    """One engine-on segment starting below light-off, aligned as the kernel steps.
+
+    Attributes
+    ----------
+    day_id : source day (and segment)
+    t_s : time since engine start of each sample, ``j dt`` for j = 1..n [s]
+    temp_degC : measured catalyst temperature at those samples [degC]
+    rpm : engine speed of the previous sample [rpm]
+    lam : lambda of the previous sample [-]
+    t_start_degC : catalyst temperature at engine start [degC]
+    """
+
+    day_id: str
+    t_s: np.ndarray
+    temp_degC: np.ndarray
+    rpm: np.ndarray
+    lam: np.ndarray
+    t_start_degC: float
+
+
+def heatup_segments(day_id: str, day: pd.DataFrame, *, min_len_s: float = 60.0,
+                    t_light_off_degC: float = T_LIGHT_OFF_DEGC) -> list[HeatupSegment]:
+    """Engine-on segments of a day that start below light-off (cold catalyst)."""
+    t = day_time_s(day)
+    u = prescribed_inputs(day)
+    y = day[CATALYST_OUTPUT].to_numpy(float)
+    dt = float(np.median(np.diff(t)))
+    out = []
+    for k, (a, b) in enumerate(engine_segments(u["engine_on"], 1, int(min_len_s / dt))):
+        pre = y[max(a - 4, 0):a + 1]
+        pre = pre[np.isfinite(pre)]
+        if pre.size == 0:
+            continue
+        t0 = float(np.median(pre))
+        if t0 > t_light_off_degC:
+            continue  # warm restart: stage 2 with a time offset, not used for the fit
+        j = np.arange(1, b - a + 1)
+        idx = a + j
+        keep = idx < len(y)
+        idx, j = idx[keep], j[keep]
+        out.append(HeatupSegment(f"{day_id}#on{k}", j * dt, y[idx], u["engine_speed_rpm"][idx - 1],
+                                 u["lambda_afr"][idx - 1], t0))
+    return out
+
+
+def _stage2_columns(t, rpm, lam, c4, c6, with_lambda):
+    cols = [t ** c4, np.exp(-c6 * t) * rpm]
+    if with_lambda:
+        cols.append(lam)
+    cols.append(np.ones_like(t))
+    return np.column_stack(cols)
+
+
+@dataclass
+class HeatupFit:
+    """Fitted Eq. (3.22) coefficients.
+
+    Attributes
+    ----------
+    values : ``C1..C8`` [their units]
+    stderr : standard errors (``None`` where not computable) [their units]
+    n_stage1, n_stage2 : samples used per stage [-]
+    rmse_stage1_K, rmse_stage2_K : fit residual RMS per stage [K]
+    lambda_fixed : ``True`` when C7 was held (lambda constant in the data)
+    warnings : text of the warnings raised
+    """
+
+    values: dict[str, float]
+    stderr: dict[str, float | None]
+    n_stage1: int
+    n_stage2: int
+    rmse_stage1_K: float
+    rmse_stage2_K: float
+    lambda_fixed: bool
+    warnings: list[str] = field(default_factory=list)
+
+    def parameters(self) -> ParameterSet:
+        """The eight coefficients as a :class:`ParameterSet` with stderr filled in."""
+        ps = []
+        for n in HEATUP_NAMES:
+            p = ALL_PARAMETERS[n]
+            s = self.stderr.get(n)
+            ci = None if s is None else (self.values[n] - 1.96 * s, self.values[n] + 1.96 * s)
+            ps.append(replace(p, value=self.values[n], vary=not (n == "C7" and self.lambda_fixed),
+                              stderr=s, ci95=ci, init_value=p.value))
+        return ParameterSet.of(ps)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {"values": self.values, "stderr": self.stderr, "n_stage1": self.n_stage1,
+                "n_stage2": self.n_stage2, "rmse_stage1_K": self.rmse_stage1_K,
+                "rmse_stage2_K": self.rmse_stage2_K, "lambda_fixed": self.lambda_fixed,
+                "warnings": list(self.warnings), "reference": "Eq. (3.22)"}
+
+
+def _stderr(res: optimize.OptimizeResult, n: int) -> np.ndarray | None:
+    J = res.jac
+    dof = max(n - J.shape[1], 1)
+    s2 = 2.0 * res.cost / dof
+    try:
+        cov = np.linalg.inv(J.T @ J) * s2
+    except np.linalg.LinAlgError:
+        return None
+    d = np.diag(cov)
+    return np.where(d >= 0, np.sqrt(np.abs(d)), np.nan)
+
+
+def fit_heatup(segments: Sequence[HeatupSegment], *, t_light_off_degC: float = T_LIGHT_OFF_DEGC,
+               start: Mapping[str, float] | None = None, margin_K: float = 5.0) -> HeatupFit:
+    """Fit C1..C8 of Eq. (3.22) on cold-start engine-on segments (direct least squares).
+
+    Parameters
+    ----------
+    segments : from :func:`heatup_segments`
+    t_light_off_degC : light-off temperature separating the stages [degC]
+    start : start values of C1..C8 (default: the simulator defaults)
+    margin_K : samples within this of light-off are left out of both stages [K]
+
+    Returns
+    -------
+    :class:`HeatupFit`
+
+    Raises
+    ------
+    FitError
+        if a stage has fewer than 5 usable samples.
+    """
+    start = {n: float(ALL_PARAMETERS[n].value) for n in HEATUP_NAMES} | dict(start or {})
+    msgs: list[str] = []
+    s1t, s1y, s2t, s2y, s2r, s2l = [], [], [], [], [], []
+    for s in segments:
+        ok = np.isfinite(s.temp_degC)
+        above = np.flatnonzero(ok & (s.temp_degC > t_light_off_degC + margin_K))
+        first_lit = above[0] if above.size else s.t_s.size
+        pre = np.arange(s.t_s.size) < first_lit
+        m1 = ok & pre & (s.temp_degC < t_light_off_degC - margin_K)
+        s1t.append(s.t_s[m1])
+        s1y.append(s.temp_degC[m1] - s.t_start_degC)
+        m2 = ok & ~pre
+        s2t.append(s.t_s[m2])
+        s2y.append(s.temp_degC[m2])
+        s2r.append(s.rpm[m2])
+        s2l.append(s.lam[m2])
+    t1, y1 = np.concatenate(s1t or [np.zeros(0)]), np.concatenate(s1y or [np.zeros(0)])
+    t2, y2 = np.concatenate(s2t or [np.zeros(0)]), np.concatenate(s2y or [np.zeros(0)])
+    r2, l2 = np.concatenate(s2r or [np.zeros(0)]), np.concatenate(s2l or [np.zeros(0)])
+    if t1.size < 5 or t2.size < 5:
+        raise FitError(f"heat-up fit needs >= 5 samples per stage, got {t1.size} (activation) "
+                       f"and {t2.size} (exothermic); add cold-start engine-on segments")
+    # stage 1: T - T_start,i = C1 t^C2 with one start offset per segment (the measured
+    # start is a single noisy sample); start from the log-log line
+    seg1 = np.concatenate([np.full(a.size, i) for i, a in enumerate(s1t)])
+    pos = y1 > 1.0
+    if pos.sum() >= 2:
+        c2_0, lc1 = np.polyfit(np.log(t1[pos]), np.log(y1[pos]), 1)
+        c1_0 = math.exp(lc1)
+    else:
+        c1_0, c2_0 = start["C1"], start["C2"]
+    b1 = ALL_PARAMETERS["C1"], ALL_PARAMETERS["C2"]
+    m_seg = len(s1t)
+    lo1 = [b1[0].min, b1[1].min] + [-20.0] * m_seg
+    hi1 = [b1[0].max, b1[1].max] + [20.0] * m_seg
+    x0 = np.r_[np.clip([c1_0, c2_0], [lo1[0] + 1e-9, lo1[1] + 1e-9], [hi1[0], hi1[1]]), np.zeros(m_seg)]
+    r1 = optimize.least_squares(lambda x: x[0] * t1 ** x[1] + x[2:][seg1] - y1, x0,
+                                bounds=(lo1, hi1))
+    se1 = _stderr(r1, t1.size)
+    # stage 2: variable projection over (C4, C6)
+    with_lambda = float(np.ptp(l2)) > 1e-3
+    if not with_lambda:
+        msgs.append("lambda is constant in the exothermic-stage data: C7 held at "
+                    f"{start['C7']:g} K (collinear with C8)")
+        warnings.warn(msgs[-1], IdentifiabilityWarning, stacklevel=2)
+    y2p = y2 - (0.0 if with_lambda else start["C7"] * l2)
+
+    def lin(c4, c6):
+        A = _stage2_columns(t2, r2, l2, c4, c6, with_lambda)
+        coef, *_ = np.linalg.lstsq(A, y2p, rcond=None)
+        return A, coef
+
+    def proj(x):
+        A, coef = lin(*x)
+        return A @ coef - y2p
+
+    b4, b6 = ALL_PARAMETERS["C4"], ALL_PARAMETERS["C6"]
+    lo, hi = [max(b4.min, 1e-3), max(b6.min, 1e-5)], [b4.max, b6.max]
+    grid = [(c4, c6) for c4 in (0.1, 0.2, 0.35, 0.5, 0.8) for c6 in (0.001, 0.005, 0.02, 0.1)]
+    x0 = min(grid, key=lambda x: float(np.sum(proj(x) ** 2)))
+    r2_ = optimize.least_squares(proj, x0, bounds=(lo, hi), x_scale=[0.1, 0.01])
+    c4, c6 = r2_.x
+    A, coef = lin(c4, c6)
+    vals = {"C1": float(r1.x[0]), "C2": float(r1.x[1]), "C4": float(c4), "C6": float(c6)}
+    vals["C3"], vals["C5"] = float(coef[0]), float(coef[1])
+    if with_lambda:
+        vals["C7"], vals["C8"] = float(coef[2]), float(coef[3])
+    else:
+        vals["C7"], vals["C8"] = start["C7"], float(coef[2])
+    # joint standard errors of stage 2 from the full nonlinear Jacobian at the solution
+    names2 = ["C3", "C4", "C5", "C6"] + (["C7"] if with_lambda else []) + ["C8"]
+
+    def full(x):
+        d = dict(zip(names2, x, strict=True))
+        c7 = d.get("C7", start["C7"])
+        return (d["C3"] * t2 ** d["C4"] + d["C5"] * np.exp(-d["C6"] * t2) * r2 + c7 * l2
+                + d["C8"] - y2)
+
+    xs = np.array([vals[n] for n in names2])
+    rf = optimize.least_squares(full, xs, max_nfev=1)
+    se2 = _stderr(rf, t2.size)
+    stderr: dict[str, float | None] = {n: None for n in HEATUP_NAMES}
+    if se1 is not None:
+        stderr["C1"], stderr["C2"] = float(se1[0]), float(se1[1])
+    if se2 is not None:
+        for n, s in zip(names2, se2, strict=True):
+            stderr[n] = float(s) if math.isfinite(s) else None
+    for n in HEATUP_NAMES:
+        p = ALL_PARAMETERS[n]
+        if not (p.min <= vals[n] <= p.max):
+            msgs.append(f"{n} = {vals[n]:.4g} is outside its bounds [{p.min:g}, {p.max:g}]")
+    return HeatupFit(vals, stderr, int(t1.size), int(t2.size),
+                     float(np.sqrt(np.mean(r1.fun ** 2))), float(np.sqrt(np.mean(proj((c4, c6)) ** 2))),
+                     not with_lambda, msgs)
+
+
+# ----------------------------------------------------------------------------- fitter
+@dataclass
+class CatalystFit:
+    """Cool-down (engine fit) and heat-up (direct fit) results together.
+
+    Attributes
+    ----------
+    cooldown : :class:`FitResult` of Eq. (3.21) over engine-off segments
+    heatup : :class:`HeatupFit` of Eq. (3.22)
+    heldout : day_id -> {``all``, ``heatup``, ``cooldown``} -> metric dict [degC]
+    """
+
+    cooldown: FitResult
+    heatup: HeatupFit
+    heldout: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+
+    def values(self) -> dict[str, float]:
+        """Every fitted shared parameter by name [their units]."""
+        out = {p.name: float(p.value) for p in self.cooldown.parameters.items_}
+        out.update(self.heatup.values)
+        return out
+
+    def heldout_mae(self, part: str = "all") -> float:
+        """Sample-weighted held-out MAE over days for ``all``, ``heatup`` or ``cooldown`` [degC]."""
+        return pooled_mae({d: {"x": m[part]} for d, m in self.heldout.items() if part in m}, "x")
+
+
+class CatalystFitter:
+    """Fit Eqs. (3.21)-(3.22) to catalyst days (``__init__`` only stores).
+
+    Parameters
+    ----------
+    extra_effects : optional cool-down effects (``catalyst_cooldown_speed_sq``)
+    min_cooldown_s : shortest engine-off segment used [s]
+    max_nfev : residual evaluations of the cool-down fit [-]
+
+    Attributes
+    ----------
+    result_ : :class:`CatalystFit` of the last fit
+    """
+
+    def __init__(self, *, extra_effects: Sequence[str] = (), min_cooldown_s: float = 300.0,
+                 max_nfev: int = 60) -> None:
+        self.extra_effects = extra_effects
+        self.min_cooldown_s = min_cooldown_s
+        self.max_nfev = max_nfev
+
+    def problems(self, days: Mapping[str, pd.DataFrame],
+                 hashes: Mapping[str, str] | None = None) -> list[PowertrainDayProblem]:
+        """Cool-down DayProblems of the days (for the engine and the diagnosis loop)."""
+        hashes = hashes or {}
+        return [p for d, df in days.items() for p in cooldown_problems(
+            d, df, min_len_s=self.min_cooldown_s, extra_effects=self.extra_effects,
+            data_hash=hashes.get(d))]
+
+    def fit(self, days: Mapping[str, pd.DataFrame], hashes: Mapping[str, str] | None = None) -> CatalystFit:
+        """Fit the cool-down on engine-off segments and the heat-up on cold starts."""
+        unknown = [e for e in self.extra_effects if e not in CATALYST_OPTIONAL_EFFECTS]
+        if unknown:
+            raise ConfigError(f"unknown catalyst effects {unknown}; optional: {CATALYST_OPTIONAL_EFFECTS}")
+        probs = self.problems(days, hashes)
+        if not probs:
+            raise FitError("no engine-off segment with a catalyst cool-down in the days")
+        self.parameters_ = cooldown_parameters(self.extra_effects)
+        fitter = GreyBoxFitter(self.parameters_, max_nfev=self.max_nfev)
+        structure = {"nodes": ["catalyst"], "effects": list(CATALYST_EFFECTS + tuple(self.extra_effects)),
+                     "control": "prescribed", "reference": "Eqs. (3.21)-(3.22), §3.7, §4.5"}
+        cool = fitter.fit(probs, model_structure=structure)
+        segs = [s for d, df in days.items() for s in heatup_segments(d, df)]
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            heat = fit_heatup(segs)
+        heat.warnings.extend(str(w.message) for w in caught if str(w.message) not in heat.warnings)
+        self.result_ = CatalystFit(cool, heat)
+        return self.result_
+
+    def validate(self, days: Mapping[str, pd.DataFrame]) -> CatalystFit:
+        """Replay held-out days with every fitted parameter; fills ``result_.heldout``."""
+        if not hasattr(self, "result_"):
+            from thermid.errors import NotFittedError
+
+            raise NotFittedError("CatalystFitter.validate before fit; call fit first")
+        self.result_.heldout = validate_catalyst(self.result_, days, extra_effects=self.extra_effects)
+        return self.result_
+
+
+def validate_catalyst(fit: CatalystFit, days: Mapping[str, pd.DataFrame], *,
+                      extra_effects: Sequence[str] = ()) -> dict[str, dict[str, dict[str, float]]]:
+    """Held-out metrics of whole days replayed with the fitted Eqs. (3.21)-(3.22).
+
+    Returns
+    -------
+    metrics : day_id -> {``all``, ``heatup`` (engine on), ``cooldown`` (engine off)} ->
+        metric dict (``mae``, ``rmse`` [degC], ...)
+    """
+    vals = fit.values()
+    out = {}
+    for d, df in days.items():
+        prob = catalyst_day_problem(d, df, extra_effects=extra_effects, base_parameters=vals)
+        template = ParameterSet.of([replace(ALL_PARAMETERS["C_cat"], vary=False),
+                                    Parameter("T_cat0", 20.0, "degC", -50.0, 1200.0, per_day=True)])
+        _, pred = heldout_metrics(ParameterSet.of([]), [prob], template)
+        yh, y = pred[d][:, 0], prob.measured[:, 0]
+        on = prob.inputs["engine_on"] > 0.5
+        out[d] = {"all": channel_metrics(y, yh), "heatup": channel_metrics(y[on], yh[on]),
+                  "cooldown": channel_metrics(y[~on], yh[~on])}
+    return out
+
+
+# ----------------------------------------------------------------------------- synthetic days
+def synthetic_catalyst_day(
+    *,
+    seed: int = 0,
+    ambient_degC: float = 0.0,
+    speed_m_s: float = 10.0,
+    engine_on_s: float = 900.0,
+    off_s: float = 2400.0,
+    rpm: float = 1500.0,
+    lam: float = 1.0,
+    t_start_degC: float | None = None,
+    truth: Mapping[str, float] | None = None,
+    noise_K: float = 0.5,
+) -> pd.DataFrame:
+    """A seeded heat-up + cool-down day from the simulator (tests/benchmarks, not thesis data).
+
+    The engine runs from a cold soak for ``engine_on_s`` (engine speed stepping between
+    ``rpm`` and ``rpm + 600``), then stays off for ``off_s`` while the vehicle drives at
+    ``speed_m_s`` [m/s] in ``ambient_degC`` [degC]; lambda is ``lam`` [-] throughout.
+    ``truth`` overrides parameter values; ``noise_K`` is the sensor noise std [K].
+    """
+    from thermid.ident.coolant import day_from_sim
+    from thermid.sim.model import VehicleModel
+
+    rng = np.random.default_rng(seed)
+    n_on, n_off = int(engine_on_s), int(off_s)
+    n = n_on + n_off
+    t = np.arange(n, dtype=float)
+    eng = (t < n_on).astype(float)
+    r = np.where(eng > 0, rpm + 600.0 * ((t // 300) % 2), 0.0)
+    v = np.where(eng > 0, np.minimum(t / 30.0, 1.0) * speed_m_s, speed_m_s)
+    u = pd.DataFrame({
+        "ambient_temp_degC": np.full(n, float(ambient_degC)), "vehicle_speed_m_s": v,
+        "engine_on": eng, "engine_speed_rpm": r, "fuel_rate_kg_s": eng * (2e-4 + r * 2e-7),
+        "lambda_afr": np.full(n, float(lam)),
+    })
+    model = VehicleModel(effects=CATALYST_EFFECTS + ("fuel_heat", "coolant_loss"), control="prescribed")
+    if truth:
+        model = model.with_parameters(**{k: float(x) for k, x in truth.items()})
+    t0 = ambient_degC if t_start_degC is None else t_start_degC
+    res = model.simulate(u, dt_s=1.0, initial={"catalyst_temp_degC": t0, "coolant_temp_degC": ambient_degC})
+    f = res.frame(0)
+    day = day_from_sim(f, u, rng, noise_cat_K=noise_K)
+    return day.drop(columns=["heater_core_inlet_temp_degC", "supply_air_temp_degC"])

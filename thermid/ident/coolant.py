@@ -1,0 +1,498 @@
+"""Identification of the lumped engine-coolant model (thesis §3.3, Eq. (3.13), §4.4).
+
+.. math::
+
+    C_{cool} \\frac{dT_c}{dt} = \\alpha \\dot m_f Q_{LHV} + hA(v, \\text{heater})
+        (T_e - T_c) - \\dot Q_{core} + P_{h \\to c}
+
+with ``hA`` a lookup table over vehicle speed (``hA_cool_0..3`` at 0/10/20/30 m/s),
+scaled by ``1 - k_heater_loss`` while the electric heater runs (§3.4: the shared loop
+lowers the loss) and, when the effect ``coolant_loss_blower`` is switched on, a term
+``k_blower V_blower`` over blower volume flow. The fit uses the cruise tests at 20 and
+55 mph (engine off: the loss table alone, §4.4 Figs. 4.6-4.7) together with the cold
+drives (fuel heat, heater core draw, Fig. 4.8).
+
+Every day becomes a :class:`PowertrainDayProblem` -- a
+:class:`~thermid.ident.problem.DayProblem` that replays the day through
+:class:`thermid.sim.model.VehicleModel` in ``control="prescribed"`` mode -- and
+:class:`CoolantFitter` fits them with :class:`~thermid.ident.engine.GreyBoxFitter`.
+
+Prescribed inputs from a lake day (:func:`prescribed_inputs`)
+--------------------------------------------------------------
+``fuel_rate_kg_s``, ``vehicle_speed_m_s``, ``ambient_temp_degC``, ``engine_speed_rpm``
+are taken as measured; ``engine_on = engine_speed_rpm > 400``; ``heater_on =
+heater_power_W > 50 W``; the blower volume flow is the blower curve at the fan setting
+``blower_pct / 100 * 8`` (engine-on curve while the engine runs). The heat the heater
+core draws from the engine coolant is derived from the air side of the core, Eq. (3.16):
+
+.. math::
+
+    \\dot Q_{core} = \\rho \\dot V_{blower} c_{p,air} \\max(T_{sup} - T_{in}, 0), \\qquad
+    T_{in} = r T_{cabin} + (1 - r) T_e
+
+counted only while the heater-core inlet temperature stays within ``valve_tol_K`` of the
+coolant temperature now and over the next ``valve_window_s`` samples (the heater valve is open and the core is fed by engine coolant;
+otherwise it is fed by the isolated electric-heater loop; the look-ahead rejects the
+seconds after a cold soak when both loops still sit at ambient). ``r`` is the recirculated
+fraction (``recirc_frac``, 0.5) and ``rho`` the air density of the model (1.2 kg/m^3).
+While the valve is open the electric heater power also goes into the shared loop:
+``heater_to_coolant_W = heater_power_W`` (else 0).
+
+Glossary
+--------
+``alpha_fuel`` [-] fuel energy fraction to coolant; ``hA_cool_i`` [W K^-1] loss
+coefficient at the i-th speed breakpoint; ``k_heater_loss`` [-] relative loss reduction
+with the heater on; ``C_cool`` [J K^-1] coolant + block heat capacity;
+``T_cool0`` [degC] initial coolant temperature (one per day).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from thermid.errors import ConfigError, FitError
+from thermid.ident.engine import GreyBoxFitter, predict_day
+from thermid.ident.metrics import channel_metrics
+from thermid.ident.results import FitResult
+from thermid.sim.blower import BlowerCurve, blower_pct_to_setting, default_blower_curve
+from thermid.sim.geometry import CP_AIR_J_KG_K
+from thermid.sim.layout import ALL_PARAMETERS, SIDX
+from thermid.sim.model import VehicleModel
+from thermid.sim.parameters import Parameter, ParameterSet
+
+ENGINE_ON_RPM = 400.0
+"""Engine speed above which the engine counts as running [rpm] (channel catalogue)."""
+HEATER_ON_W = 50.0
+"""Heater power above which the electric heater counts as on [W]."""
+
+COOLANT_EFFECTS: tuple[str, ...] = ("fuel_heat", "coolant_loss", "heater_core_draw", "heater_to_coolant")
+"""Effects of the thesis coolant model, Eq. (3.13)."""
+COOLANT_OPTIONAL_EFFECTS: tuple[str, ...] = ("coolant_loss_blower",)
+"""Extensions a diagnosis may switch on (the blower lookup of §4.4)."""
+COOLANT_OUTPUT = "coolant_temp_degC"
+
+COOLANT_SCENARIOS: tuple[str, ...] = ("coolant_cruise", "cold_mtudc")
+"""Manifest scenarios whose days feed the coolant fit."""
+
+_STATE_PARAM = {"coolant_temp_degC": "T_cool0", "catalyst_temp_degC": "T_cat0"}
+
+
+# ----------------------------------------------------------------------------- inputs
+def _col(day: pd.DataFrame, name: str, default: float | None = None) -> np.ndarray:
+    if name in day.columns:
+        v = pd.to_numeric(day[name], errors="coerce").astype(float)
+        if v.notna().any():
+            return v.interpolate(limit_direction="both").to_numpy(dtype=float)
+    if default is None:
+        raise ConfigError(f"the day table has no usable {name!r} column")
+    return np.full(len(day), float(default))
+
+
+def day_time_s(day: pd.DataFrame) -> np.ndarray:
+    """Seconds since the first sample [s], from ``time_s`` or the UTC index/column."""
+    if "time_s" in day.columns:
+        return day["time_s"].to_numpy(dtype=float)
+    idx = day["time_utc"] if "time_utc" in day.columns else day.index
+    t = pd.DatetimeIndex(idx)
+    return ((t - t[0]) / pd.Timedelta(seconds=1)).to_numpy(dtype=float)
+
+
+def prescribed_inputs(
+    day: pd.DataFrame,
+    *,
+    blower: BlowerCurve | None = None,
+    recirc_frac: float = 0.5,
+    air_density_kg_m3: float = 1.2,
+    valve_tol_K: float = 2.0,
+    valve_window_s: int = 10,
+) -> dict[str, np.ndarray]:
+    """Inputs of :class:`VehicleModel` prescribed mode from a fused lake day (§3.3-3.7).
+
+    Parameters
+    ----------
+    day : fused day table with canonical channels (1 Hz grid)
+    blower : blower curve turning the fan setting into volume flow; default curve if ``None``
+    recirc_frac : recirculated fraction r of the HVAC inlet air [-]
+    air_density_kg_m3 : air density of the supply mass flow [kg m^-3]
+    valve_tol_K : heater valve counted open when |T_core,in - T_coolant| < this [K]
+        now and over the next ``valve_window_s`` samples
+    valve_window_s : look-ahead of that test [samples of the 1 Hz grid]
+
+    Returns
+    -------
+    inputs : channel name -> (T,) float array (no NaN); the derivation of
+        ``coolant_heat_draw_W`` and ``heater_to_coolant_W`` is in the module docstring
+
+    Raises
+    ------
+    ConfigError
+        if ``ambient_temp_degC`` is missing.
+    """
+    blower = blower or default_blower_curve()
+    n = len(day)
+    amb = _col(day, "ambient_temp_degC")
+    rpm = _col(day, "engine_speed_rpm", 0.0)
+    eng = (rpm > ENGINE_ON_RPM).astype(float)
+    if "engine_on" in day.columns and "engine_speed_rpm" not in day.columns:
+        eng = (_col(day, "engine_on", 0.0) > 0.5).astype(float)
+    p_heat = np.clip(_col(day, "heater_power_W", 0.0), 0.0, None)
+    heater_on = (p_heat > HEATER_ON_W).astype(float)
+    fan = blower_pct_to_setting(_col(day, "blower_pct", 0.0))
+    v_off = blower.volume_flow_m3_s(fan, "face", False)
+    v_on = blower.volume_flow_m3_s(fan, "face", True)
+    vflow = np.where(eng > 0.5, v_on, v_off)
+    mdot = air_density_kg_m3 * vflow
+    t_cool = _col(day, "coolant_temp_degC", np.nan) if "coolant_temp_degC" in day.columns else np.full(n, np.nan)
+    cab_name = "cabin_air_temp_degC" if "cabin_air_temp_degC" in day.columns else "can_cabin_air_temp_degC"
+    t_cab = _col(day, cab_name, None) if cab_name in day.columns else amb.copy()
+    t_in = recirc_frac * t_cab + (1.0 - recirc_frac) * amb
+    if "supply_air_temp_degC" in day.columns and "heater_core_inlet_temp_degC" in day.columns:
+        t_sup = _col(day, "supply_air_temp_degC")
+        t_hc = _col(day, "heater_core_inlet_temp_degC")
+        gap = np.nan_to_num(np.abs(t_hc - t_cool), nan=np.inf)
+        # forward-looking max: both at ambient after a cold soak is not an open valve
+        ahead = pd.Series(gap[::-1]).rolling(valve_window_s + 1, min_periods=1).max()
+        valve = ahead.to_numpy()[::-1] < valve_tol_K
+        q_air = mdot * CP_AIR_J_KG_K * np.clip(t_sup - t_in, 0.0, None)
+        draw = np.where(valve, q_air, 0.0)
+    else:
+        t_sup = t_in.copy()
+        valve = np.zeros(n, dtype=bool)
+        draw = np.zeros(n)
+    return {
+        "ambient_temp_degC": amb,
+        "vehicle_speed_m_s": np.clip(_col(day, "vehicle_speed_m_s", 0.0), 0.0, None),
+        "fuel_rate_kg_s": np.clip(_col(day, "fuel_rate_kg_s", 0.0), 0.0, None),
+        "engine_on": eng,
+        "engine_speed_rpm": rpm,
+        "coolant_heat_draw_W": draw,
+        "heater_to_coolant_W": np.where(valve, p_heat, 0.0),
+        "heater_on": heater_on,
+        "heater_power_W": p_heat,
+        "blower_flow_m3_s": vflow,
+        "supply_mass_flow_kg_s": mdot,
+        "supply_air_temp_degC": t_sup,
+        "lambda_afr": _col(day, "lambda_afr", 1.0),
+    }
+
+
+# ----------------------------------------------------------------------------- problem
+class PowertrainDayProblem:
+    """One day replayed through :class:`VehicleModel` prescribed mode (a DayProblem).
+
+    Parameters
+    ----------
+    day_id : ``"<vehicle>/<test_day>"`` (or ``"...#seg<k>"`` for a segment)
+    time_s : sample times, uniform step, shape (T,) [s]
+    inputs : prescribed-mode input channels, each (T,) [channel units]
+    measured : measured output, shape (T,) or (T, 1) [degC]; NaN = missing
+    output_name : ``"coolant_temp_degC"`` or ``"catalyst_temp_degC"``
+    effects : effects switched on (registry names)
+    base_parameters : values of parameters held fixed (e.g. a previous fit) [their units]
+    initial : other initial states [degC]
+    n_sub : Euler sub-steps per sample [-]
+    data_hash : hash of the lake data of the day
+
+    Notes
+    -----
+    The initial temperature of the output node is the per-day parameter ``T_cool0`` or
+    ``T_cat0`` [degC]; :meth:`initial_guess` returns the first measured sample.
+    """
+
+    def __init__(
+        self,
+        day_id: str,
+        time_s: np.ndarray,
+        inputs: Mapping[str, np.ndarray],
+        measured: np.ndarray,
+        *,
+        output_name: str = COOLANT_OUTPUT,
+        effects: Sequence[str] = COOLANT_EFFECTS,
+        base_parameters: Mapping[str, float] | None = None,
+        initial: Mapping[str, float] | None = None,
+        n_sub: int = 1,
+        data_hash: str | None = None,
+    ) -> None:
+        if output_name not in _STATE_PARAM:
+            raise ConfigError(f"output_name must be one of {sorted(_STATE_PARAM)}, got {output_name!r}")
+        self.day_id = day_id
+        self.time_s = np.ascontiguousarray(time_s, dtype=np.float64)
+        m = np.asarray(measured, dtype=np.float64)
+        self.measured = m.reshape(-1, 1) if m.ndim == 1 else m
+        self.output_names = (output_name,)
+        self.inputs = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in inputs.items()}
+        self.effects = tuple(effects)
+        self.base_parameters = dict(base_parameters or {})
+        self.initial = dict(initial or {})
+        self.n_sub = int(n_sub)
+        self.data_hash = data_hash
+        n = self.time_s.size
+        if n < 3 or self.measured.shape != (n, 1):
+            raise ConfigError(f"{day_id}: need >= 3 samples and measured of shape ({n}, 1)")
+        dt = np.diff(self.time_s)
+        self.dt_s = float(np.median(dt))
+        if np.any(np.abs(dt - self.dt_s) > 1e-6 * max(self.dt_s, 1.0)):
+            raise ConfigError(f"{day_id}: the time axis must be uniform (resample the day first)")
+        self.state_parameter = _STATE_PARAM[output_name]
+        self._model = VehicleModel(effects=self.effects, control="prescribed")
+        known = set(self._model.parameters)
+        self.base_parameters = {k: v for k, v in self.base_parameters.items() if k in known}
+
+    def simulate(self, params: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Free-run output (B, T, 1) [degC] for params name -> (B,) [parameter units]."""
+        p = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in self.base_parameters.items()}
+        p.update({k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in params.items()})
+        x0 = p.pop(self.state_parameter, None)
+        if x0 is None:
+            g = self.initial_guess(self.state_parameter)
+            x0 = np.array([g if g is not None else self.inputs["ambient_temp_degC"][0]])
+        B = max(a.size for a in [*p.values(), x0])
+        init = {k: np.full(B, float(v)) for k, v in self.initial.items()}
+        init[self.output_names[0]] = np.broadcast_to(x0, (B,)).astype(np.float64)
+        res = self._model.simulate(self.inputs, dt_s=self.dt_s, n_sub=self.n_sub,
+                                   params={k: np.broadcast_to(v, (B,)) for k, v in p.items()},
+                                   initial=init)
+        return res.outputs[:, :, [SIDX[self.output_names[0]]]]
+
+    def simulate_k_step(self, params: Mapping[str, np.ndarray], k: int) -> None:
+        """Not supported (the day is replayed in free run only): ``None``."""
+        return None
+
+    def initial_guess(self, name: str) -> float | None:
+        """Median of the first (up to 5) measured samples before the engine starts, for the
+        initial-state parameter [degC]; ``None`` for other names."""
+        if name != self.state_parameter:
+            return None
+        y = self.measured[:, 0]
+        eng = self.inputs.get("engine_on", np.zeros(y.size)) > 0.5
+        # samples before the engine first runs (it heats the catalyst within seconds)
+        n_pre = int(np.argmax(eng)) if eng.any() else y.size
+        ok = np.flatnonzero(np.isfinite(y[: max(min(n_pre + 1, 5), 1)]))
+        if ok.size == 0:
+            ok = np.flatnonzero(np.isfinite(y))[:1]
+        return None if ok.size == 0 else float(np.median(y[ok]))
+
+
+def coolant_problem(
+    day_id: str,
+    day: pd.DataFrame,
+    *,
+    extra_effects: Sequence[str] = (),
+    base_parameters: Mapping[str, float] | None = None,
+    data_hash: str | None = None,
+    **input_options: Any,
+) -> PowertrainDayProblem:
+    """The coolant DayProblem of one lake day (Eq. (3.13)).
+
+    Parameters
+    ----------
+    day_id : ``"<vehicle>/<test_day>"``
+    day : fused day table (needs ``coolant_temp_degC`` and ``ambient_temp_degC``)
+    extra_effects : effects switched on besides :data:`COOLANT_EFFECTS`
+    base_parameters : values of fixed parameters [their units]
+    data_hash : lake hash of the day
+    input_options : passed to :func:`prescribed_inputs`
+    """
+    if "coolant_temp_degC" not in day.columns:
+        raise ConfigError(f"{day_id}: no coolant_temp_degC channel")
+    t = day_time_s(day)
+    return PowertrainDayProblem(
+        day_id, t, prescribed_inputs(day, **input_options), day["coolant_temp_degC"].to_numpy(float),
+        output_name=COOLANT_OUTPUT, effects=COOLANT_EFFECTS + tuple(extra_effects),
+        base_parameters=base_parameters, data_hash=data_hash,
+    )
+
+
+def coolant_parameters(extra_effects: Sequence[str] = (), *, fit_capacity: bool = True) -> ParameterSet:
+    """Free parameters of the coolant fit, starting at the simulator defaults.
+
+    Parameters
+    ----------
+    extra_effects : optional effects whose parameters are fitted too
+    fit_capacity : also fit ``C_cool`` [J K^-1] (identifiable when the days hold known heat
+        flows: fuel heat scale via alpha is not, but heater-core draw and heater power are)
+    """
+    names = ["alpha_fuel", "hA_cool_0", "hA_cool_1", "hA_cool_2", "hA_cool_3", "k_heater_loss"]
+    if "coolant_loss_blower" in extra_effects:
+        names.append("k_blower_W_K_s_m3")
+    ps = [replace(ALL_PARAMETERS[n], vary=True) for n in names]
+    ps.append(replace(ALL_PARAMETERS["C_cool"], vary=bool(fit_capacity)))
+    ps.append(Parameter("T_cool0", 20.0, "degC", -50.0, 130.0, per_day=True,
+                        description="initial coolant temperature"))
+    return ParameterSet.of(ps)
+
+
+# ----------------------------------------------------------------------------- fitter
+def heldout_metrics(result: FitResult | ParameterSet, problems: Sequence[PowertrainDayProblem],
+                    template: ParameterSet) -> tuple[dict[str, dict[str, dict[str, float]]], dict[str, np.ndarray]]:
+    """Metrics and predictions of held-out days (initial state from the first sample).
+
+    Returns
+    -------
+    metrics : day_id -> channel -> metric dict (``mae`` [degC], ``rmse`` [degC], ...)
+    predictions : day_id -> (T, 1) predicted output [degC]
+    """
+    n_free = result.n_free if isinstance(result, FitResult) else 1
+    out, preds = {}, {}
+    for p in problems:
+        pred = predict_day(result, p, template)
+        preds[p.day_id] = pred
+        out[p.day_id] = {ch: channel_metrics(p.measured[:, c], pred[:, c], n_params=n_free)
+                         for c, ch in enumerate(p.output_names)}
+    return out, preds
+
+
+def pooled_mae(metrics: Mapping[str, Mapping[str, Mapping[str, float]]], channel: str) -> float:
+    """Sample-weighted mean absolute error over days [channel unit] (NaN if none)."""
+    num = den = 0.0
+    for ch in metrics.values():
+        m = ch.get(channel)
+        if m and m.get("n") and math.isfinite(m.get("mae", math.nan)):
+            num += m["mae"] * m["n"]
+            den += m["n"]
+    return num / den if den else math.nan
+
+
+class CoolantFitter:
+    """Fit Eq. (3.13) to coolant days (sklearn style: ``__init__`` only stores).
+
+    Parameters
+    ----------
+    extra_effects : optional effects switched on (e.g. ``("coolant_loss_blower",)``)
+    fit_capacity : fit ``C_cool`` too
+    loss : least-squares loss of the engine
+    max_nfev : residual evaluations of the engine [-]
+
+    Attributes
+    ----------
+    result_ : :class:`FitResult` of the last fit (held-out metrics filled by ``validate``)
+    parameters_ : the parameter template used
+    """
+
+    def __init__(self, *, extra_effects: Sequence[str] = (), fit_capacity: bool = True,
+                 loss: str = "linear", max_nfev: int = 60) -> None:
+        self.extra_effects = extra_effects
+        self.fit_capacity = fit_capacity
+        self.loss = loss
+        self.max_nfev = max_nfev
+
+    def fit(self, problems: Sequence[PowertrainDayProblem]) -> FitResult:
+        """Fit the shared coolant parameters (and one ``T_cool0`` per day) to ``problems``."""
+        problems = list(problems)
+        if not problems:
+            raise FitError("CoolantFitter.fit needs at least one day")
+        unknown = [e for e in self.extra_effects if e not in COOLANT_OPTIONAL_EFFECTS]
+        if unknown:
+            raise ConfigError(f"unknown coolant effects {unknown}; optional: {COOLANT_OPTIONAL_EFFECTS}")
+        self.parameters_ = coolant_parameters(self.extra_effects, fit_capacity=self.fit_capacity)
+        fitter = GreyBoxFitter(self.parameters_, loss=self.loss, max_nfev=self.max_nfev)
+        structure = {"nodes": ["coolant"], "effects": list(COOLANT_EFFECTS + tuple(self.extra_effects)),
+                     "control": "prescribed", "reference": "Eq. (3.13), §3.3, §4.4"}
+        self.result_ = fitter.fit(problems, model_structure=structure)
+        return self.result_
+
+    def validate(self, problems: Sequence[PowertrainDayProblem]) -> FitResult:
+        """Predict held-out days with the fitted parameters; fills ``heldout_metrics``."""
+        if not hasattr(self, "result_"):
+            from thermid.errors import NotFittedError
+
+            raise NotFittedError("CoolantFitter.validate before fit; call fit first")
+        m, _ = heldout_metrics(self.result_, problems, self.parameters_)
+        self.result_ = replace(self.result_, heldout_metrics=m)
+        return self.result_
+
+
+# ----------------------------------------------------------------------------- synthetic days
+def synthetic_coolant_day(
+    kind: str,
+    *,
+    seed: int = 0,
+    ambient_degC: float = -4.0,
+    speed_mph: float = 20.0,
+    duration_s: float = 2400.0,
+    truth: Mapping[str, float] | None = None,
+    effects: Sequence[str] = (),
+    noise_K: float = 0.2,
+) -> pd.DataFrame:
+    """A seeded lake-like day for tests and benchmarks (not thesis data).
+
+    Parameters
+    ----------
+    kind : ``"cruise"`` (CD cruise at ``speed_mph`` with a warm coolant start and the
+        electric heater only, §4.4 Figs. 4.6-4.7) or ``"cold_mtudc"`` (cold soak, MTUDC
+        drive, engine-assisted heating, Fig. 4.8)
+    seed : noise seed
+    ambient_degC : ambient temperature [degC]
+    speed_mph : cruise speed [mph]
+    duration_s : length of a cruise day [s]
+    truth : parameter values of the truth model [their units]
+    effects : extra effects switched on in the truth model
+    noise_K : std of the coolant/catalyst sensor noise [K]
+
+    Returns
+    -------
+    day : canonical channels on a 1 s grid (``time_s`` column)
+    """
+    from thermid.sim.cycles import DriveCycle, mtudc_cycle
+    from thermid.sim.trip import TripConditions, initial_states, trip_inputs
+
+    rng = np.random.default_rng(seed)
+    if kind == "cruise":
+        t = np.arange(0.0, duration_s, 1.0)
+        v = np.minimum(t / 20.0, 1.0) * speed_mph * 0.44704
+        v[-60:] = v[-60:] * np.linspace(1.0, 0.0, 60)
+        cyc = DriveCycle(f"cruise{speed_mph:g}", t, v, "synthetic")
+        cond = TripConditions(cycle=cyc, ambient_temp_degC=ambient_degC, warm_start=True)
+        init = initial_states(cond)
+        init["coolant_temp_degC"] = 75.0 + rng.uniform(-3, 3)
+    elif kind == "cold_mtudc":
+        cond = TripConditions(cycle=mtudc_cycle(seed), ambient_temp_degC=ambient_degC)
+        init = initial_states(cond)
+    else:
+        raise ConfigError(f"kind must be 'cruise' or 'cold_mtudc', got {kind!r}")
+    u = trip_inputs(cond)
+    model = VehicleModel(effects=tuple(dict.fromkeys(
+        VehicleModel().effects + tuple(effects))))
+    if truth:
+        model = model.with_parameters(**{k: float(v) for k, v in truth.items()})
+    res = model.simulate(u, dt_s=1.0, initial=init)
+    return day_from_sim(res.frame(0), u, rng, noise_K=noise_K)
+
+
+def day_from_sim(f: pd.DataFrame, u: pd.DataFrame, rng: np.random.Generator, *,
+                 noise_K: float = 0.2, noise_cat_K: float = 0.5) -> pd.DataFrame:
+    """Canonical lake channels from an integrated simulation frame plus sensor noise.
+
+    Parameters
+    ----------
+    f : :meth:`SimResult.frame` of the truth run
+    u : the input table of the run
+    rng : seeded generator
+    noise_K : coolant sensor noise std [K]
+    noise_cat_K : catalyst sensor noise std [K]
+    """
+    n = len(f)
+    return pd.DataFrame({
+        "time_s": f["time_s"].to_numpy(float),
+        "ambient_temp_degC": u["ambient_temp_degC"].to_numpy(float),
+        "vehicle_speed_m_s": u["vehicle_speed_m_s"].to_numpy(float),
+        "coolant_temp_degC": f["coolant_temp_degC"].to_numpy() + rng.normal(0, noise_K, n),
+        "catalyst_temp_degC": f["catalyst_temp_degC"].to_numpy() + rng.normal(0, noise_cat_K, n),
+        "heater_power_W": f["heater_power_W"].to_numpy(),
+        "compressor_power_W": f["compressor_power_W"].to_numpy(),
+        "engine_speed_rpm": f["engine_speed_rpm"].to_numpy(),
+        "fuel_rate_kg_s": f["fuel_rate_kg_s"].to_numpy(),
+        "supply_air_temp_degC": f["supply_air_temp_degC"].to_numpy(),
+        "heater_core_inlet_temp_degC": f["heater_core_inlet_temp_degC"].to_numpy(),
+        "cabin_air_temp_degC": f["cabin_air_temp_degC"].to_numpy(),
+        "blower_pct": f["fan_setting"].to_numpy() / 8.0 * 100.0,
+        "soc_frac": f["soc_frac"].to_numpy(),
+        "can_solar_W_m2": u["ghi_W_m2"].to_numpy(float) if "ghi_W_m2" in u else np.zeros(n),
+        "lambda_afr": u["lambda_afr"].to_numpy(float) if "lambda_afr" in u else np.ones(n),
+    })

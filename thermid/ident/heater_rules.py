@@ -1,0 +1,392 @@
+"""Recovery of the cabin electric heater rules from CAN data (thesis §3.4, §4.6, §5.1).
+
+The §3.4 controller (:func:`thermid.sim.controls.heat_mode_next`) switches on coolant
+temperature thresholds: in a cold start the heater heats alone (engine on) until the
+coolant reaches ``T_heater_alone_off`` (60 degC); the engine runs until ``P1`` (65 degC)
+and stops; the coolant alone heats the cabin down to ``P2`` (52 degC), where the heater
+comes on at a reduced power; at ``P3`` (49 degC) the engine restarts (Table 5.1). Below
+the ambient threshold (35 degF or 15 degF) the engine assists; above it the heater works
+alone.
+
+:func:`recover_heater_rules` finds the switching events in the measured heater power
+(``heater_power_W``), engine speed (``engine_speed_rpm``) and coolant temperature
+(``coolant_temp_degC``) of charge-depleting drives:
+
+* heater on -> off with the engine running, after a cold start: ``T_heater_alone_off``
+* engine on -> off: ``P1``
+* heater off -> on with the engine off: ``P2``
+* engine off -> on after the heater supplemented the coolant: ``P3``
+
+Each event gives the midpoint of the coolant temperatures of the two samples around the
+switch (the controller acts on the first sample past the threshold). The threshold is
+the median over events with a seeded bootstrap 95 % interval. Heater power levels are the
+median power while heating alone with the engine on at saturation (maximum) and while
+supplementing with the engine off (reduced). The ambient threshold is bracketed by the
+warmest day with engine-assisted heating and the coldest day without.
+
+:func:`predict_heater_energy` runs the integrated model with the recovered rules over a
+held-out drive and compares the cumulative heater energy with the measured one
+(Fig. 4.11).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from thermid.errors import ConfigError, FitError
+from thermid.ident.coolant import ENGINE_ON_RPM, HEATER_ON_W, day_time_s
+from thermid.sim.layout import ALL_PARAMETERS
+
+HEATER_SCENARIOS: tuple[str, ...] = ("cold_mtudc",)
+"""Manifest scenarios of charge-depleting cold drives used for the heater rules."""
+RULE_NAMES = ("T_heater_alone_off_degC", "P1_degC", "P2_degC", "P3_degC", "P_heater_max_W",
+              "P_heater_reduced_W", "T_assist_threshold_degC")
+SOC_CD_MARGIN = 0.02
+"""A sample is charge depleting when SOC > soc_cs + this [-]."""
+
+
+@dataclass(frozen=True)
+class RuleEstimate:
+    """One recovered threshold or power level.
+
+    Attributes
+    ----------
+    name : controller parameter name (:data:`thermid.sim.controls.CONTROL_PARAMETERS`)
+    value : estimate [unit]
+    ci95 : (low, high) 95 % interval [unit], ``None`` if it could not be computed
+    n_events : number of events or days behind the estimate [-]
+    unit : unit
+    method : how it was obtained
+    events : the per-event values [unit]
+    """
+
+    name: str
+    value: float
+    ci95: tuple[float, float] | None
+    n_events: int
+    unit: str
+    method: str
+    events: tuple[float, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return {"name": self.name, "value": self.value, "ci95": list(self.ci95) if self.ci95 else None,
+                "n_events": self.n_events, "unit": self.unit, "method": self.method,
+                "events": list(self.events)}
+
+
+@dataclass
+class HeaterRules:
+    """The recovered §3.4 rules.
+
+    Attributes
+    ----------
+    estimates : parameter name -> :class:`RuleEstimate`
+    days : day ids used
+    warnings : rules that could not be recovered (kept at the default) and why
+    heldout : day_id -> ``{measured_J, predicted_J, error_percent}`` (filled by validation)
+    """
+
+    estimates: dict[str, RuleEstimate]
+    days: list[str]
+    warnings: list[str] = field(default_factory=list)
+    heldout: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def values(self) -> dict[str, float]:
+        """Parameter name -> value, for ``VehicleModel.simulate(params=...)`` [their units]."""
+        return {n: e.value for n, e in self.estimates.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready result (``kind = thermid.heater_rules``)."""
+        from thermid.ident.results import SCHEMA_VERSION, code_version
+
+        return {"schema_version": SCHEMA_VERSION, "kind": "thermid.heater_rules",
+                "reference": "thesis §3.4, §4.6, Table 5.1, Fig. 4.11",
+                "code_version": code_version(),
+                "parameters": [self.estimates[n].to_dict() for n in RULE_NAMES if n in self.estimates],
+                "days": [{"id": d, "hash": None} for d in self.days], "warnings": list(self.warnings),
+                "metrics": {"heldout": self.heldout}}
+
+    def report(self) -> str:
+        """Readable table of the rules and the held-out energy errors."""
+        lines = ["[[Heater rules]] (thesis §3.4, Table 5.1)"]
+        for n in RULE_NAMES:
+            e = self.estimates.get(n)
+            if e is None:
+                continue
+            ci = f"[{e.ci95[0]:.4g}, {e.ci95[1]:.4g}]" if e.ci95 else "(no interval)"
+            lines.append(f"    {n:26s} = {e.value:9.4g} {e.unit:5s} {ci}  n = {e.n_events}  ({e.method})")
+        if self.warnings:
+            lines.append("[[Warnings]]")
+            lines += [f"    {w}" for w in self.warnings]
+        if self.heldout:
+            lines.append("[[Held-out cumulative heater energy]] (Fig. 4.11)")
+            for d, m in self.heldout.items():
+                lines.append(f"    {d}: measured {m['measured_J'] / 3.6e6:.4f} kWh, predicted "
+                             f"{m['predicted_J'] / 3.6e6:.4f} kWh, error {m['error_percent']:+.2f} %")
+        return "\n".join(lines)
+
+
+def _bootstrap_median(x: np.ndarray, rng: np.random.Generator, n_boot: int = 2000) -> tuple[float, float] | None:
+    if x.size < 2:
+        return None
+    b = np.median(rng.choice(x, size=(n_boot, x.size), replace=True), axis=1)
+    return float(np.percentile(b, 2.5)), float(np.percentile(b, 97.5))
+
+
+def _estimate(name: str, ev: list[float], brackets: list[tuple[float, float]], unit: str,
+              method: str, rng: np.random.Generator) -> RuleEstimate | None:
+    if not ev:
+        return None
+    x = np.asarray(ev, dtype=float)
+    ci = _bootstrap_median(x, rng)
+    if ci is None or ci[0] == ci[1]:
+        lo = min(b[0] for b in brackets)
+        hi = max(b[1] for b in brackets)
+        ci = (min(lo, float(np.median(x))), max(hi, float(np.median(x))))
+    return RuleEstimate(name, float(np.median(x)), ci, int(x.size), unit, method, tuple(map(float, x)))
+
+
+def day_events(day: pd.DataFrame, *, soc_cs: float | None = None) -> dict[str, list[tuple[float, float, float]]]:
+    """Switching events of one drive, as (midpoint, before, after) coolant temperatures [degC].
+
+    Keys ``alone_off``, ``P1``, ``P2``, ``P3``; only charge-depleting samples count.
+    """
+    soc_cs = float(ALL_PARAMETERS["soc_cs"].value) if soc_cs is None else soc_cs
+    tc = pd.to_numeric(day["coolant_temp_degC"], errors="coerce").interpolate(limit_direction="both").to_numpy(float)
+    eng = pd.to_numeric(day["engine_speed_rpm"], errors="coerce").fillna(0).to_numpy(float) > ENGINE_ON_RPM
+    heat = pd.to_numeric(day["heater_power_W"], errors="coerce").fillna(0).to_numpy(float) > HEATER_ON_W
+    soc = (pd.to_numeric(day["soc_frac"], errors="coerce").interpolate(limit_direction="both").to_numpy(float)
+           if "soc_frac" in day.columns else np.ones(len(day)))
+    cd = soc > soc_cs + SOC_CD_MARGIN
+    out: dict[str, list[tuple[float, float, float]]] = {"alone_off": [], "P1": [], "P2": [], "P3": []}
+    started_cold = bool(eng[0] and heat[0] and cd[0])  # the drive begins with a cold start
+    for k in range(1, len(day)):
+        if not cd[k]:
+            continue
+        ev = (0.5 * (tc[k - 1] + tc[k]), tc[k - 1], tc[k])
+        if eng[k] and not eng[k - 1]:
+            supplemented = heat[max(k - 10, 0):k].any() and not eng[max(k - 10, 0):k].any()
+            if supplemented and k > 30:
+                out["P3"].append(ev)
+            elif heat[k]:
+                started_cold = True
+        if eng[k] and eng[k - 1] and heat[k - 1] and not heat[k] and started_cold:
+            out["alone_off"].append(ev)
+            started_cold = False
+        if eng[k - 1] and not eng[k]:
+            out["P1"].append(ev)
+        if not eng[k] and not eng[k - 1] and heat[k] and not heat[k - 1]:
+            out["P2"].append(ev)
+    return out
+
+
+def recover_heater_rules(days: Mapping[str, pd.DataFrame], *, seed: int = 0,
+                         soc_cs: float | None = None) -> HeaterRules:
+    """Recover the §3.4 thresholds and power levels from charge-depleting drives.
+
+    Parameters
+    ----------
+    days : day_id -> fused day table with ``heater_power_W``, ``coolant_temp_degC``,
+        ``engine_speed_rpm``, ``ambient_temp_degC`` (and ``soc_frac``)
+    seed : seed of the bootstrap intervals
+    soc_cs : charge-sustaining SOC [-] (default the simulator's 0.17)
+
+    Returns
+    -------
+    :class:`HeaterRules`; rules without events keep the simulator default and are named
+    in ``warnings``
+
+    Raises
+    ------
+    ConfigError
+        if a day lacks a needed channel.
+    """
+    rng = np.random.default_rng(seed)
+    need = ("heater_power_W", "coolant_temp_degC", "engine_speed_rpm", "ambient_temp_degC")
+    soc_cs = float(ALL_PARAMETERS["soc_cs"].value) if soc_cs is None else soc_cs
+    events: dict[str, list[tuple[float, float, float]]] = {"alone_off": [], "P1": [], "P2": [], "P3": []}
+    p_alone, p_supp = [], []
+    assisted, electric = [], []
+    for d, df in days.items():
+        miss = [c for c in need if c not in df.columns]
+        if miss:
+            raise ConfigError(f"{d}: heater-rule recovery needs channels {miss}")
+        for k, v in day_events(df, soc_cs=soc_cs).items():
+            events[k].extend(v)
+        eng = df["engine_speed_rpm"].fillna(0).to_numpy(float) > ENGINE_ON_RPM
+        p = df["heater_power_W"].fillna(0).to_numpy(float)
+        tc = df["coolant_temp_degC"].interpolate(limit_direction="both").to_numpy(float)
+        soc = df["soc_frac"].interpolate(limit_direction="both").to_numpy(float) if "soc_frac" in df else np.ones(len(df))
+        cd = soc > soc_cs + SOC_CD_MARGIN
+        on = p > HEATER_ON_W
+        p_alone.extend(p[on & eng & cd & (tc < np.nanmin(tc) + 30.0)])
+        # supplement: engine off, heater on, coolant already warm (after a P1 stop)
+        warm = np.maximum.accumulate(np.where(np.isfinite(tc), tc, -np.inf)) > 40.0
+        p_supp.extend(p[on & ~eng & cd & warm])
+        amb = float(np.nanmedian(df["ambient_temp_degC"].to_numpy(float)))
+        (assisted if (eng & cd).any() else electric).append(amb)
+    est: dict[str, RuleEstimate] = {}
+    warns: list[str] = []
+    labels = {"alone_off": "T_heater_alone_off_degC", "P1": "P1_degC", "P2": "P2_degC", "P3": "P3_degC"}
+    what = {"alone_off": "heater on->off, engine on, after a cold start", "P1": "engine on->off",
+            "P2": "heater off->on, engine off", "P3": "engine off->on after supplementing"}
+    for key, name in labels.items():
+        ev = events[key]
+        e = _estimate(name, [x[0] for x in ev], [(min(x[1:]), max(x[1:])) for x in ev], "degC",
+                      f"median coolant temperature at {what[key]}", rng)
+        if e is None:
+            warns.append(f"{name}: no {what[key]} event in the days; kept at the default "
+                         f"{ALL_PARAMETERS[name].value:g} degC")
+            e = RuleEstimate(name, float(ALL_PARAMETERS[name].value), None, 0, "degC", "default")
+        est[name] = e
+    for name, vals, how in (("P_heater_max_W", p_alone, "heating alone with the engine on (saturated)"),
+                            ("P_heater_reduced_W", p_supp, "supplementing with the engine off")):
+        x = np.asarray(vals, dtype=float)
+        if x.size == 0:
+            warns.append(f"{name}: no samples {how}; kept at the default")
+            est[name] = RuleEstimate(name, float(ALL_PARAMETERS[name].value), None, 0, "W", "default")
+            continue
+        if name == "P_heater_max_W":
+            top = np.percentile(x, 99.0)
+            x = x[x >= 0.98 * top]  # the saturated level, not the modulated part
+        sub = rng.choice(x, size=min(x.size, 5000), replace=False)
+        est[name] = RuleEstimate(name, float(np.median(x)), _bootstrap_median(sub, rng, 500),
+                                 int(x.size), "W", f"median power {how}")
+    name = "T_assist_threshold_degC"
+    default = float(ALL_PARAMETERS[name].value)
+    lo = max(assisted) if assisted else None
+    hi = min(electric) if electric else None
+    if lo is not None and hi is not None and lo < hi:
+        est[name] = RuleEstimate(name, 0.5 * (lo + hi), (lo, hi), len(assisted) + len(electric), "degC",
+                                 "between the warmest engine-assisted and the coldest electric-only day")
+    else:
+        ci = (lo, math.inf) if lo is not None else None
+        est[name] = RuleEstimate(name, default, ci if ci and lo is not None and lo < default else None,
+                                 len(assisted) + len(electric), "degC",
+                                 "default (the days do not bracket the threshold)")
+        warns.append(f"{name}: the days do not bracket the ambient threshold (engine-assisted days up "
+                     f"to {lo}, electric-only from {hi}); kept at the default {default:.3g} degC")
+    return HeaterRules(est, sorted(days), warns)
+
+
+# ----------------------------------------------------------------------------- energy
+def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: int = 1) -> pd.DataFrame:
+    """Integrated-model inputs of a measured drive: ambient, speed, traction power from the
+    speed trace (road load of :mod:`thermid.sim.powertrain`), set-point, occupants."""
+    from thermid.sim.powertrain import VOLT_GEN2, battery_power_W, traction_power_W
+    from thermid.sim.solar import sky_temperature_degC
+
+    t = day_time_s(day)
+    v = pd.to_numeric(day["vehicle_speed_m_s"], errors="coerce").fillna(0).clip(lower=0).to_numpy(float)
+    a = np.gradient(v, t) if v.size > 1 else np.zeros_like(v)
+    amb = pd.to_numeric(day["ambient_temp_degC"], errors="coerce").interpolate(limit_direction="both").to_numpy(float)
+    n = v.size
+    return pd.DataFrame({
+        "ambient_temp_degC": amb, "sky_temp_degC": sky_temperature_degC(amb), "vehicle_speed_m_s": v,
+        "occupants": np.full(n, float(occupants)), "vehicle_on": np.ones(n),
+        "setpoint_degC": np.full(n, float(setpoint_degC)),
+        "traction_battery_power_W": battery_power_W(traction_power_W(v, a, 0.0, VOLT_GEN2), VOLT_GEN2, aux_W=0.0),
+    })
+
+
+def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, float], *,
+                          params: Mapping[str, float] | None = None, setpoint_degC: float = 22.0,
+                          occupants: int = 1) -> dict[str, Any]:
+    """Cumulative heater energy of a drive: integrated model with the rules vs CAN (Fig. 4.11).
+
+    Parameters
+    ----------
+    day : fused drive table (``heater_power_W`` measured; ambient, speed, coolant, cabin,
+        SOC for the initial states)
+    rules : recovered rules (or parameter name -> value)
+    params : further parameter values (e.g. cabin and coolant fits) [their units]
+    setpoint_degC : cabin set-point [degC]
+    occupants : number of occupants [-]
+
+    Returns
+    -------
+    dict with ``time_s`` (T,) [s], ``measured_cum_J`` and ``predicted_cum_J`` (T,) [J],
+    ``measured_J``, ``predicted_J`` [J] and ``error_percent`` (predicted vs measured) [%]
+    """
+    from thermid.sim.model import VehicleModel
+
+    vals = rules.values() if isinstance(rules, HeaterRules) else dict(rules)
+    vals.update(params or {})
+    u = drive_inputs(day, setpoint_degC=setpoint_degC, occupants=occupants)
+    t = day_time_s(day)
+    dt = float(np.median(np.diff(t)))
+
+    def first(c: str, default: float) -> float:
+        if c in day.columns:
+            x = pd.to_numeric(day[c], errors="coerce").dropna()
+            if len(x):
+                return float(x.iloc[0])
+        return default
+
+    amb0 = float(u["ambient_temp_degC"].iloc[0])
+    cab0 = first("cabin_air_temp_degC", first("can_cabin_air_temp_degC", amb0))
+    tc0 = first("coolant_temp_degC", amb0)
+    init = {"cabin_air_temp_degC": cab0, "interior_mass_temp_degC": cab0, "walls_temp_degC": cab0,
+            "coolant_temp_degC": tc0, "heater_loop_temp_degC": first("heater_core_inlet_temp_degC", tc0),
+            "catalyst_temp_degC": first("catalyst_temp_degC", amb0), "hv_battery_temp_degC":
+            first("hv_battery_temp_degC", amb0), "soc_frac": first("soc_frac", 0.91)}
+    model = VehicleModel()
+    known = {k: float(v) for k, v in vals.items() if k in model.parameters}
+    res = model.simulate(u, dt_s=dt, params=known, initial=init)
+    p_pred = res.output("heater_power_W")[0]
+    p_meas = pd.to_numeric(day["heater_power_W"], errors="coerce").fillna(0).clip(lower=0).to_numpy(float)
+    cum_p = np.cumsum(p_pred) * dt
+    cum_m = np.cumsum(p_meas) * dt
+    if cum_m[-1] <= 0:
+        raise FitError("the drive has no measured heater energy to compare with")
+    return {"time_s": t, "measured_cum_J": cum_m, "predicted_cum_J": cum_p,
+            "measured_J": float(cum_m[-1]), "predicted_J": float(cum_p[-1]),
+            "error_percent": float(100.0 * (cum_p[-1] - cum_m[-1]) / cum_m[-1])}
+
+
+def validate_heater_energy(rules: HeaterRules, days: Mapping[str, pd.DataFrame], *,
+                           params: Mapping[str, float] | None = None,
+                           setpoints: Mapping[str, float] | None = None) -> HeaterRules:
+    """Fill ``rules.heldout`` with the cumulative-energy comparison of each held-out drive."""
+    for d, df in days.items():
+        sp = (setpoints or {}).get(d, 22.0)
+        r = predict_heater_energy(df, rules, params=params, setpoint_degC=sp)
+        rules.heldout[d] = {"measured_J": r["measured_J"], "predicted_J": r["predicted_J"],
+                            "error_percent": r["error_percent"]}
+    return rules
+
+
+def synthetic_cd_drive(*, seed: int = 0, ambient_degC: float = -7.0, truth: Mapping[str, float] | None = None,
+                       n_cycles: int = 2, noise_K: float = 0.2) -> pd.DataFrame:
+    """A seeded charge-depleting cold drive (MTUDC repeated) from the integrated model.
+
+    For tests and benchmarks (not thesis data); ``truth`` overrides parameter values.
+    """
+    from thermid.ident.coolant import day_from_sim
+    from thermid.sim.cycles import DriveCycle, mtudc_cycle
+    from thermid.sim.model import VehicleModel
+    from thermid.sim.trip import TripConditions, initial_states, trip_inputs
+
+    rng = np.random.default_rng(seed)
+    c = mtudc_cycle(seed)
+    t = np.concatenate([c.time_s + i * (c.time_s[-1] + 1.0) for i in range(n_cycles)])
+    cyc = DriveCycle("mtudc_x", t, np.tile(c.speed_m_s, n_cycles), "synthetic")
+    cond = TripConditions(cycle=cyc, ambient_temp_degC=ambient_degC)
+    u = trip_inputs(cond)
+    model = VehicleModel()
+    if truth:
+        model = model.with_parameters(**{k: float(v) for k, v in truth.items()})
+    res = model.simulate(u, dt_s=1.0, initial=initial_states(cond))
+    return day_from_sim(res.frame(0), u, rng, noise_K=noise_K)
+
+
+__all__ = ["HeaterRules", "RuleEstimate", "day_events", "drive_inputs", "predict_heater_energy",
+           "recover_heater_rules", "synthetic_cd_drive", "validate_heater_energy"]
+

@@ -1,0 +1,732 @@
+"""A test day as a fit problem on the whole-vehicle simulator in prescribed mode.
+
+:class:`SimDayProblem` implements the :class:`~thermid.ident.problem.DayProblem` protocol
+on :class:`thermid.sim.model.VehicleModel` with ``control="prescribed"``: the measured
+HVAC supply air (temperature and mass flow), the test heater, ambient, speed, occupants
+and the solar loads drive the node equations, Eq. (3.1)-(3.3) with the heat flows of
+Eq. (3.4)-(3.10), and one compiled call simulates a whole batch of parameter sets (the
+engine's finite-difference Jacobian is a single call per day).
+
+The problem is model-agnostic: ``effects=`` picks the effects switched on, ``outputs=``
+the measured channels and the model outputs they are compared with, ``reset_states=``
+which states are re-initialised from measurements, and ``initial_parameters=`` which
+parameters are initial states. The cabin defaults are:
+
+* output ``cabin_air_temp_degC`` (mean of the five EasyLog sensors, Fig. 4.3) compared
+  with the air-node state ``cabin_air_temp_degC``, or with ``cabin_sensor_temp_degC``
+  when the ``sensor_lag`` effect is on;
+* ``T_i`` (and the sensor state) start at the first measurement;
+* ``T_m0`` [degC], ``T_w0`` [degC], the initial interior-mass and wall temperatures,
+  are per-day parameters (their first guess is the first cabin measurement: a soaked car).
+
+Resampling
+----------
+The 1 Hz fused table is averaged onto a grid of ``step_s`` (e.g. 10 s). The simulator
+holds an input over a step (zero-order hold from ``t_k`` to ``t_k + step``), so inputs
+are averaged over ``[t_k, t_k + step)``; the model output at ``t_k`` is a state at that
+instant, so measurements are averaged over the centred window
+``[t_k - step/2, t_k + step/2)``. Missing inputs are linearly interpolated (with a
+:class:`~thermid.errors.DataQualityWarning` naming the channel); missing measurements
+stay NaN and are left out of the residuals.
+
+Inputs derived from the table
+-----------------------------
+=========================  ==============================================================
+model input                from
+=========================  ==============================================================
+ambient_temp_degC          ``ambient_temp_degC`` (CAN), else ``weather_air_temp_degC``
+supply_air_temp_degC       ``supply_air_temp_degC``
+supply_mass_flow_kg_s      ``supply_mass_flow_kg_s`` if present, else blower curve (§2.4,
+                           Fig. 4.2) at the fan setting of ``blower_pct``, the vent mode and
+                           the engine state, times the inlet-air density at ambient
+solar_wall_W, solar_glass_W  :func:`thermid.sim.solar.cabin_solar_inputs` from ``ghi_W_m2``,
+                           the site and heading of the manifest (Eq. (3.9)-(3.12))
+sky_temp_degC              Swinbank clear sky from ambient, or ambient (``sky_temp=
+                           "ambient"``: indoors, the room walls are the "sky")
+occupants                  manifest ``occupants`` while the vehicle is on, else 0
+vehicle_on                 ``vehicle_on`` column, else 1 where any of the CAN channels
+                           ``blower_pct``, ``vehicle_speed_m_s``, ``hv_battery_voltage_V``,
+                           ``engine_speed_rpm`` is present (the bus is awake), else 0
+others                     a column of the same name (``test_heater_power_W``,
+                           ``vehicle_speed_m_s``, ``fuel_rate_kg_s``, ``engine_on``, ...)
+=========================  ==============================================================
+
+k-step-ahead prediction
+-----------------------
+:meth:`SimDayProblem.simulate_k_step` simulates in chunks of ``k`` samples. At the start
+of each chunk the ``reset_states`` (cabin air, and the sensor state when it is an
+output) are set to the measurement of that sample (kept at the simulated value where the
+measurement is missing); the unmeasured states (``T_m``, ``T_w``, ...) carry on from the
+free run of the previous chunk. The controller memory (catalyst heat-up clock) is not
+carried across chunks, so catalyst problems should use the free run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from thermid.errors import ConfigError, DataQualityWarning
+from thermid.sim.blower import (
+    BlowerCurve,
+    air_density_kg_m3,
+    blower_pct_to_setting,
+    default_blower_curve,
+)
+from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
+from thermid.sim.layout import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+from thermid.sim.model import VehicleModel, simulate_with_user_params
+from thermid.sim.parameters import Parameter, ParameterSet
+from thermid.sim.solar import cabin_solar_inputs, sky_temperature_degC
+
+CABIN_OUTPUT = "cabin_air_temp_degC"
+CABIN_SENSOR_CHANNELS: tuple[str, ...] = (
+    "cabin_ip_temp_degC", "cabin_front_head_temp_degC", "cabin_rear_head_temp_degC",
+    "cabin_footwell_temp_degC", "cabin_rear_shelf_temp_degC",
+)
+"""The five EasyLog cabin channels whose mean is ``cabin_air_temp_degC``."""
+
+INITIAL_STATE_PARAMETERS: dict[str, str] = {
+    "T_i0": "cabin_air_temp_degC",
+    "T_m0": "interior_mass_temp_degC",
+    "T_w0": "walls_temp_degC",
+    "T_s0": "cabin_sensor_temp_degC",
+    "T_c0": "coolant_temp_degC",
+    "T_hl0": "heater_loop_temp_degC",
+    "T_cat0": "catalyst_temp_degC",
+    "T_b0": "hv_battery_temp_degC",
+}
+"""Initial-state parameter name -> simulator state it sets [degC]."""
+
+CAN_AWAKE_CHANNELS: tuple[str, ...] = (
+    "blower_pct", "vehicle_speed_m_s", "hv_battery_voltage_V", "engine_speed_rpm",
+)
+DEFAULT_ALBEDO = 0.2
+
+
+def initial_state_parameter(name: str, value: float = 20.0, *, vary: bool = True,
+                            description: str | None = None) -> Parameter:
+    """A per-day initial-state :class:`Parameter` [degC] (bounds -60..150 degC).
+
+    Parameters
+    ----------
+    name : key of :data:`INITIAL_STATE_PARAMETERS`, e.g. ``"T_m0"``
+    value : start value [degC]
+    vary : free in the fit
+    description : one line; default names the state
+    """
+    if name not in INITIAL_STATE_PARAMETERS:
+        raise ConfigError(f"unknown initial-state parameter {name!r}; known: "
+                          f"{sorted(INITIAL_STATE_PARAMETERS)}")
+    return Parameter(name, float(value), "degC", -60.0, 150.0, vary=vary, per_day=True,
+                     description=description or f"initial {INITIAL_STATE_PARAMETERS[name]}")
+
+
+# ----------------------------------------------------------------------------- resampling
+def _interval_means(t: np.ndarray, x: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Mean of the finite samples of x with edges[j] <= t < edges[j+1]; NaN if none."""
+    idx = np.searchsorted(edges, t, side="right") - 1
+    ok = np.isfinite(x) & (idx >= 0) & (idx < edges.size - 1)
+    n = edges.size - 1
+    s = np.bincount(idx[ok], weights=x[ok], minlength=n)[:n]
+    c = np.bincount(idx[ok], minlength=n)[:n]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(c > 0, s / np.maximum(c, 1), np.nan)
+
+
+def _fill_input(name: str, x: np.ndarray, day_id: str, default: float | None = None) -> np.ndarray:
+    bad = ~np.isfinite(x)
+    if not bad.any():
+        return x
+    if bad.all():
+        if default is None:
+            raise ConfigError(f"{day_id}: input {name!r} has no valid sample")
+        return np.full_like(x, default)
+    warnings.warn(
+        f"{day_id}: input {name!r} missing in {int(bad.sum())} of {x.size} fit steps; "
+        "interpolated linearly (inspect the day's ingest report for gaps)",
+        DataQualityWarning, stacklevel=4)
+    i = np.arange(x.size)
+    return np.interp(i, i[~bad], x[~bad])
+
+
+def _manifest_dict(manifest: Any) -> dict[str, Any]:
+    if manifest is None:
+        return {}
+    if hasattr(manifest, "model_dump"):
+        manifest = manifest.model_dump()
+    m = dict(manifest)
+    if "manifest" in m and isinstance(m["manifest"], Mapping):  # a lake day report
+        m = dict(m["manifest"])
+    return m
+
+
+def supply_mass_flow_from_blower(
+    blower_pct: np.ndarray,
+    curve: BlowerCurve,
+    *,
+    vent_mode: np.ndarray | None = None,
+    engine_on: np.ndarray | None = None,
+    inlet_air_temp_degC: np.ndarray | float = 20.0,
+) -> np.ndarray:
+    """HVAC supply air mass flow [kg s^-1] from the CAN fan command (§2.4, Fig. 4.2).
+
+    Parameters
+    ----------
+    blower_pct : fan command 0..100 [%]; NaN (bus asleep) counts as off
+    curve : blower curve, fan setting -> volume flow [m^3 s^-1]; the setting scale is
+        0..max(curve.fan_settings)
+    vent_mode : 0 face, 1 defrost, per sample [-]; default face
+    engine_on : 0/1 per sample [-]; default off
+    inlet_air_temp_degC : air temperature at the blower inlet, for the density [degC]
+    """
+    pct = np.nan_to_num(np.asarray(blower_pct, dtype=float), nan=0.0)
+    n_set = int(round(max(curve.fan_settings)))
+    setting = blower_pct_to_setting(pct, n_set)
+    vent = np.zeros(pct.shape) if vent_mode is None else np.nan_to_num(np.asarray(vent_mode, float))
+    eng = np.zeros(pct.shape) if engine_on is None else np.nan_to_num(np.asarray(engine_on, float))
+    rho = air_density_kg_m3(np.broadcast_to(np.asarray(inlet_air_temp_degC, float), pct.shape))
+    out = np.zeros(pct.shape)
+    for v, mode in ((0, "face"), (1, "defrost")):
+        for e in (0, 1):
+            sel = ((vent >= 0.5) == bool(v)) & ((eng >= 0.5) == bool(e))
+            if sel.any():
+                out[sel] = rho[sel] * curve.volume_flow_m3_s(setting[sel], mode, bool(e))
+    return out
+
+
+def day_inputs(
+    frame: pd.DataFrame,
+    manifest: Any = None,
+    *,
+    step_s: float = 10.0,
+    blower: BlowerCurve | None = None,
+    sky_temp: str = "swinbank",
+    day_id: str = "day",
+) -> tuple[np.ndarray, pd.DatetimeIndex | None, dict[str, np.ndarray]]:
+    """Model inputs of a fused day on the fit grid (table in the module docstring).
+
+    Parameters
+    ----------
+    frame : fused day (canonical channels), with ``time_s`` [s] (or ``time_utc``)
+    manifest : the day's manifest or lake day report (site, heading, occupants)
+    step_s : fit step [s]
+    blower : blower curve for the supply mass flow; default
+        :func:`thermid.sim.blower.default_blower_curve`
+    sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
+    day_id : used in messages
+
+    Returns
+    -------
+    time_s : (T,) grid [s] (starting at 0)
+    time_utc : (T,) UTC grid times, or ``None`` without a ``time_utc`` column
+    inputs : input name -> (T,) values on the grid [channel units]
+    """
+    if sky_temp not in ("swinbank", "ambient"):
+        raise ConfigError(f"sky_temp must be 'swinbank' or 'ambient', got {sky_temp!r}")
+    if not step_s > 0:
+        raise ConfigError(f"step_s must be > 0, got {step_s}")
+    m = _manifest_dict(manifest)
+    t = _time_s(frame)
+    grid = _grid(t, step_s)
+    if grid.size < 2:
+        raise ConfigError(f"{day_id}: day shorter than two fit steps of {step_s} s")
+    edges = np.r_[grid, grid[-1] + step_s]
+    n = grid.size
+
+    def mean(col: str) -> np.ndarray:
+        return _interval_means(t, frame[col].to_numpy(dtype=float), edges)
+
+    cols = set(frame.columns)
+    u: dict[str, np.ndarray] = {}
+    if "ambient_temp_degC" in cols and np.isfinite(frame["ambient_temp_degC"].to_numpy(float)).any():
+        amb = mean("ambient_temp_degC")
+        if "weather_air_temp_degC" in cols:  # bus asleep: the weather station fills in
+            w = mean("weather_air_temp_degC")
+            amb = np.where(np.isfinite(amb), amb, w)
+    elif "weather_air_temp_degC" in cols:
+        amb = mean("weather_air_temp_degC")
+    else:
+        raise ConfigError(f"{day_id}: needs 'ambient_temp_degC' or 'weather_air_temp_degC'")
+    u["ambient_temp_degC"] = _fill_input("ambient_temp_degC", amb, day_id)
+    # vehicle on: explicit column, else the CAN bus is awake
+    if "vehicle_on" in cols:
+        von = np.nan_to_num(mean("vehicle_on"), nan=0.0)
+    else:
+        awake = np.zeros(len(frame), dtype=bool)
+        for c in CAN_AWAKE_CHANNELS:
+            if c in cols:
+                awake |= np.isfinite(frame[c].to_numpy(float))
+        von = np.nan_to_num(_interval_means(t, awake.astype(float), edges), nan=0.0)
+    u["vehicle_on"] = von
+    u["occupants"] = float(m.get("occupants", 0) or 0) * (von > 0.5)
+    # every other model input carried by a column of the same name
+    skip = {"ambient_temp_degC", "vehicle_on", "occupants", "sky_temp_degC", "solar_wall_W",
+            "solar_glass_W", "supply_mass_flow_kg_s"}
+    zero_default = {"test_heater_power_W", "vehicle_speed_m_s", "fuel_rate_kg_s", "engine_on",
+                    "engine_speed_rpm", "heater_power_W", "compressor_power_W", "heater_on",
+                    "hv_battery_current_A", "battery_heater_W"}
+    for name in INPUT_NAMES:
+        if name in skip or name not in cols:
+            continue
+        x = mean(name)
+        if name in zero_default:
+            x = np.nan_to_num(x, nan=0.0)  # bus asleep: no speed, no fuel, heater off
+        u[name] = x
+    if "supply_air_temp_degC" in u:
+        sup = u["supply_air_temp_degC"]
+    else:
+        sup = np.full(n, np.nan)
+    # supply mass flow (measured column, else blower curve x fan setting)
+    if "supply_mass_flow_kg_s" in cols:
+        mdot = np.nan_to_num(mean("supply_mass_flow_kg_s"), nan=0.0)
+    elif "blower_pct" in cols:
+        mdot = supply_mass_flow_from_blower(
+            mean("blower_pct"), blower or default_blower_curve(),
+            vent_mode=np.round(mean("vent_mode")) if "vent_mode" in cols else None,
+            engine_on=np.round(mean("engine_on")) if "engine_on" in cols else None,
+            inlet_air_temp_degC=u["ambient_temp_degC"])
+    else:
+        mdot = np.zeros(n)
+    no_sup = ~np.isfinite(sup) & (mdot > 0)
+    if no_sup.any():
+        warnings.warn(
+            f"{day_id}: blower on but no supply_air_temp_degC in {int(no_sup.sum())} fit "
+            "steps; supply flow set to 0 there (log the supply-air message)",
+            DataQualityWarning, stacklevel=3)
+        mdot = np.where(no_sup, 0.0, mdot)
+    u["supply_mass_flow_kg_s"] = mdot
+    u["supply_air_temp_degC"] = np.where(np.isfinite(sup), sup, u["ambient_temp_degC"]) \
+        if np.isfinite(sup).any() else u["ambient_temp_degC"].copy()
+    # solar loads, Eq. (3.9)-(3.12), at the step midpoints
+    time_utc = None
+    if "time_utc" in cols:
+        t0 = pd.Timestamp(frame["time_utc"].iloc[0])
+        t0 = t0.tz_localize("UTC") if t0.tzinfo is None else t0.tz_convert("UTC")
+        time_utc = pd.DatetimeIndex(t0 + pd.to_timedelta(grid - t[0], unit="s"))
+    site = m.get("site") or {}
+    if hasattr(site, "model_dump"):
+        site = site.model_dump()
+    if "ghi_W_m2" in cols and np.isfinite(frame["ghi_W_m2"].to_numpy(float)).any():
+        if time_utc is None or not site:
+            raise ConfigError(f"{day_id}: ghi_W_m2 present but no time_utc column or no "
+                              "manifest site; the solar loads need both")
+        ghi = _fill_input("ghi_W_m2", mean("ghi_W_m2"), day_id, 0.0)
+        alb = mean("albedo_frac") if "albedo_frac" in cols else np.full(n, np.nan)
+        alb = np.where(np.isfinite(alb), alb, DEFAULT_ALBEDO)
+        mid = time_utc + pd.to_timedelta(step_s / 2.0, unit="s")
+        sol = cabin_solar_inputs(mid, np.clip(ghi, 0.0, None), float(site["latitude_deg"]),
+                                 float(site["longitude_deg"]), float(m.get("heading_deg", 0.0) or 0.0),
+                                 alb, altitude_m=float(site.get("altitude_m", 0.0) or 0.0))
+        u["solar_wall_W"] = sol["solar_wall_W"].to_numpy()
+        u["solar_glass_W"] = sol["solar_glass_W"].to_numpy()
+    else:
+        u["solar_wall_W"] = np.zeros(n)
+        u["solar_glass_W"] = np.zeros(n)
+    u["sky_temp_degC"] = (u["ambient_temp_degC"].copy() if sky_temp == "ambient"
+                          else sky_temperature_degC(u["ambient_temp_degC"]))
+    for k, v in u.items():
+        if k not in ("supply_air_temp_degC",):
+            u[k] = _fill_input(k, np.asarray(v, dtype=float), day_id, 0.0)
+    return grid - t[0], time_utc, u
+
+
+def _grid(t: np.ndarray, step_s: float) -> np.ndarray:
+    """Fit grid t0 + step/2, t0 + 3 step/2, ... [s]: every centred measurement window
+    [t_k - step/2, t_k + step/2) lies inside the data (the first one too, so the
+    initial air temperature is a full-window average)."""
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    n = int(math.floor((t[-1] + dt - t[0]) / step_s + 1e-9))
+    return t[0] + step_s * (np.arange(n) + 0.5)
+
+
+def _time_s(frame: pd.DataFrame) -> np.ndarray:
+    if "time_s" in frame.columns:
+        t = frame["time_s"].to_numpy(dtype=float)
+    elif "time_utc" in frame.columns:
+        tu = pd.to_datetime(frame["time_utc"], utc=True)
+        t = (tu - tu.iloc[0]).dt.total_seconds().to_numpy()
+    else:
+        raise ConfigError("the day table needs a 'time_s' or a 'time_utc' column")
+    if t.size < 2 or np.any(np.diff(t) <= 0) or not np.isfinite(t).all():
+        raise ConfigError("the day table's time axis must be finite and strictly increasing")
+    return t
+
+
+def measured_outputs(frame: pd.DataFrame, names: Sequence[str], *, step_s: float = 10.0
+                     ) -> np.ndarray:
+    """Measured channels on the fit grid, (T, n_out), centred ``step_s`` averages.
+
+    ``cabin_air_temp_degC`` missing from the table is the mean of the five EasyLog
+    channels (:data:`CABIN_SENSOR_CHANNELS`) that are present.
+
+    Parameters
+    ----------
+    frame : fused day with ``time_s`` or ``time_utc``
+    names : measured channels [channel units]
+    step_s : fit step [s]
+    """
+    t = _time_s(frame)
+    grid = _grid(t, step_s)
+    centred = np.r_[grid - step_s / 2.0, grid[-1] + step_s / 2.0]
+    out = np.empty((grid.size, len(names)))
+    for j, name in enumerate(names):
+        if name in frame.columns:
+            x = frame[name].to_numpy(dtype=float)
+        elif name == CABIN_OUTPUT and any(c in frame.columns for c in CABIN_SENSOR_CHANNELS):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                x = np.nanmean(np.column_stack(
+                    [frame[c].to_numpy(float) for c in CABIN_SENSOR_CHANNELS if c in frame.columns]),
+                    axis=1)
+        else:
+            raise ConfigError(f"measured channel {name!r} not in the day table")
+        out[:, j] = _interval_means(t, x, centred)
+    return out
+
+
+def frame_hash(frame: pd.DataFrame) -> str:
+    """sha256 of a table's values and column names (stable across runs)."""
+    h = hashlib.sha256()
+    for c in frame.columns:
+        h.update(str(c).encode())
+        v = frame[c]
+        if isinstance(v.dtype, pd.DatetimeTZDtype) or np.issubdtype(v.dtype, np.datetime64):
+            h.update(pd.to_datetime(v, utc=True).astype("int64").to_numpy().tobytes())
+        else:
+            h.update(np.ascontiguousarray(pd.to_numeric(v, errors="coerce").to_numpy(float)).tobytes())
+    return h.hexdigest()
+
+
+# ----------------------------------------------------------------------------- problem
+class SimDayProblem:
+    """One test day as a :class:`~thermid.ident.problem.DayProblem` on the simulator.
+
+    Parameters
+    ----------
+    day_id : ``"<vehicle>/<test_day>"``
+    time_s : uniform fit grid, shape (T,) [s]
+    inputs : model input name -> (T,) values [channel units] (see
+        :data:`thermid.sim.layout.INPUT_NAMES`; ``ambient_temp_degC`` required)
+    measured : (T, n_out) or (T,) measured outputs [channel units]; NaN = missing
+    output_names : measured channel names, one per column of ``measured``
+    model_outputs : measured channel -> simulator output it is compared with (names of
+        :data:`thermid.sim.layout.OUTPUT_NAMES`); default: the same name, except
+        ``cabin_air_temp_degC`` -> ``cabin_sensor_temp_degC`` when ``sensor_lag`` is on
+    effects : effects switched on (registry names); default the cabin set
+        :data:`thermid.sim.builtin_effects.CABIN_EFFECTS_DEFAULT`
+    base_parameters : values of parameters not passed to :meth:`simulate` [their units];
+        default the simulator defaults
+    initial_parameters : parameter name -> state it initialises; default
+        :data:`INITIAL_STATE_PARAMETERS`
+    reset_states : state -> measured channel that sets it at the start (and every ``k``
+        samples in :meth:`simulate_k_step`); default: every state in ``model_outputs``
+        values from its measured channel, and ``cabin_air_temp_degC`` when the sensor
+        state is the output
+    n_sub : Euler sub-steps per fit step [-]
+    data_hash : hash of the lake data behind the day
+    time_utc : (T,) UTC times of the grid (kept for reports), optional
+    """
+
+    def __init__(
+        self,
+        day_id: str,
+        time_s: np.ndarray,
+        inputs: Mapping[str, np.ndarray],
+        measured: np.ndarray,
+        *,
+        output_names: Sequence[str] = (CABIN_OUTPUT,),
+        model_outputs: Mapping[str, str] | None = None,
+        effects: Sequence[str] = CABIN_EFFECTS_DEFAULT,
+        base_parameters: Mapping[str, float] | None = None,
+        initial_parameters: Mapping[str, str] | None = None,
+        reset_states: Mapping[str, str] | None = None,
+        n_sub: int = 1,
+        data_hash: str | None = None,
+        time_utc: pd.DatetimeIndex | None = None,
+    ) -> None:
+        self.day_id = str(day_id)
+        self.time_s = np.ascontiguousarray(time_s, dtype=np.float64)
+        n = self.time_s.size
+        if n < 2:
+            raise ConfigError(f"{day_id}: a fit problem needs >= 2 samples")
+        dt = np.diff(self.time_s)
+        if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * dt.mean():
+            raise ConfigError(f"{day_id}: time_s must be a uniform increasing grid")
+        self.dt_s = float(dt.mean())
+        self.output_names = tuple(output_names)
+        meas = np.asarray(measured, dtype=np.float64)
+        self.measured = meas.reshape(-1, 1) if meas.ndim == 1 else meas
+        if self.measured.shape != (n, len(self.output_names)):
+            raise ConfigError(f"{day_id}: measured has shape {self.measured.shape}, expected "
+                              f"({n}, {len(self.output_names)})")
+        self.effects = tuple(effects)
+        self.inputs = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in inputs.items()}
+        for k, v in self.inputs.items():
+            if v.shape != (n,):
+                raise ConfigError(f"{day_id}: input {k!r} has shape {v.shape}, expected ({n},)")
+            if not np.isfinite(v).all():
+                raise ConfigError(f"{day_id}: input {k!r} has non-finite values; fill them first")
+        if "ambient_temp_degC" not in self.inputs:
+            raise ConfigError(f"{day_id}: inputs need 'ambient_temp_degC' [degC]")
+        lag = "sensor_lag" in self.effects
+        mo = dict(model_outputs or {})
+        for o in self.output_names:
+            mo.setdefault(o, "cabin_sensor_temp_degC" if (o == CABIN_OUTPUT and lag) else o)
+        unknown = sorted({v for v in mo.values() if v not in OUTPUT_NAMES})
+        if unknown:
+            raise ConfigError(f"{day_id}: model outputs {unknown} unknown; the simulator has "
+                              f"{list(OUTPUT_NAMES)}")
+        self.model_outputs = {o: mo[o] for o in self.output_names}
+        self._cols = [OUTPUT_NAMES.index(self.model_outputs[o]) for o in self.output_names]
+        self.initial_parameters = dict(INITIAL_STATE_PARAMETERS if initial_parameters is None
+                                       else initial_parameters)
+        bad = [s for s in self.initial_parameters.values() if s not in STATE_NAMES]
+        if bad:
+            raise ConfigError(f"initial_parameters name unknown states {bad}; states: {STATE_NAMES}")
+        if reset_states is None:
+            rs = {}
+            for o in self.output_names:
+                s = self.model_outputs[o]
+                if s in STATE_NAMES:
+                    rs[s] = o
+                    if s == "cabin_sensor_temp_degC":
+                        rs["cabin_air_temp_degC"] = o
+        else:
+            rs = dict(reset_states)
+        for s, o in rs.items():
+            if s not in STATE_NAMES or o not in self.output_names:
+                raise ConfigError(f"reset_states {s!r} <- {o!r}: state must be one of "
+                                  f"{STATE_NAMES} and channel one of {self.output_names}")
+        self.reset_states = rs
+        self.n_sub = int(n_sub)
+        if self.n_sub < 1:
+            raise ConfigError(f"n_sub must be >= 1, got {n_sub}")
+        self.data_hash = data_hash
+        self.time_utc = time_utc
+        self.model = VehicleModel(effects=self.effects, control="prescribed")
+        self.base_parameters = dict(base_parameters or {})
+        unknown_p = [k for k in self.base_parameters if k not in self.model.parameters]
+        if unknown_p:
+            raise ConfigError(f"{day_id}: unknown base parameters {unknown_p}")
+        self._first = {o: self._first_finite(j) for j, o in enumerate(self.output_names)}
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_frame(
+        cls,
+        frame: pd.DataFrame,
+        manifest: Any = None,
+        *,
+        day_id: str | None = None,
+        step_s: float = 10.0,
+        outputs: Sequence[str] | Mapping[str, str] = (CABIN_OUTPUT,),
+        effects: Sequence[str] = CABIN_EFFECTS_DEFAULT,
+        sensor_lag: bool = False,
+        blower: BlowerCurve | None = None,
+        sky_temp: str = "swinbank",
+        n_sub: int | None = None,
+        base_parameters: Mapping[str, float] | None = None,
+        initial_parameters: Mapping[str, str] | None = None,
+        reset_states: Mapping[str, str] | None = None,
+        data_hash: str | None = None,
+    ) -> SimDayProblem:
+        """Build the problem from a fused day table (or any table of canonical channels).
+
+        Parameters
+        ----------
+        frame : 1 Hz (or any rate) table with ``time_s`` or ``time_utc`` [s]
+        manifest : the day's manifest or lake day report (site, heading_deg, occupants)
+        day_id : default ``"<vehicle_id>/<test_day>"`` from the manifest, else ``"day"``
+        step_s : fit step [s]; inputs and measurements are averaged to it
+        outputs : measured channel names, or measured channel -> simulator output
+        effects : effects switched on
+        sensor_lag : add the ``sensor_lag`` effect (the output becomes the lagged sensor
+            state ``cabin_sensor_temp_degC``, time constant ``tau_sensor_s`` [s])
+        blower : blower curve for supply mass flow from ``blower_pct`` (default curve if
+            ``None``)
+        sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
+        n_sub : Euler sub-steps per step; default ceil(step_s / 2 s)
+        base_parameters, initial_parameters, reset_states : see the class
+        data_hash : default the sha256 of ``frame``
+        """
+        m = _manifest_dict(manifest)
+        if day_id is None:
+            day_id = (f"{m['vehicle_id']}/{m['test_day']}" if "vehicle_id" in m and "test_day" in m
+                      else "day")
+        effs = tuple(effects)
+        if sensor_lag and "sensor_lag" not in effs:
+            effs = effs + ("sensor_lag",)
+        t, tu, u = day_inputs(frame, m, step_s=step_s, blower=blower, sky_temp=sky_temp,
+                              day_id=day_id)
+        if isinstance(outputs, Mapping):
+            names, mo = tuple(outputs), dict(outputs)
+        else:
+            names, mo = tuple(outputs), None
+        y = measured_outputs(frame, names, step_s=step_s)
+        return cls(day_id, t, u, y, output_names=names, model_outputs=mo, effects=effs,
+                   base_parameters=base_parameters, initial_parameters=initial_parameters,
+                   reset_states=reset_states,
+                   n_sub=int(math.ceil(step_s / 2.0)) if n_sub is None else n_sub,
+                   data_hash=frame_hash(frame) if data_hash is None else data_hash,
+                   time_utc=tu)
+
+    # ------------------------------------------------------------------ helpers
+    def _first_finite(self, j: int) -> float | None:
+        y = self.measured[:, j]
+        ok = np.flatnonzero(np.isfinite(y))
+        return None if ok.size == 0 else float(y[ok[0]])
+
+    def initial_guess(self, name: str) -> float | None:
+        """Data-based start of a per-day parameter [degC]: the first measurement of the
+        state's channel if it is measured, else the first cabin-air measurement (a soaked
+        car: T_m0 = T_w0 = T_i0), else ``None``."""
+        state = self.initial_parameters.get(name)
+        if state is None:
+            return None
+        for s, o in self.reset_states.items():
+            if s == state and self._first.get(o) is not None:
+                return self._first[o]
+        for o in self.output_names:
+            if self.model_outputs[o] == state and self._first[o] is not None:
+                return self._first[o]
+        if state in ("interior_mass_temp_degC", "walls_temp_degC", "cabin_air_temp_degC",
+                     "cabin_sensor_temp_degC"):
+            for o in self.output_names:
+                if self.model_outputs[o] in ("cabin_air_temp_degC", "cabin_sensor_temp_degC"):
+                    return self._first[o]
+            return float(self.inputs["ambient_temp_degC"][0])
+        return None
+
+    def _split(self, params: Mapping[str, np.ndarray]) -> tuple[dict, dict, int]:
+        arrs = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in params.items()}
+        b = max([a.size for a in arrs.values()] + [1])
+        model_p = {k: np.full(b, float(v)) for k, v in self.base_parameters.items()}
+        init: dict[str, np.ndarray] = {}
+        for k, a in arrs.items():
+            if a.size not in (1, b):
+                raise ConfigError(f"parameter {k!r} has batch size {a.size}, others {b}")
+            a = np.broadcast_to(a, (b,)).astype(np.float64)
+            if k in self.initial_parameters:
+                init[self.initial_parameters[k]] = a
+            elif k in self.model.parameters:
+                model_p[k] = a
+            else:
+                raise ConfigError(f"{self.day_id}: unknown parameter {k!r} (effects on: "
+                                  f"{list(self.effects)})")
+        for s, o in self.reset_states.items():
+            if s not in init and self._first.get(o) is not None:
+                init[s] = np.full(b, self._first[o])
+        for name, s in self.initial_parameters.items():
+            if s not in init:
+                g = self.initial_guess(name)
+                if g is not None:
+                    init[s] = np.full(b, g)
+        if "cabin_sensor_temp_degC" not in init and "cabin_air_temp_degC" in init:
+            init["cabin_sensor_temp_degC"] = init["cabin_air_temp_degC"]
+        if not model_p:
+            model_p["C_i"] = np.full(b, self.model.parameters["C_i"].value)
+        return model_p, init, b
+
+    def _run(self, inputs: Mapping[str, np.ndarray], model_p, init) -> np.ndarray:
+        res = simulate_with_user_params(self.model, inputs, params=model_p, initial=init,
+                                        dt_s=self.dt_s, n_sub=self.n_sub)
+        return res.outputs
+
+    # ------------------------------------------------------------------ protocol
+    def simulate(self, params: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Free-run outputs (B, T, n_out) [channel units] for params name -> (B,).
+
+        Parameters
+        ----------
+        params : simulator parameters and initial-state parameters (``T_m0``, ``T_w0``,
+            ...) by name, each (B,) or scalar [their units]
+        """
+        model_p, init, _ = self._split(params)
+        return self._run(self.inputs, model_p, init)[:, :, self._cols]
+
+    def simulate_k_step(self, params: Mapping[str, np.ndarray], k: int) -> np.ndarray:
+        """k-step-ahead prediction (B, T, n_out) [channel units].
+
+        Every ``k`` samples the ``reset_states`` are set to their measurement; the other
+        states carry on from the free run (module docstring).
+
+        Parameters
+        ----------
+        params : as :meth:`simulate`
+        k : prediction horizon [samples], >= 1
+        """
+        k = int(k)
+        if k < 1:
+            raise ConfigError(f"k must be >= 1, got {k}")
+        model_p, init, b = self._split(params)
+        n = self.time_s.size
+        out = np.empty((b, n, len(self._cols)))
+        state = None
+        for s in range(0, n, k):
+            e = min(s + k + 1, n)
+            if state is None:
+                start = dict(init)
+            else:
+                start = {name: state[:, i].copy() for i, name in enumerate(STATE_NAMES)}
+                for st, o in self.reset_states.items():
+                    y = self.measured[s, self.output_names.index(o)]
+                    if np.isfinite(y):
+                        start[st] = np.full(b, y)
+            chunk = {name: v[s:e] for name, v in self.inputs.items()}
+            res = self._run(chunk, model_p, start)
+            m = min(k, n - s)
+            out[:, s:s + m] = res[:, :m][:, :, self._cols]
+            state = res[:, -1, : len(STATE_NAMES)] if e - s > m else None
+            if state is None:
+                break
+        return out
+
+    def inputs_frame(self) -> pd.DataFrame:
+        """The model inputs on the fit grid as a table (``time_s`` first)."""
+        df = pd.DataFrame(self.inputs)
+        df.insert(0, "time_s", self.time_s)
+        return df
+
+
+def parameters_for(problem: SimDayProblem, free: Sequence[str],
+                   fixed_values: Mapping[str, float] | None = None,
+                   per_day: Sequence[str] = (), *, per_day_vary: bool = True) -> ParameterSet:
+    """A :class:`ParameterSet` over the simulator parameters of ``problem``'s effects.
+
+    Parameters
+    ----------
+    problem : any day of the fit (for the effect set)
+    free : parameter names left free (``vary=True``); the others named in the effects
+        and the node capacities are fixed at their value
+    fixed_values : values overriding the defaults [their units]
+    per_day : initial-state parameter names (one value per day)
+    per_day_vary : the per-day parameters are free (else fixed at each day's
+        ``initial_guess``)
+    """
+    vals = dict(fixed_values or {})
+    used = set(free) | set(vals)
+    items = []
+    for p in problem.model.parameters.items_:
+        if p.name in used:
+            v = vals.get(p.name, p.value)
+            items.append(p.with_value(float(v), vary=p.name in free))
+    unknown = [n for n in free if n not in problem.model.parameters]
+    if unknown:
+        raise ConfigError(f"free parameters {unknown} are not simulator parameters of "
+                          f"effects {list(problem.effects)}")
+    for name in per_day:
+        g = problem.initial_guess(name)
+        items.append(initial_state_parameter(name, 20.0 if g is None else g, vary=per_day_vary))
+    return ParameterSet(tuple(items))
+
+
+__all__ = ["CABIN_OUTPUT", "CABIN_SENSOR_CHANNELS", "INITIAL_STATE_PARAMETERS",
+           "SimDayProblem", "day_inputs", "frame_hash", "initial_state_parameter",
+           "measured_outputs", "parameters_for", "supply_mass_flow_from_blower"]

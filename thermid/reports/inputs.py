@@ -1,0 +1,285 @@
+"""Read what a report needs: fit, validation and diagnosis JSONs and the lake's day reports.
+
+The report layer only reads results. Every loader tolerates a missing file (the report
+then says what is not there yet) and every result kind the project writes:
+``thermid.fit_result`` (grey-box fits), results that nest one under ``"fit"`` (heater core,
+validation), ``thermid.blower_fit`` and ``thermid.compressor_fit``.
+
+Day ids are ``"<vehicle>/<test_day>"`` throughout.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from thermid.errors import ConfigError
+
+MODELS = ("cabin", "blower", "heater-core", "coolant", "catalyst", "heater", "compressor")
+"""Fit result files the pipeline writes: ``results/fits/<model>.json``."""
+
+MODEL_CHANNEL = {
+    "cabin": "cabin_air_temp_degC",
+    "coolant": "coolant_temp_degC",
+    "catalyst": "catalyst_temp_degC",
+    "heater": "heater_power_W",
+    "compressor": "compressor_power_W",
+    "heater-core": "supply_air_temp_degC",
+}
+"""Main measured channel of each model (what the summary metrics are taken on)."""
+
+COVERAGE_CHANNELS = ("ambient_temp_degC", "ghi_W_m2", "can_solar_W_m2", "vehicle_speed_m_s")
+
+
+def read_json(path: str | Path) -> dict[str, Any] | None:
+    """A JSON file as a dict, ``None`` if absent.
+
+    Raises
+    ------
+    ConfigError
+        The file exists but is not valid JSON (names the file and the problem).
+    """
+    p = Path(path)
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{p}: not valid JSON ({exc})") from exc
+
+
+def fit_core(d: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The grey-box fit-result dict inside ``d`` (``d`` itself, or ``d["fit"]``)."""
+    if not d:
+        return None
+    if d.get("kind") == "thermid.fit_result" or "parameters" in d and "statistics" in d:
+        return d
+    inner = d.get("fit")
+    if isinstance(inner, dict):
+        return fit_core(inner)
+    return None
+
+
+def _matrix(x: Any) -> np.ndarray:
+    a = np.array([[np.nan if v is None else v for v in row] for row in x], dtype=float) \
+        if len(x) and isinstance(x[0], list) else \
+        np.array([np.nan if v is None else v for v in x], dtype=float)[:, None]
+    return a
+
+
+def measured_of(series: dict[str, Any]) -> np.ndarray:
+    """Measured outputs of one day's series, (T, n_out): ``measured`` if the series has
+    it, else predicted - residual."""
+    if "measured" in series:
+        return _matrix(series["measured"])
+    return _matrix(series["predicted"]) - _matrix(series["residual"])
+
+
+def normalise_series(s: dict[str, Any]) -> dict[str, Any] | None:
+    """A day's series with ``time_s``, ``output_names``, ``predicted`` and ``residual``
+    (residual = predicted - measured, computed from ``measured`` where needed)."""
+    if not isinstance(s, dict) or "predicted" not in s or "time_s" not in s:
+        return None
+    if "residual" not in s and "measured" not in s:
+        return None
+    pred = _matrix(s["predicted"])
+    out = {"time_s": s["time_s"], "output_names": list(s.get("output_names") or []),
+           "predicted": pred}
+    out["residual"] = pred - measured_of(s) if "residual" not in s else _matrix(s["residual"])
+    return out
+
+
+@dataclass
+class DayInfo:
+    """One lake day as the report sees it.
+
+    Attributes
+    ----------
+    day_id : ``"<vehicle>/<test_day>"``
+    vehicle, test_day : its parts
+    scenario, date : from the day's manifest
+    n_rows : rows of the fused table
+    gaps : gaps listed by the ingest (channel, start, end, duration_s)
+    ranges : channel -> (min, max) over the day [channel unit]
+    has_test_heater : the manifest lists a known resistive heater (thermal-mass day)
+    """
+
+    day_id: str
+    vehicle: str
+    test_day: str
+    scenario: str
+    date: str
+    n_rows: int
+    gaps: list[dict[str, Any]] = field(default_factory=list)
+    ranges: dict[str, tuple[float, float]] = field(default_factory=dict)
+    has_test_heater: bool = False
+
+
+@dataclass
+class ReportInputs:
+    """Everything a report is built from.
+
+    Attributes
+    ----------
+    results : results root (``fits/``, ``validation/``, ``diagnosis/``)
+    lake : lake root
+    fits : model -> fit JSON (only the files present)
+    validations : model -> validation JSON
+    diagnoses : model -> diagnosis JSON
+    days : lake days, sorted
+    rejected : rejected days: ``{day_id, type, file, place, problem}``
+    extra : other JSONs under ``results/`` (relative path -> dict), e.g. cross-validation
+    """
+
+    results: Path
+    lake: Path
+    fits: dict[str, dict[str, Any]] = field(default_factory=dict)
+    validations: dict[str, dict[str, Any]] = field(default_factory=dict)
+    diagnoses: dict[str, dict[str, Any]] = field(default_factory=dict)
+    days: list[DayInfo] = field(default_factory=list)
+    rejected: list[dict[str, Any]] = field(default_factory=list)
+    extra: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ look-ups
+    def day(self, day_id: str) -> DayInfo | None:
+        """The :class:`DayInfo` of ``day_id``, ``None`` if not in the lake."""
+        for d in self.days:
+            if d.day_id == day_id:
+                return d
+        return None
+
+    def core(self, model: str) -> dict[str, Any] | None:
+        """The grey-box fit-result dict of ``model`` (validation's full fit first)."""
+        return fit_core(self.fits.get(model)) or fit_core(self.validations.get(model))
+
+    def series(self, model: str) -> dict[str, dict[str, Any]]:
+        """Day -> ``{time_s, output_names, predicted, residual, heldout}`` for ``model``.
+
+        Held-out series from the validation file win over the fit's own series (a held-out
+        day is predicted by a fit that did not see it).
+        """
+        out: dict[str, dict[str, Any]] = {}
+        core = fit_core(self.fits.get(model))
+        raw = self.fits.get(model) or {}
+        for src in (raw, core or {}):
+            for day, s in sorted((src.get("series") or {}).items()):
+                n = normalise_series(s)
+                if n is not None:
+                    out[day] = {**n, "heldout": False}
+        val = self.validations.get(model) or {}
+        for key in ("heldout_series", "series"):
+            for day, s in sorted((val.get(key) or {}).items()):
+                n = normalise_series(s)
+                if n is not None:
+                    out[day] = {**n, "heldout": True}
+        return out
+
+    def heldout_metrics(self, model: str) -> dict[str, dict[str, dict[str, float]]]:
+        """Day -> channel -> metric dict of the held-out days of ``model``."""
+        val = self.validations.get(model) or {}
+        got = val.get("heldout_metrics") or (val.get("metrics") or {}).get("heldout")
+        if got:
+            return got
+        core = self.core(model) or {}
+        return (core.get("metrics") or {}).get("heldout") or {}
+
+    def overall_heldout(self, model: str) -> dict[str, dict[str, float]]:
+        """Channel -> pooled held-out metric dict of ``model`` (empty if not given)."""
+        val = self.validations.get(model) or {}
+        return val.get("overall_metrics") or (val.get("metrics") or {}).get("overall") or {}
+
+    def heldout_days(self, model: str) -> list[str]:
+        """Days with a held-out prediction of ``model``."""
+        return sorted(self.heldout_metrics(model))
+
+    def lake_frame(self, day_id: str, columns: list[str] | None = None):
+        """The fused lake table of ``day_id`` (only ``columns`` that exist), or ``None``."""
+        import pyarrow.parquet as pq
+
+        from thermid.pipelines.lake import partition_dir
+
+        vehicle, _, test_day = day_id.partition("/")
+        p = partition_dir(self.lake, "fused", vehicle, test_day) / "part-0.parquet"
+        if not p.is_file():
+            return None
+        names = pq.read_schema(p).names
+        cols = None if columns is None else [c for c in columns if c in names]
+        return pq.read_table(p, columns=cols).to_pandas()
+
+
+def _day_infos(lake: Path) -> list[DayInfo]:
+    import pyarrow.parquet as pq
+
+    from thermid.pipelines.lake import list_days, partition_dir, read_day_report
+
+    out = []
+    for key in list_days(lake):
+        try:
+            rep = read_day_report(lake, key.vehicle, key.test_day)
+        except FileNotFoundError:
+            rep = {}
+        man = rep.get("manifest") or {}
+        p = partition_dir(lake, "fused", key.vehicle, key.test_day) / "part-0.parquet"
+        names = pq.read_schema(p).names
+        cols = [c for c in COVERAGE_CHANNELS if c in names]
+        ranges: dict[str, tuple[float, float]] = {}
+        if cols:
+            tab = pq.read_table(p, columns=cols).to_pandas()
+            for c in cols:
+                v = tab[c].to_numpy(dtype=float)
+                v = v[np.isfinite(v)]
+                if v.size:
+                    ranges[c] = (float(v.min()), float(v.max()))
+        out.append(DayInfo(
+            day_id=f"{key.vehicle}/{key.test_day}", vehicle=key.vehicle, test_day=key.test_day,
+            scenario=str(man.get("scenario", "")), date=str(man.get("date", "")),
+            n_rows=int(rep.get("n_rows") or 0), gaps=list(rep.get("gaps") or []),
+            ranges=ranges, has_test_heater=bool(man.get("test_heater")),
+        ))
+    return out
+
+
+def _rejected(lake: Path) -> list[dict[str, Any]]:
+    out = []
+    for p in sorted((lake / "rejected").glob("*.json")):
+        d = json.loads(p.read_text(encoding="utf-8"))
+        err = d.get("error") or {}
+        out.append({"day_id": f"{d.get('vehicle_id', '?')}/{d.get('test_day', '?')}",
+                    "type": err.get("type", ""), "file": err.get("file", ""),
+                    "place": err.get("place") or "", "problem": err.get("problem")
+                    or err.get("message", "")})
+    return out
+
+
+def load_inputs(results: str | Path = "results", lake: str | Path = "lake") -> ReportInputs:
+    """Read every result file under ``results`` and the day reports of ``lake``.
+
+    Parameters
+    ----------
+    results : results root: ``fits/<model>.json``, ``validation/<model>.json``,
+        ``diagnosis/<model>.json`` (any subset)
+    lake : lake root (``days/``, ``fused/``, ``rejected/``, ``manifest.json``)
+    """
+    results, lake = Path(results), Path(lake)
+    inp = ReportInputs(results=results, lake=lake)
+    for sub, target in (("fits", inp.fits), ("validation", inp.validations),
+                        ("diagnosis", inp.diagnoses)):
+        for p in sorted((results / sub).glob("*.json")):
+            d = read_json(p)
+            if d is not None:
+                target[p.stem] = d
+    for p in sorted(results.rglob("*.json")):
+        rel = p.relative_to(results).as_posix()
+        if rel.split("/")[0] in ("fits", "validation", "diagnosis") or rel == "last_metrics.json":
+            continue
+        d = read_json(p)
+        if d is not None:
+            inp.extra[rel] = d
+    if (lake / "fused").is_dir():
+        inp.days = _day_infos(lake)
+    inp.rejected = _rejected(lake)
+    return inp

@@ -1,0 +1,281 @@
+"""Powertrain figures of thesis Chapters 3-4: coolant (Figs. 4.6-4.8), catalyst
+(4.9, 4.10), heater energy (4.11), compressor network (3.9, 3.10) and energy (4.12).
+
+Each function returns a :class:`~thermid.reports.figures.ReportFigure`, or ``None`` when
+its result file (``results/fits/<model>.json`` or the validation) is absent.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from thermid.reports.figures import (
+    ReportFigure,
+    axis_label,
+    day_channel,
+    decimate,
+    overlay_figure,
+    time_axis,
+)
+from thermid.reports.inputs import ReportInputs
+from thermid.reports.style import plt
+
+COOLANT = "coolant_temp_degC"
+CATALYST = "catalyst_temp_degC"
+HEATER = "heater_power_W"
+COMPRESSOR = "compressor_power_W"
+MPH = 0.44704  # m/s per mph
+
+
+def _days(inp: ReportInputs, model: str, channel: str) -> dict[str, dict]:
+    s = inp.series(model)
+    s = {d: v for d, v in s.items() if day_channel(v, channel) is not None}
+    held = {d: v for d, v in s.items() if v["heldout"]}
+    return held or s
+
+
+def _median_speed(inp: ReportInputs, day: str) -> float | None:
+    f = inp.lake_frame(day, ["vehicle_speed_m_s"])
+    if f is None or "vehicle_speed_m_s" not in f:
+        return None
+    v = f["vehicle_speed_m_s"].to_numpy(float)
+    v = v[np.isfinite(v) & (v > 0.5)]
+    return float(np.median(v)) if v.size else None
+
+
+def _cruise_fig(inp: ReportInputs, mph: float, num: str) -> ReportFigure | None:
+    series = inp.series("coolant")
+    cands = []
+    for d, s in series.items():
+        info = inp.day(d)
+        text = "" if info is None else f"{info.scenario} {info.test_day}".lower()
+        if "cruise" not in text or day_channel(s, COOLANT) is None:
+            continue
+        v = _median_speed(inp, d)
+        if v is not None:
+            cands.append((abs(v - mph * MPH), d, v))
+    if not cands:
+        return None
+    err, day, v = min(cands)
+    if err > 5 * MPH:
+        return None
+    fig = overlay_figure(inp, day, series[day], COOLANT, ("vehicle_speed_m_s",
+                                                          "ambient_temp_degC"),
+                         f"Coolant at {v / MPH:.0f} mph cruise, engine off, {day}")
+    return ReportFigure(
+        f"fig-4-{num}", f"Fig. 4.{num}", f"Coolant cool-down at {mph:.0f} mph",
+        f"Regenerates thesis Fig. 4.{num} (effect of vehicle speed on coolant temperature "
+        f"at {mph:.0f} mph cruising speed): charge-depleting cruise with the engine off "
+        f"({day}, median speed {v:.1f} m/s); measured and model coolant temperature, the "
+        "residual and the vehicle speed.", "thesis", fig)
+
+
+def fig_4_6(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 4.6: coolant cool-down at a 20 mph cruise."""
+    return _cruise_fig(inp, 20.0, "6")
+
+
+def fig_4_7(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 4.7: coolant cool-down at a 55 mph cruise."""
+    return _cruise_fig(inp, 55.0, "7")
+
+
+def fig_4_8(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 4.8: coolant model validation on the day nearest -4 degC ambient."""
+    days = _days(inp, "coolant", COOLANT)
+    best = None
+    for d in days:
+        info = inp.day(d)
+        amb = None if info is None else info.ranges.get("ambient_temp_degC")
+        mid = 0.5 * (amb[0] + amb[1]) if amb else math.inf
+        key = (abs(mid + 4.0), d)
+        if best is None or key < best[0]:
+            best = (key, d, mid)
+    if best is None:
+        return None
+    _, day, mid = best
+    fig = overlay_figure(inp, day, days[day], COOLANT, ("engine_speed_rpm", "vehicle_speed_m_s"),
+                         f"Coolant temperature validation, {day}")
+    amb = "n/a" if not math.isfinite(mid) else f"{mid:.1f} degC"
+    return ReportFigure(
+        "fig-4-8", "Fig. 4.8", "Coolant temperature validation",
+        "Regenerates thesis Fig. 4.8 (validation of coolant temperature model at "
+        f"T_ambient = -4 degC): the day nearest -4 degC ambient ({day}, mean ambient {amb})"
+        + (", predicted by a fit that did not see it" if days[day]["heldout"] else
+           ", a fit day") + "; measured vs model coolant temperature, residual, engine "
+        "and vehicle speed.", "thesis", fig)
+
+
+def _catalyst_pairs(inp: ReportInputs, want: str) -> list[str]:
+    days = _days(inp, "catalyst", CATALYST)
+    out = []
+    for d, s in days.items():
+        _, meas, _ = day_channel(s, CATALYST)
+        m = meas[np.isfinite(meas)]
+        if m.size < 3:
+            continue
+        rising = m[-1] > m[0] or m.max() > m[0] + 50.0
+        if (want == "heat") == bool(rising):
+            out.append(d)
+    return out[:2]
+
+
+def _catalyst_fig(inp: ReportInputs, want: str) -> ReportFigure | None:
+    picks = _catalyst_pairs(inp, want)
+    if not picks:
+        return None
+    days = _days(inp, "catalyst", CATALYST)
+    fig, ax = plt.subplots(1, len(picks), figsize=(5.0 * len(picks), 3.8), squeeze=False)
+    for j, d in enumerate(picks):
+        t, meas, model = day_channel(days[d], CATALYST)
+        x, xlabel = time_axis(t)
+        sl = decimate(t.size)
+        a = ax[0, j]
+        a.plot(x[sl], meas[sl], color="k", lw=1.0, label="measured catalyst")
+        a.plot(x[sl], model[sl], color="tab:red", ls="--", lw=1.2, label="model catalyst")
+        a.axhline(300.0, color="grey", ls=":", lw=0.8, label="light-off 300 degC")
+        info = inp.day(d)
+        amb = None if info is None else info.ranges.get("ambient_temp_degC")
+        sub = "" if not amb else f", ambient {0.5 * (amb[0] + amb[1]):.0f} degC"
+        a.set_title(f"({'ab'[j]}) {d}{sub}", fontsize=8)
+        a.set_xlabel(xlabel)
+        a.set_ylabel(axis_label(CATALYST))
+        a.legend(loc="best")
+    fig.tight_layout()
+    num, what = ("10", "heat-up") if want == "heat" else ("9", "cool-down")
+    return ReportFigure(
+        f"fig-4-{num}", f"Fig. 4.{num}", f"Catalyst temperature, {what}",
+        f"Regenerates thesis Fig. 4.{num} (validation of catalyst temperature during {what} "
+        f"in 2 different operating conditions): {len(picks)} day(s) "
+        + ", ".join(picks) + "; measured vs model, with the 300 degC light-off line.",
+        "thesis", fig)
+
+
+def fig_4_9(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 4.9: catalyst cool-down validation (two operating conditions)."""
+    return _catalyst_fig(inp, "cool")
+
+
+def fig_4_10(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 4.10: catalyst heat-up validation (two operating conditions)."""
+    return _catalyst_fig(inp, "heat")
+
+
+def _energy_fig(inp: ReportInputs, model: str, channel: str, key: str, thesis: str,
+                title: str, what: str) -> ReportFigure | None:
+    days = _days(inp, model, channel)
+    if not days:
+        return None
+    picks = sorted(days)[:3]
+    fig, ax = plt.subplots(figsize=(8.0, 4.2))
+    colors = ("tab:blue", "tab:orange", "tab:green")
+    for i, d in enumerate(picks):
+        t, meas, model_p = day_channel(days[d], channel)
+        dt = np.gradient(t) if t.size > 1 else np.ones_like(t)
+        ok = np.isfinite(meas) & np.isfinite(model_p)
+        e_m = np.cumsum(np.where(ok, meas, 0.0) * dt) / 3.6e6
+        e_p = np.cumsum(np.where(ok, model_p, 0.0) * dt) / 3.6e6
+        x, xlabel = time_axis(t)
+        sl = decimate(t.size)
+        err = 100.0 * (e_p[-1] - e_m[-1]) / e_m[-1] if e_m[-1] else math.nan
+        ax.plot(x[sl], e_m[sl], color=colors[i % 3], lw=1.2, label=f"measured, {d}")
+        ax.plot(x[sl], e_p[sl], color=colors[i % 3], ls="--", lw=1.2,
+                label=f"model, {d} ({err:+.1f} %)")
+        ax.set_xlabel(xlabel)
+    ax.set_ylabel(f"cumulative {what} energy [kWh]")
+    ax.legend(loc="upper left", fontsize=7)
+    ax.set_title(title)
+    fig.tight_layout()
+    held = all(days[d]["heldout"] for d in picks)
+    return ReportFigure(
+        key, thesis, title,
+        f"Regenerates thesis {thesis} ({title.lower()}): cumulative {what} energy, measured "
+        "(solid) and model (dashed), on " + ", ".join(picks)
+        + (" (held-out days)" if held else " (fit days)")
+        + "; the legend gives the end-of-day energy error.", "thesis", fig)
+
+
+def fig_4_11(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 4.11: cabin electric heater cumulative energy, model vs measured."""
+    return _energy_fig(inp, "heater", HEATER, "fig-4-11", "Fig. 4.11",
+                       "Validation of cabin electric heater energy consumption", "heater")
+
+
+def fig_4_12(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 4.12: electric compressor energy, network vs measured."""
+    return _energy_fig(inp, "compressor", COMPRESSOR, "fig-4-12", "Fig. 4.12",
+                       "Validation of electric compressor energy consumption", "compressor")
+
+
+def fig_3_9(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 3.9: regression of network output on target per split (R values)."""
+    d = inp.fits.get("compressor") or {}
+    reg = d.get("regression") or {}
+    if not reg:
+        return None
+    out = d.get("output") or {}
+    lo, hi = float(out.get("min", 0.0)), float(out.get("max", 1.0))
+    x = np.array([lo, hi])
+    fig, ax = plt.subplots(figsize=(6.0, 4.6))
+    ax.plot(x, x, color="k", ls=":", lw=0.8, label="Y = T")
+    for split in ("train", "val", "test", "all"):
+        r = reg.get(split)
+        if not r:
+            continue
+        ax.plot(x, r["slope"] * x + r["intercept"], lw=1.2,
+                label=f"{split}: R = {r['r']:.4f}, output = {r['slope']:.3f} T "
+                      f"{r['intercept']:+.0f} W (n = {r['n']})")
+    ax.set_xlabel("target compressor power T [W]")
+    ax.set_ylabel("network output [W]")
+    ax.legend(loc="upper left", fontsize=7)
+    ax.set_title("Compressor network regression")
+    fig.tight_layout()
+    return ReportFigure(
+        "fig-3-9", "Fig. 3.9", "Compressor network regression R-values",
+        "Regenerates thesis Fig. 3.9 (performance R-values for the trained compressor "
+        "neural network): least-squares line of network output on target for the training, "
+        "validation and test splits and all points, with R in the legend.", "thesis", fig)
+
+
+def _cross_validation(inp: ReportInputs) -> dict | None:
+    d = inp.fits.get("compressor") or {}
+    cv = d.get("cross_validation")
+    if isinstance(cv, dict):
+        return cv
+    for v in list(inp.extra.values()) + list(inp.validations.values()):
+        if v.get("kind") == "thermid.compressor_cross_validation":
+            return v
+    return None
+
+
+def fig_3_10(inp: ReportInputs) -> ReportFigure | None:
+    """Fig. 3.10: spread of the MSE over repeated trainings (cross-validation)."""
+    cv = _cross_validation(inp)
+    if not cv or not cv.get("test_mse_W2"):
+        return None
+    runs = np.arange(1, len(cv["test_mse_W2"]) + 1)
+    fig, ax = plt.subplots(figsize=(6.5, 4.0))
+    for key, mk in (("train_mse_W2", "o"), ("val_mse_W2", "s"), ("test_mse_W2", "^")):
+        if cv.get(key):
+            ax.plot(runs, np.asarray(cv[key], float), marker=mk, lw=0.8,
+                    label=key.split("_")[0] + " MSE")
+    ax.set_xlabel("training run (seed, split and initial weights) [-]")
+    ax.set_ylabel("mean squared error [W^2]")
+    ax.legend(loc="best")
+    s = cv.get("test_mse_summary_W2") or {}
+    ax.set_title(f"Cross-validation, test MSE cv = {s.get('cv', float('nan')):.3f}")
+    fig.tight_layout()
+    return ReportFigure(
+        "fig-3-10", "Fig. 3.10", "Compressor network cross-validation",
+        "Regenerates thesis Fig. 3.10 (cross-validation test results for the trained neural "
+        f"network): MSE of {len(runs)} trainings with other seeds, data splits and initial "
+        "weights; a small spread means the training does not depend on its start.",
+        "thesis", fig)
+
+
+FIGURES = (("Fig. 4.6", fig_4_6), ("Fig. 4.7", fig_4_7), ("Fig. 4.8", fig_4_8),
+           ("Fig. 4.9", fig_4_9), ("Fig. 4.10", fig_4_10), ("Fig. 4.11", fig_4_11),
+           ("Fig. 3.9", fig_3_9), ("Fig. 3.10", fig_3_10), ("Fig. 4.12", fig_4_12))
+"""Thesis figure -> function, in thesis order."""

@@ -1,0 +1,153 @@
+"""Write synthetic test days and the demo fleet as raw test-day folders.
+
+:func:`make_day` builds one scenario day (:mod:`thermid.testbench.scenarios`) for one
+vehicle with the hidden effects asked for and writes it with
+:func:`thermid.testbench.writers.write_day`; :func:`make_sample` writes the demo fleet,
+one day per scenario for each vehicle. The same seed gives byte-identical files.
+
+Seeds: the day seed passed to the writer is derived from ``seed``, the vehicle and the
+day name (CRC-32), so two vehicles never share measurement noise while the whole
+sample stays reproducible from one number.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from thermid.errors import ConfigError
+from thermid.testbench.hidden_effects import apply_hidden_effects
+from thermid.testbench.scenarios import DAYS, DEFAULT_DAYS, SCENARIO_NAMES, SCENARIOS, build_day
+from thermid.testbench.sensors import SensorConfig
+from thermid.testbench.writers import write_day
+
+__all__ = ["ALL", "DEMO_EFFECTS", "WrittenDay", "day_seed", "make_day", "make_sample"]
+
+ALL: tuple[str, ...] = SCENARIO_NAMES
+"""Every scenario name."""
+
+DEMO_EFFECTS: tuple[str, ...] = ("solar_shell", "solar_glass", "occupants")
+"""Hidden effects on in the demo fleet: the thesis's full cabin model (§3.2), so sunny
+days heat the cabin and occupants count. A base-structure fit
+(:data:`~thermid.testbench.hidden_effects.BASE_FIT_EFFECTS`) misses them."""
+
+
+def day_seed(seed: int, vehicle: str, day: str) -> int:
+    """Writer seed of one day: ``seed`` mixed with the vehicle and day names [-]."""
+    return (int(seed) * 1_000_003 + zlib.crc32(f"{vehicle}/{day}".encode())) % (2**31 - 1)
+
+
+@dataclass(frozen=True)
+class WrittenDay:
+    """One day written by :func:`make_sample`.
+
+    Attributes
+    ----------
+    vehicle_id, test_day, scenario : identifiers
+    path : day folder
+    duration_s : length of the truth table [s]
+    files : number of raw files
+    """
+
+    vehicle_id: str
+    test_day: str
+    scenario: str
+    path: Path
+    duration_s: float
+    files: int
+
+
+def make_day(
+    out: str | Path,
+    scenario: str,
+    effects: Iterable[str] = (),
+    seed: int = 0,
+    vehicle: str = "V01",
+    *,
+    sensor_config: SensorConfig | None = None,
+    can_format: str = "blf",
+    overwrite: bool = True,
+    **options: Any,
+) -> Path:
+    """Simulate and write one test day.
+
+    Parameters
+    ----------
+    out : raw-data root (``<out>/<vehicle>/<test_day>/``, truth in ``<out>/_truth``)
+    scenario : scenario (:data:`~thermid.testbench.scenarios.SCENARIOS`) or day variant
+        (:data:`~thermid.testbench.scenarios.DAYS`) name
+    effects : hidden effects (:data:`~thermid.testbench.hidden_effects.HIDDEN_EFFECTS`)
+    seed : seed [-]; the same seed gives byte-identical files
+    vehicle : fleet vehicle id
+    sensor_config : measurement settings before the hidden sensor effects (default
+        :class:`SensorConfig`)
+    can_format : ``"blf"``, ``"asc"`` or ``"both"``
+    overwrite : replace an existing day folder
+    options : scenario options (e.g. ``duration_s=600``)
+
+    Returns
+    -------
+    Path of the day folder.
+    """
+    effects = tuple(effects)
+    day = build_day(scenario, seed=seed, vehicle=vehicle, effects=effects, **options)
+    applied = apply_hidden_effects(effects, sensor_config)
+    meta = {**day.truth_meta, "hidden_effect_sensor_config": applied.sensor_config.to_dict()}
+    return write_day(
+        Path(out), day.manifest, day.truth, seed=day_seed(seed, vehicle, day.truth_meta["day"]),
+        sensor_config=applied.sensor_config, can_format=can_format, flowbench=day.flowbench,
+        truth_meta=meta, overwrite=overwrite,
+    )
+
+
+def make_sample(
+    out: str | Path,
+    seed: int = 0,
+    vehicles: Sequence[str] = ("V01", "V02"),
+    scenarios: Sequence[str] = ALL,
+    *,
+    effects: Iterable[str] = DEMO_EFFECTS,
+    all_variants: bool = False,
+    can_format: str = "blf",
+) -> list[WrittenDay]:
+    """Write the demo fleet: for each vehicle one day per scenario.
+
+    Parameters
+    ----------
+    out : raw-data root
+    seed : seed [-]
+    vehicles : vehicle ids
+    scenarios : scenario names (default all); each writes its
+        :data:`~thermid.testbench.scenarios.DEFAULT_DAYS` day, or every variant in
+        :data:`~thermid.testbench.scenarios.DAYS` with ``all_variants``
+    effects : hidden effects on every day (default :data:`DEMO_EFFECTS`)
+    all_variants : write every day variant of each scenario
+    can_format : CAN log format
+
+    Returns
+    -------
+    list of :class:`WrittenDay`.
+    """
+    unknown = [s for s in scenarios if s not in SCENARIOS]
+    if unknown:
+        raise ConfigError(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
+    days: list[str] = []
+    for s in scenarios:
+        days += [d for d, (sc, _) in DAYS.items() if sc == s] if all_variants else [DEFAULT_DAYS[s]]
+    effects = tuple(effects)
+    written = []
+    for v in vehicles:
+        for d in days:
+            day = build_day(d, seed=seed, vehicle=v, effects=effects)
+            applied = apply_hidden_effects(effects)
+            meta = {**day.truth_meta, "hidden_effect_sensor_config": applied.sensor_config.to_dict()}
+            path = write_day(Path(out), day.manifest, day.truth, seed=day_seed(seed, v, d),
+                             sensor_config=applied.sensor_config, can_format=can_format,
+                             flowbench=day.flowbench, truth_meta=meta, overwrite=True)
+            nfiles = sum(1 for p in path.rglob("*") if p.is_file())
+            written.append(WrittenDay(v, day.manifest["test_day"], day.manifest["scenario"], path,
+                                      float(len(day.truth)) if day.flowbench is None else 0.0, nfiles))
+    return written
