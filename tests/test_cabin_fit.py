@@ -33,7 +33,8 @@ def _structural_day(seed: int) -> SimDayProblem:
     y = base.simulate(TRUTH)[0, :, 0]
     y = y + ar1_noise(y.size, 0.05, 0.6, np.random.default_rng(1000 + seed))
     return SimDayProblem(base.day_id, base.time_s, base.inputs, y, effects=base.effects,
-                         n_sub=base.n_sub, data_hash=f"seed{seed}")
+                         n_sub=base.n_sub, soaked_states=base.soaked_states,
+                         data_hash=f"seed{seed}")
 
 
 def test_sim_day_problem_is_a_day_problem():

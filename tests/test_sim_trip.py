@@ -9,7 +9,13 @@ from thermid.sim.builtin_effects import BUILTIN_EFFECTS, DEFAULT_EFFECTS
 from thermid.sim.controls import MODE_COLD_START, MODE_SUPPLEMENT
 from thermid.sim.effects import load_effect_file
 from thermid.sim.model import VehicleModel, builtin_numpy_equivalent
-from thermid.sim.trip import TripConditions, simulate_trip, simulate_trip_batch, trip_inputs, initial_states
+from thermid.sim.trip import (
+    TripConditions,
+    initial_states,
+    simulate_trip,
+    simulate_trip_batch,
+    trip_inputs,
+)
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from thermid.errors import ThermidError
+from thermid.errors import FitError, ThermidError
 
 fit_app = typer.Typer(
     name="fit",
@@ -89,7 +89,7 @@ def fit_blower_cmd(
                     if (partition_dir(lake, "flowbench", k.vehicle, k.test_day)
                         / "part-0.parquet").exists()]
         if not keys:
-            raise ThermidError(f"no flow-bench table in {lake}; ingest a flow_bench day first")
+            raise FitError(f"no flow-bench table in {lake}; ingest a flow_bench day first")
         df = pd.concat([read_flowbench(lake, v, t) for v, t in keys], ignore_index=True)
         res = fit_blower_curve(df, source=",".join(f"{v}/{t}" for v, t in keys))
     except (ThermidError, FileNotFoundError) as exc:
@@ -137,7 +137,7 @@ def fit_heater_core_cmd(
             frames.append(df)
             used.append(f"{v}/{t}")
         if not frames:
-            raise ThermidError(f"no day in {lake} has {', '.join(need)}")
+            raise FitError(f"no day in {lake} has {', '.join(need)}")
         curve = _blower(blower) or default_blower_curve()
         m_cool = (coolant_flow_kg_s if coolant_flow_kg_s is not None
                   else ALL_PARAMETERS["m_coolant_core_kg_s"].value)

@@ -23,10 +23,14 @@ Which parameters are free
   with one measured air temperature and a 2 h heat-up/cool-down, freeing all six
   (:data:`THERMAL_MASS_FREE_ALL`) leaves five of them with relative standard errors
   above 100 % (Jacobian condition ~1e5; only ``C_i`` stays sharp) and the engine's
-  correlation and width warnings name them. Per day, ``T_m0``, ``T_w0`` [degC] (initial
-  interior-mass and wall temperatures) are fixed at the first cabin measurement (the car
-  soaked indoors; ``T_i0`` is the first measurement); freeing them
-  (``vary_initial_states=True``) makes them non-identifiable on a soaked day. Fixed: the
+  correlation and width warnings name them. Per day: the car is soaked, so the initial
+  interior-mass and wall temperatures equal the initial air temperature,
+  ``T_m0 = T_w0 = T_i0``, and ``T_i0`` [degC] is a free per-day parameter started at
+  the first (10 s averaged) measurement. Fixing ``T_i0`` at that noisy sample instead is
+  an errors-in-variables bias: the fast air mode makes a 0.05 K start error look like a
+  ``C_i`` change several standard errors wide (5 of 20 intervals covered ``C_i`` in
+  ``tests/test_cabin_fit.py``). With ``vary_initial_states=True`` ``T_i0``, ``T_m0``,
+  ``T_w0`` are all free, which a soaked day cannot identify (flagged). Fixed: the
   emissivities ``eps_m``, ``eps_w`` (they only enter through the linearised radiative
   conductances, confounded with ``UA_im``/``UA_ew``), the heater efficiency
   ``eta_test_heater = 1`` (a free heater efficiency scales every C and UA together: not
@@ -79,9 +83,12 @@ envelope conductance UA_ew of Eq. (3.5)."""
 THERMAL_MASS_FREE_ALL: tuple[str, ...] = ("C_i", "C_m", "C_w", "UA_im", "UA_iw", "UA_ew")
 """All three capacities and all three conductances (practically not identifiable from
 one characterisation day: the engine flags it)."""
-THERMAL_MASS_PER_DAY: tuple[str, ...] = ("T_m0", "T_w0")
-"""Per-day initial states [degC] (T_i0 is the first measurement); fixed at the first
-cabin measurement (soaked car) unless ``vary_initial_states=True``."""
+THERMAL_MASS_PER_DAY: tuple[str, ...] = ("T_i0",)
+"""Per-day initial state [degC] on a soaked characterisation day: T_i0, starting at the
+first measurement, with T_m0 = T_w0 = T_i0."""
+THERMAL_MASS_PER_DAY_FREE: tuple[str, ...] = ("T_i0", "T_m0", "T_w0")
+"""Per-day initial states with ``vary_initial_states=True`` [degC]."""
+SOAKED_STATES: tuple[str, ...] = ("interior_mass_temp_degC", "walls_temp_degC")
 SOLAR_FREE: tuple[str, ...] = ("alpha_w", "alpha_m")
 """Free on a solar soak if it is fitted (Eq. (3.9)-(3.10)); T_m, T_w capacities fixed."""
 CABIN_PARAMETERS: tuple[str, ...] = THERMAL_MASS_FREE_ALL + (
@@ -103,9 +110,8 @@ class ThermalMassFitter:
     Parameters
     ----------
     free : parameters left free (default :data:`THERMAL_MASS_FREE`)
-    per_day : per-day initial-state parameters (default :data:`THERMAL_MASS_PER_DAY`)
-    vary_initial_states : fit the per-day initial states (default: fixed at the first
-        cabin measurement, a soaked car)
+    vary_initial_states : ``False`` (default): soaked car, per-day ``T_i0`` free and
+        ``T_m0 = T_w0 = T_i0``; ``True``: ``T_i0``, ``T_m0``, ``T_w0`` all free per day
     fixed_values : values of fixed (or start values of free) parameters [their units]
     step_s : fit step [s]; the 1 Hz data are averaged to it
     n_sub : Euler sub-steps per fit step; ``None`` = ceil(step_s / 2 s)
@@ -130,7 +136,6 @@ class ThermalMassFitter:
         self,
         *,
         free: Sequence[str] = THERMAL_MASS_FREE,
-        per_day: Sequence[str] = THERMAL_MASS_PER_DAY,
         vary_initial_states: bool = False,
         fixed_values: Mapping[str, float] | None = None,
         step_s: float = 10.0,
@@ -148,7 +153,6 @@ class ThermalMassFitter:
         random_state: int = 0,
     ) -> None:
         self.free = free
-        self.per_day = per_day
         self.vary_initial_states = vary_initial_states
         self.fixed_values = fixed_values
         self.step_s = step_s
@@ -182,7 +186,8 @@ class ThermalMassFitter:
         return SimDayProblem.from_frame(
             frame, manifest, day_id=day_id, step_s=self.step_s, outputs=(CABIN_OUTPUT,),
             effects=tuple(self.effects), sensor_lag=self.sensor_lag, blower=self.blower,
-            sky_temp=sky_temp or self.sky_temp, n_sub=self.n_sub, data_hash=data_hash)
+            sky_temp=sky_temp or self.sky_temp, n_sub=self.n_sub, data_hash=data_hash,
+            soaked_states=() if self.vary_initial_states else SOAKED_STATES)
 
     def parameter_set(self, problem: SimDayProblem) -> ParameterSet:
         """The fit's :class:`ParameterSet` (free, fixed and per-day) for ``problem``'s effects."""
@@ -190,8 +195,8 @@ class ThermalMassFitter:
         for name in CABIN_PARAMETERS:
             if name in problem.model.parameters:
                 vals.setdefault(name, problem.model.parameters[name].value)
-        return parameters_for(problem, tuple(self.free), vals, tuple(self.per_day),
-                              per_day_vary=self.vary_initial_states)
+        per_day = THERMAL_MASS_PER_DAY_FREE if self.vary_initial_states else THERMAL_MASS_PER_DAY
+        return parameters_for(problem, tuple(self.free), vals, per_day)
 
     def _grey_box(self, params: ParameterSet) -> GreyBoxFitter:
         return GreyBoxFitter(params, loss=self.loss, f_scale=self.f_scale,
@@ -202,7 +207,7 @@ class ThermalMassFitter:
     def settings(self) -> dict[str, Any]:
         """JSON-ready settings of this fitter (``blower`` as its source)."""
         return {
-            "free": list(self.free), "per_day": list(self.per_day),
+            "free": list(self.free),
             "vary_initial_states": bool(self.vary_initial_states),
             "fixed_values": {k: float(v) for k, v in sorted((self.fixed_values or {}).items())},
             "step_s": float(self.step_s), "n_sub": self.n_sub, "sensor_lag": bool(self.sensor_lag),
@@ -500,7 +505,7 @@ def validate_cabin(
         params = {k: np.array([v]) for k, v in vals.items() if k in prob.model.parameters}
         used.update({k: float(v[0]) for k, v in params.items()})
         guesses = {}
-        for name in THERMAL_MASS_PER_DAY:
+        for name in THERMAL_MASS_PER_DAY_FREE:
             g = prob.initial_guess(name)
             if g is not None and math.isfinite(g):
                 params[name] = np.array([g])
@@ -669,6 +674,6 @@ def synthetic_cabin_day(
 
 
 __all__ = ["CABIN_PARAMETERS", "SOLAR_FREE", "THERMAL_MASS_FREE", "THERMAL_MASS_FREE_ALL",
-           "THERMAL_MASS_PER_DAY",
+           "THERMAL_MASS_PER_DAY", "THERMAL_MASS_PER_DAY_FREE",
            "CabinValidation", "ThermalMassFitter", "fit_cabin", "lake_days", "lake_problems",
            "load_day", "synthetic_cabin_day", "validate_cabin"]

@@ -10,8 +10,8 @@ over held-out hot drives (Fig. 4.12).
 
 Input selection (:func:`select_inputs`): train the 2-input network, correlate its
 residuals with each candidate channel (Pearson r on the training rows); candidates with
-|r| >= ``min_abs_r`` are added, the network is retrained, and the extras are kept only if
-the validation MSE falls by at least ``min_gain`` (relative). Every number of the decision
+|r| >= ``min_abs_r`` are tried one at a time in order of |r| (forward selection) and each
+is kept only if it lowers the validation MSE by at least ``min_gain`` (relative). Every number of the decision
 goes to the JSON. Physically the power is ``m_air c_p (T_in - T_sup) / COP``: the air
 flow (``blower_pct``) and the recirculated cabin air (``cabin_air_temp_degC``) carry the
 load the thesis pair cannot see.
@@ -81,8 +81,8 @@ class InputDecision:
     inputs : chosen input channels (the thesis pair first)
     residual_r : candidate -> Pearson r of the 2-input network residual with it [-]
     baseline_val_mse_W2 : validation MSE of the 2-input network [W^2]
-    extended_val_mse_W2 : validation MSE with the correlated candidates [W^2] (NaN if none)
-    tested : candidates added for the extended network
+    extended_val_mse_W2 : validation MSE of the chosen network [W^2] (NaN if none tried)
+    tested : candidates tried, in order
     reason : one sentence
     """
 
@@ -113,8 +113,9 @@ def select_inputs(days: Mapping[str, pd.DataFrame], *, candidates: Sequence[str]
     min_abs_r : residual |r| above which a candidate is tried [-]
     min_gain : relative fall of the validation MSE needed to keep the extras [-]
     seed : split and weight seed
-    options : training options of the trial networks
+    options : training options of the trial networks (default: at most 200 epochs)
     """
+    options = options or TrainOptions(max_epochs=200)
     avail = [c for c in candidates if all(c in df.columns for df in days.values())]
     tab = training_table(days, list(REQUIRED_INPUTS) + avail)
     y = tab[TARGET].to_numpy(float)
@@ -126,21 +127,26 @@ def select_inputs(days: Mapping[str, pd.DataFrame], *, candidates: Sequence[str]
     for c in avail:
         x = tab[c].to_numpy(float)[tr]
         r[c] = float(np.corrcoef(x, res[tr])[0, 1]) if np.ptp(x) > 0 else 0.0
-    tested = tuple(c for c in avail if math.isfinite(r[c]) and abs(r[c]) >= min_abs_r)
+    tested = tuple(sorted((c for c in avail if math.isfinite(r[c]) and abs(r[c]) >= min_abs_r),
+                          key=lambda c: -abs(r[c])))
     if not tested:
         return InputDecision(tuple(REQUIRED_INPUTS), r, base.mse_W2["val"], math.nan, (),
                              f"no candidate residual |r| >= {min_abs_r}: the thesis inputs suffice")
-    names = list(REQUIRED_INPUTS) + list(tested)
-    ext = fit_compressor_network(tab[names].to_numpy(float), y, input_names=names, seed=seed,
-                                 options=options)
-    gain = 1.0 - ext.mse_W2["val"] / base.mse_W2["val"]
-    if gain >= min_gain:
-        return InputDecision(tuple(names), r, base.mse_W2["val"], ext.mse_W2["val"], tested,
-                             f"residuals correlate with {list(tested)}; adding them lowers the "
-                             f"validation MSE by {100 * gain:.1f} %")
-    return InputDecision(tuple(REQUIRED_INPUTS), r, base.mse_W2["val"], ext.mse_W2["val"], tested,
-                         f"adding {list(tested)} lowers the validation MSE by only {100 * gain:.1f} %"
-                         f" (< {100 * min_gain:.0f} %): kept the thesis inputs")
+    # forward selection in order of |r|: keep a candidate if it lowers the validation MSE
+    names, best, steps = list(REQUIRED_INPUTS), base.mse_W2["val"], []
+    for c in tested:
+        trial = [*names, c]
+        fit = fit_compressor_network(tab[trial].to_numpy(float), y, input_names=trial, seed=seed,
+                                     options=options)
+        gain = 1.0 - fit.mse_W2["val"] / best
+        steps.append(f"{c} (r {r[c]:+.2f}): val MSE {-100 * gain:+.1f} %")
+        if gain >= min_gain:
+            names, best = trial, fit.mse_W2["val"]
+    kept = names[len(REQUIRED_INPUTS):]
+    reason = (f"forward selection by residual |r| >= {min_abs_r}, keep if the validation MSE falls "
+              f">= {100 * min_gain:.0f} %: " + "; ".join(steps)
+              + (f" -> added {kept}" if kept else " -> kept the thesis inputs"))
+    return InputDecision(tuple(names), r, base.mse_W2["val"], best, tested, reason)
 
 
 def energy_comparison(network: CompressorNetwork, day: pd.DataFrame) -> dict[str, float]:

@@ -430,6 +430,9 @@ class SimDayProblem:
         values from its measured channel, and ``cabin_air_temp_degC`` when the sensor
         state is the output
     n_sub : Euler sub-steps per fit step [-]
+    soaked_states : states that start at the initial cabin-air temperature (``T_i0``,
+        a parameter or the first measurement) unless set by their own parameter: a car
+        soaked before the test (e.g. ``("interior_mass_temp_degC", "walls_temp_degC")``)
     data_hash : hash of the lake data behind the day
     time_utc : (T,) UTC times of the grid (kept for reports), optional
     """
@@ -448,6 +451,7 @@ class SimDayProblem:
         initial_parameters: Mapping[str, str] | None = None,
         reset_states: Mapping[str, str] | None = None,
         n_sub: int = 1,
+        soaked_states: Sequence[str] = (),
         data_hash: str | None = None,
         time_utc: pd.DatetimeIndex | None = None,
     ) -> None:
@@ -505,6 +509,10 @@ class SimDayProblem:
                 raise ConfigError(f"reset_states {s!r} <- {o!r}: state must be one of "
                                   f"{STATE_NAMES} and channel one of {self.output_names}")
         self.reset_states = rs
+        self.soaked_states = tuple(soaked_states)
+        bad = [s for s in self.soaked_states if s not in STATE_NAMES]
+        if bad:
+            raise ConfigError(f"soaked_states {bad} unknown; states: {STATE_NAMES}")
         self.n_sub = int(n_sub)
         if self.n_sub < 1:
             raise ConfigError(f"n_sub must be >= 1, got {n_sub}")
@@ -535,6 +543,7 @@ class SimDayProblem:
         base_parameters: Mapping[str, float] | None = None,
         initial_parameters: Mapping[str, str] | None = None,
         reset_states: Mapping[str, str] | None = None,
+        soaked_states: Sequence[str] = (),
         data_hash: str | None = None,
     ) -> SimDayProblem:
         """Build the problem from a fused day table (or any table of canonical channels).
@@ -553,7 +562,7 @@ class SimDayProblem:
             ``None``)
         sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
         n_sub : Euler sub-steps per step; default ceil(step_s / 2 s)
-        base_parameters, initial_parameters, reset_states : see the class
+        base_parameters, initial_parameters, reset_states, soaked_states : see the class
         data_hash : default the sha256 of ``frame``
         """
         m = _manifest_dict(manifest)
@@ -572,7 +581,7 @@ class SimDayProblem:
         y = measured_outputs(frame, names, step_s=step_s)
         return cls(day_id, t, u, y, output_names=names, model_outputs=mo, effects=effs,
                    base_parameters=base_parameters, initial_parameters=initial_parameters,
-                   reset_states=reset_states,
+                   reset_states=reset_states, soaked_states=soaked_states,
                    n_sub=int(math.ceil(step_s / 2.0)) if n_sub is None else n_sub,
                    data_hash=frame_hash(frame) if data_hash is None else data_hash,
                    time_utc=tu)
@@ -623,6 +632,9 @@ class SimDayProblem:
         for s, o in self.reset_states.items():
             if s not in init and self._first.get(o) is not None:
                 init[s] = np.full(b, self._first[o])
+        if "cabin_air_temp_degC" in init:
+            for s in self.soaked_states:
+                init.setdefault(s, init["cabin_air_temp_degC"])
         for name, s in self.initial_parameters.items():
             if s not in init:
                 g = self.initial_guess(name)

@@ -38,7 +38,7 @@ from thermid.sim.geometry import (
     KELVIN,
     STEFAN_BOLTZMANN_W_M2_K4,
 )
-from thermid.sim.layout import DIDX, IIDX, MIDX, PIDX, SIDX, YIDX
+from thermid.sim.layout import DIDX, IIDX, MIDX, PIDX
 
 SIGMA = STEFAN_BOLTZMANN_W_M2_K4
 CPA = CP_AIR_J_KG_K
@@ -387,7 +387,7 @@ def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
     if integrated:
         mode = int(D[b, d_mode])
         if mode == MODE_COLD_START or mode == MODE_ELECTRIC:
-            S[b, s_Thl] = S[b, s_Thl] + h * (D[b, d_Ph] - (D[b, d_msup] * CPA * (D[b, d_Tsup] - ((P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb)))) ) / P[b, p_C_hl]
+            S[b, s_Thl] = S[b, s_Thl] + h * (D[b, d_Ph] - (D[b, d_msup] * CPA * (D[b, d_Tsup] - (P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb))) ) / P[b, p_C_hl]
         else:
             S[b, s_Thl] = S[b, s_Thl] + h * (tc - S[b, s_Thl]) / P[b, p_taumix]
         S[b, s_soc] = S[b, s_soc] - h * D[b, d_Pbatt] / P[b, p_Ebatt]

@@ -240,7 +240,8 @@ class CanSideSettings:
 
     Attributes
     ----------
-    cabin_estimate_tau_s : lag of the climate-control bulk cabin estimate
+    cabin_estimate_tau_s : lag of the climate-control bulk cabin estimate (about the EasyLog
+        probe time constant, so cross-correlating the two finds the clock offset)
         ``EstBulkIntAirTmp`` behind the instrument-panel air [s] (aspirated sensor and
         module filtering)
     cabin_estimate_bias_K : bias of that estimate (aspirator motor self-heating) [K]
@@ -250,7 +251,7 @@ class CanSideSettings:
     pack_ocv_V : open-circuit pack voltage at SOC 0 and the rise to SOC 1 [V]
     """
 
-    cabin_estimate_tau_s: float = 60.0
+    cabin_estimate_tau_s: float = 20.0
     cabin_estimate_bias_K: float = 0.5
     solar_window_transmittance: float = 0.85
     solar_elevation_scale_deg: float = 8.0
