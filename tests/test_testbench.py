@@ -311,7 +311,5 @@ def test_full_blower_day_ingests(tmp_path):
     cold = scenarios.cold_mtudc(duration_s=120.0)
     assert cold.truth["blower_pct"].max() == 100.0
     summary = _ingest(tmp_path, [(cold, cold.truth)])
-    if summary.rejected and "blower_pct" in json.dumps([r.to_dict() for r in summary.rejected]):
-        pytest.xfail("fused schema range blower_pct [0, 100] rejects the DBC value 255 * 0.392157 = "
-                     "100.000035 % sent at full blower")
-    assert not summary.rejected
+    # the DBC value at full blower is 255 * 0.392157 = 100.000035 %: the schema allows it
+    assert not summary.rejected, json.dumps([r.to_dict() for r in summary.rejected])

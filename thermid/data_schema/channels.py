@@ -104,7 +104,7 @@ CANONICAL_CHANNELS: tuple[Channel, ...] = (
        "CAN EstBulkIntAirTmp"),
     _f("can_solar_W_m2", "W/m2", -50.0, 2000.0, "instrument-panel sun load sensor",
        "CAN IPSnsrRwSolrInt (scaled to W/m2 by the channel map)"),
-    _f("blower_pct", "%", 0.0, 100.0, "front blower speed command", "CAN ClmCntFrBlwFnSp"),
+    _f("blower_pct", "%", 0.0, 100.5, "front blower speed command", "CAN ClmCntFrBlwFnSp"),
     _f("heater_power_W", "W", -100.0, 20000.0, "HV coolant heater electrical power",
        "CAN ClntHtrElecPwr (kW in DBC)"),
     _f("compressor_power_W", "W", -100.0, 20000.0, "A/C compressor power used",

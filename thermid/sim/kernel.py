@@ -224,7 +224,7 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
         p_comp = q_cool / cop
     # electric heater power (§3.4)
     if von > 0.5:
-        if mode == MODE_COLD_START or mode == MODE_ELECTRIC:
+        if (mode == MODE_COLD_START or mode == MODE_ELECTRIC) and q_need > 0.0:
             p_heat = q_core + P[b, p_C_hl] * (P[b, p_Thlset] - S[b, s_Thl]) / P[b, p_tauhl]
             if p_heat < 0.0:
                 p_heat = 0.0

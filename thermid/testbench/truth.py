@@ -240,10 +240,10 @@ class CanSideSettings:
 
     Attributes
     ----------
-    cabin_estimate_tau_s : lag of the climate-control bulk cabin estimate (about the EasyLog
-        probe time constant, so cross-correlating the two finds the clock offset)
+    cabin_estimate_tau_s : lag of the climate-control bulk cabin estimate
         ``EstBulkIntAirTmp`` behind the instrument-panel air [s] (aspirated sensor and
-        module filtering)
+        module filtering); about the EasyLog probe time constant, so that
+        cross-correlating the two (the pipeline's clock-offset estimate) is unbiased
     cabin_estimate_bias_K : bias of that estimate (aspirator motor self-heating) [K]
     solar_window_transmittance : windshield transmittance seen by the IP sun sensor [-]
     solar_elevation_scale_deg : the dash sun sensor's response to low sun, factor
