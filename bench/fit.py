@@ -117,6 +117,56 @@ BENCHMARKS: list[Callable[[], Result]] = [bench_cabin]
 """Benchmarks run by :func:`main`, in order (append yours)."""
 
 
+# ---------------------------------------------------------------- powertrain (§3.3-3.8)
+def bench_coolant() -> Result:
+    """Coolant fit, Eq. (3.13): 3 cruise + 2 cold drives (1 Hz), 7 shared + 5 T_cool0 free."""
+    from thermid.ident.coolant import CoolantFitter, coolant_problem, synthetic_coolant_day
+
+    truth = dict(alpha_fuel=0.34, hA_cool_0=11.0, hA_cool_1=27.0, hA_cool_2=37.0, hA_cool_3=46.0,
+                 k_heater_loss=0.25, C_cool=1.3e5)
+    spec = [("cruise", -4, 20, 1), ("cruise", -4, 55, 2), ("cruise", 5, 55, 3),
+            ("cold_mtudc", -4, 20, 4), ("cold_mtudc", -10, 20, 5)]
+    probs = [coolant_problem(f"V01/d{i}", synthetic_coolant_day(k, seed=s, ambient_degC=a,
+                                                                 speed_mph=v, truth=truth))
+             for i, (k, a, v, s) in enumerate(spec)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        CoolantFitter(max_nfev=2).fit(probs[:1])  # compile / warm caches
+        t = _best_of(lambda: CoolantFitter().fit(probs), 2)
+    print(f"coolant fit ({len(probs)} days, {sum(p.time_s.size for p in probs)} samples): "
+          f"{t:.3f} s (target <= 5 s)")
+    return [("coolant_fit_s", round(t, 3))]
+
+
+def bench_catalyst() -> Result:
+    """Catalyst fit, Eqs. (3.21)-(3.22): cool-down engine fit + direct heat-up fit, 4 days."""
+    from thermid.ident.catalyst import CatalystFitter, synthetic_catalyst_day
+
+    spec = [(-10, 5, 1500, 1.0), (0, 15, 1800, 0.97), (10, 25, 1300, 1.03), (20, 0, 2000, 1.0)]
+    days = {f"V01/cat{i}": synthetic_catalyst_day(seed=i, ambient_degC=a, speed_m_s=v, rpm=r, lam=lam)
+            for i, (a, v, r, lam) in enumerate(spec)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        CatalystFitter(max_nfev=2).fit(days)
+        t = _best_of(lambda: CatalystFitter().fit(days), 2)
+    print(f"catalyst fit (4 days, cool-down + heat-up): {t:.3f} s (target <= 5 s)")
+    return [("catalyst_fit_s", round(t, 3))]
+
+
+def bench_compressor() -> Result:
+    """Compressor network training (LM, 2-10-1, 1.7e5 points as §3.8) on one core."""
+    from thermid.ident.compressor_nn import fit_compressor_network, synthetic_compressor_data
+
+    X, y = synthetic_compressor_data(170_000, 0)
+    fit = fit_compressor_network(X, y, method="lm", seed=0)
+    print(f"compressor LM training (1.7e5 points): {fit.wall_time_s:.2f} s, {fit.epochs} epochs, "
+          f"test R = {fit.regression['test'].r:.5f} (target <= 60 s)")
+    return [("compressor_train_s", round(fit.wall_time_s, 2))]
+
+
+BENCHMARKS += [bench_coolant, bench_catalyst, bench_compressor]
+
+
 def main() -> None:
     lines: Result = []
     for bench in BENCHMARKS:

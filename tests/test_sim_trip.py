@@ -116,3 +116,30 @@ def test_warm_start_and_cli(tmp_path):
     assert (tmp_path / "x" / "trip.svg").read_bytes() == (tmp_path / "y" / "trip.svg").read_bytes()
     assert (tmp_path / "x" / "trip.parquet").read_bytes() == (tmp_path / "y" / "trip.parquet").read_bytes()
     assert r2.exit_code == 0
+
+
+def test_trained_compressor_network_drives_the_sim(tmp_path):
+    """The §3.8 network, saved with its scaling, is loaded by thermid.sim as the compressor model."""
+    from thermid.ident.compressor_nn import fit_compressor_network
+    from thermid.sim.compressor_net import CompressorNetwork
+
+    cond = TripConditions(ambient_temp_degC=35.0, ghi_W_m2=700.0, start_utc="2026-07-15T17:00:00Z", warm_start=True)
+    inp = trip_inputs(cond).drop(columns=["time_s", "ghi_W_m2"]).iloc[:900]
+    init = initial_states(cond)
+    base = VehicleModel().simulate(inp, initial=init)
+    names = ("ambient_temp_degC", "supply_air_temp_degC", "supply_mass_flow_kg_s", "cabin_air_temp_degC")
+    p0 = base.output("compressor_power_W")[0]
+    on = p0 > 0
+    assert on.sum() > 200
+    X = np.column_stack(
+        [np.full(on.sum(), 35.0)] + [base.output(n)[0][on] for n in names[1:]])
+    X[:, 0] += np.random.default_rng(0).normal(0, 0.01, on.sum())  # ambient is constant on this day
+    fit = fit_compressor_network(X, p0[on], input_names=names, seed=0)
+    net = CompressorNetwork.load(fit.save(tmp_path / "net"))
+    withnet = VehicleModel(compressor_net=net).simulate(inp, initial=init)
+    p1 = withnet.output("compressor_power_W")[0]
+    Xs = np.column_stack([np.full(on.sum(), 35.0)] + [withnet.output(n)[0][on] for n in names[1:]])
+    np.testing.assert_allclose(p1[on], np.clip(net.predict(Xs), 0, None), rtol=1e-12)
+    assert np.all(p1[~on] == 0.0)
+    e0, e1 = base.summary_dict()["compressor_energy_J"], withnet.summary_dict()["compressor_energy_J"]
+    assert e1 == pytest.approx(e0, rel=0.03)

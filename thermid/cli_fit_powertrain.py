@@ -122,7 +122,11 @@ def fit_heater_cmd(
     holdout: int = typer.Option(2, help="last N selected days held out for the energy check"),
 ) -> None:
     """Cabin heater rules (§3.4, Table 5.1) and cumulative heater energy (Fig. 4.11)."""
-    from thermid.ident.heater_rules import HEATER_SCENARIOS, recover_heater_rules, validate_heater_energy
+    from thermid.ident.heater_rules import (
+        HEATER_SCENARIOS,
+        recover_heater_rules,
+        validate_heater_energy,
+    )
     from thermid.ident.results import write_json_atomic
 
     try:

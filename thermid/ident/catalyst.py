@@ -235,7 +235,9 @@ class HeatupFit:
             p = ALL_PARAMETERS[n]
             s = self.stderr.get(n)
             ci = None if s is None else (self.values[n] - 1.96 * s, self.values[n] + 1.96 * s)
-            ps.append(replace(p, value=self.values[n], vary=not (n == "C7" and self.lambda_fixed),
+            v = self.values[n]  # an out-of-bounds value (named in warnings) widens the bounds
+            ps.append(replace(p, value=v, min=min(p.min, v), max=max(p.max, v),
+                              vary=not (n == "C7" and self.lambda_fixed),
                               stderr=s, ci95=ci, init_value=p.value))
         return ParameterSet.of(ps)
 

@@ -9,6 +9,7 @@ results writes the same bytes.
 from __future__ import annotations
 
 import base64
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -283,4 +284,5 @@ def write_report(out: str | Path, results: str | Path = "results", lake: str | P
 
     rep = build_report(results, lake, **kwargs)
     atomic_write_bytes(Path(out), rep.html.encode("utf-8"))
+    os.chmod(out, 0o644)
     return rep

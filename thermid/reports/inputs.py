@@ -65,10 +65,13 @@ def fit_core(d: dict[str, Any] | None) -> dict[str, Any] | None:
 
 
 def _matrix(x: Any) -> np.ndarray:
-    a = np.array([[np.nan if v is None else v for v in row] for row in x], dtype=float) \
-        if len(x) and isinstance(x[0], list) else \
-        np.array([np.nan if v is None else v for v in x], dtype=float)[:, None]
-    return a
+    """(T, n_out) float array from nested lists (``None`` -> NaN) or an array."""
+    if isinstance(x, np.ndarray):
+        a = x.astype(float)
+    else:
+        a = np.array([[np.nan if v is None else v for v in row] if isinstance(row, list)
+                      else (np.nan if row is None else row) for row in x], dtype=float)
+    return a[:, None] if a.ndim == 1 else a
 
 
 def measured_of(series: dict[str, Any]) -> np.ndarray:

@@ -1,0 +1,14 @@
+"""Whole-vehicle thermal simulator: the thesis physics as small documented components.
+
+Public entry points:
+
+- :class:`thermid.sim.model.VehicleModel` — nodes + effects switched on + parameters;
+  ``simulate`` runs a batch of parameter sets in the compiled kernel;
+- :func:`thermid.sim.trip.simulate_trip` / :func:`~thermid.sim.trip.simulate_trip_batch` —
+  integrated HVAC + powertrain trips over a drive cycle (§5.1);
+- :mod:`thermid.sim.effects` — the effect contract, registry and user effect files;
+- components: :mod:`~thermid.sim.solar`, :mod:`~thermid.sim.blower`,
+  :mod:`~thermid.sim.heater_core`, :mod:`~thermid.sim.controls`,
+  :mod:`~thermid.sim.powertrain`, :mod:`~thermid.sim.cycles`,
+  :mod:`~thermid.sim.compressor_net`.
+"""

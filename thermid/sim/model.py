@@ -115,6 +115,9 @@ class VehicleModel:
         come from the input table, as when replaying a measured test day)
     blower : blower curve used by the automatic climate control [m^3/s per setting]
     python_effects : built-in effects to run on the numpy path (for checks)
+    compressor_net : a trained A/C compressor network (:mod:`thermid.sim.compressor_net`,
+        §3.8) replacing the physical compressor map; the network reads its inputs
+        (ambient, supply air and any extra channel) from the simulated outputs and inputs
     """
 
     effects: tuple[str, ...] = DEFAULT_EFFECTS
@@ -122,6 +125,7 @@ class VehicleModel:
     control: str = "integrated"
     blower: BlowerCurve = field(default_factory=default_blower_curve)
     python_effects: tuple[str, ...] = ()
+    compressor_net: object | None = None
 
     def __post_init__(self) -> None:
         if self.control not in CONTROL_MODES:
@@ -284,7 +288,32 @@ class VehicleModel:
         else:
             self._run_stepping(py_heat, cols, S, M, P, U, F, float(dt_s), int(n_sub), integrated,
                                fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y, float(t_warmup_s))
+        if self.compressor_net is not None and record:
+            self._apply_compressor_net(OUT, Y, cols, float(dt_s))
         return SimResult(np.arange(T) * float(dt_s), OUT if record else OUT[:0], OUTPUT_NAMES, Y)
+
+    def _apply_compressor_net(self, OUT: np.ndarray, Y: np.ndarray, cols: Mapping[str, np.ndarray], dt: float) -> None:
+        """Replace the compressor map by the trained network where the A/C runs (§3.8).
+
+        The compressor power does not feed back into the thermal states, so it is
+        evaluated after the run; the battery power and energy summary are corrected."""
+        net = self.compressor_net
+        j = OUTPUT_NAMES.index("compressor_power_W")
+        jb = OUTPUT_NAMES.index("battery_power_W")
+        on = OUT[:, :, j] > 0.0
+        feats = []
+        for name in net.input_names:  # type: ignore[attr-defined]
+            if name in OUTPUT_NAMES:
+                feats.append(OUT[:, :, OUTPUT_NAMES.index(name)])
+            elif name in cols:
+                feats.append(np.broadcast_to(cols[name], on.shape))
+            else:
+                raise ConfigError(f"compressor network input {name!r} is neither a model output nor an input column")
+        X = np.stack(feats, axis=-1)
+        p_net = np.where(on, np.clip(net.predict(X.reshape(-1, X.shape[-1])).reshape(on.shape), 0.0, None), 0.0)  # type: ignore[attr-defined]
+        OUT[:, :, jb] += p_net - OUT[:, :, j]
+        OUT[:, :, j] = p_net
+        Y[:, SUMMARY_NAMES.index("compressor_energy_J")] = p_net.sum(axis=1) * dt
 
     def _run_stepping(self, py_heat: Sequence[Effect], cols, S, M, P, U, F, dt, n_sub, integrated,
                       fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y, t_warm) -> None:

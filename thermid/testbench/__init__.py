@@ -1,7 +1,12 @@
-"""Testbench: synthetic test days in the raw formats of a real one.
+"""Testbench: a simulated test fleet that writes test days in the raw formats of a real one.
 
-``sensors`` holds the measurement models (lag, noise, resolution, DBC quantisation,
-CAN timing, logger clocks, miscalibration); ``writers`` turns a 1 Hz truth table into
-a raw test-day folder (docs/architecture.md). Scenario generation from ``thermid.sim``
-is added separately; the testbench never writes the lake.
+- ``truth``: the truth vehicle (``thermid.sim`` at fleet settings, non-uniform cabin,
+  CAN-side estimates); ``hidden_effects``: effects the truth can carry beyond the fitted
+  model; ``scenarios``: one scenario per thesis test; ``fleet``: ``make_day`` /
+  ``make_sample``;
+- ``sensors``: measurement models (lag, noise, resolution, DBC quantisation, CAN timing,
+  logger clocks, miscalibration); ``writers``: truth table -> raw test-day folder.
+
+The truth of each day goes to ``<out>/_truth/``, which the pipeline never reads; the
+testbench never writes the lake.
 """

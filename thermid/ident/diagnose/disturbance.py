@@ -15,8 +15,10 @@ random-walk intensity is chosen by maximum likelihood over a short grid.
 Each candidate's heat-flow signature (its heat flow with the nominal parameter along the
 trajectory; for a sensor lag the equivalent air-node heat flow
 ``C_i (d delta/dt - A_00 delta)`` of its output shift ``delta``) is then regressed on the
-``d_hat`` of its node: ``d_hat = b q_c``; R^2 (uncentred), the coefficient (``b`` times
-the nominal value = estimated parameter) and the sign.
+``d_hat`` of its node, with the existing parameters' directions (their output
+sensitivities through the same linear smoother) as nuisance regressors:
+``d_hat = b q_c + N g``; the partial R^2 of ``q_c``, the coefficient (``b`` times the
+nominal value = estimated parameter) and the sign.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ MEASURED_NODE = {"cabin_air_temp_degC": "cabin_air", "can_cabin_air_temp_degC": 
                  "coolant_temp_degC": "coolant", "catalyst_temp_degC": "catalyst",
                  "hv_battery_temp_degC": "battery"}
 """Measured channel -> the node it observes."""
-Q_GRID_W = (3.0, 10.0, 30.0, 100.0, 300.0)
+Q_GRID_W = (10.0, 30.0, 100.0)
 """Random-walk step std of the unknown heat flow tried, per 10 s [W]."""
 
 
@@ -134,6 +136,7 @@ class DisturbanceEstimate:
     log_likelihood : innovation log-likelihood at that intensity [-]
     day_slices : day_id -> slice into the arrays
     time_s : (N,) sample times within each day [s]
+    nuisance_W : (N, p) the existing parameters' directions through the same smoother [W]
     """
 
     node: str
@@ -143,20 +146,37 @@ class DisturbanceEstimate:
     log_likelihood: float
     day_slices: dict[str, slice]
     time_s: np.ndarray
+    nuisance_W: np.ndarray
 
 
-def _kf_day(lin: Linearisation, node: str, r: np.ndarray, dt: float, q_step: float,
-            r_var: float) -> tuple[np.ndarray, np.ndarray, float]:
+def _transitions(lin: Linearisation, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample (Phi, Gamma): exact discretisation of dT/dt = A T + w over ``dt``."""
+    T, n, _ = lin.A.shape
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, n:] = np.eye(n) * dt
+    Phi = np.empty((T, n, n))
+    Gam = np.empty((T, n, n))
+    for k in range(T):
+        M[:n, :n] = lin.A[k] * dt
+        E = expm(M)
+        Phi[k] = E[:n, :n]
+        Gam[k] = E[:n, n:]
+    return Phi, Gam
+
+
+def _kf_day(lin: Linearisation, trans, node: str, r: np.ndarray, extra: np.ndarray, dt: float,
+            q_step: float, r_var: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """filterpy filter + RTS smoother of the residual ``r``; the same (data-independent)
+    linear smoother applied to the columns of ``extra`` (T, m)."""
     n = len(lin.nodes)
     j = lin.nodes.index(node)
     T = r.size
     m = n + 1
-    Fs = np.empty((T, m, m))
-    M = np.zeros((m, m))
-    for k in range(T):
-        M[:n, :n] = lin.A[k]
-        M[j, n] = 1.0 / lin.capacities[j]
-        Fs[k] = expm(M * dt)
+    Phi, Gam = trans
+    F = np.zeros((T, m, m))
+    F[:, :n, :n] = Phi
+    F[:, :n, n] = Gam[:, :, j] / lin.capacities[j]
+    F[:, n, n] = 1.0
     qs = q_step * np.sqrt(dt / 10.0)
     Q = np.diag([1e-6] * n + [qs * qs])
     Qs = np.repeat(Q[None], T, axis=0)
@@ -168,25 +188,38 @@ def _kf_day(lin: Linearisation, node: str, r: np.ndarray, dt: float, q_step: flo
     kf.R = np.array([[r_var]])
     kf.x = np.zeros(m)
     kf.P = np.diag([0.2 ** 2] * n + [(30.0 * q_step) ** 2])
-    zs = [None if not np.isfinite(v) else np.array([v]) for v in r]
-    # filterpy applies F of step k in the predict before update k
-    Fp = np.concatenate([np.eye(m)[None], Fs[:-1]], axis=0)
+    ok = np.isfinite(r)
+    zs = [np.array([v]) if f else None for v, f in zip(r, ok, strict=True)]
+    # filterpy predicts with Fs[k] before update k: Fs[k] is the transition k-1 -> k
+    Fp = np.concatenate([np.eye(m)[None], F[:-1]], axis=0)
     mu, cov, mu_p, cov_p = kf.batch_filter(zs, Fs=Fp, Qs=Qs)
-    ll = 0.0
-    for k in range(T):
-        if zs[k] is None:
-            continue
-        s = float(cov_p[k][meas, meas]) + r_var
-        v = r[k] - float(mu_p[k][meas])
-        ll += -0.5 * (np.log(2 * np.pi * s) + v * v / s)
+    S = cov_p[:, meas, meas] + r_var
+    innov = np.where(ok, r - mu_p[:, meas], 0.0)
+    ll = float(np.sum(np.where(ok, -0.5 * (np.log(2 * np.pi * S) + innov ** 2 / S), 0.0)))
     # rts_smoother propagates k -> k + 1 with Fs[k + 1]: the same array as the filter
     xs, ps, _, _ = kf.rts_smoother(mu, cov, Fs=Fp, Qs=Qs)
-    return xs[:, n], np.sqrt(np.maximum(ps[:, n, n], 0.0)), ll
+    # the same linear operator on the extra columns
+    K = cov_p[:, :, meas] / S[:, None]
+    ne = extra.shape[1]
+    X = np.zeros((T, m, ne))
+    x = np.zeros((m, ne))
+    for k in range(T):
+        x = Fp[k] @ x
+        if ok[k]:
+            x = x + np.outer(K[k], extra[k] - x[meas])
+        X[k] = x
+    if ne:
+        for k in range(T - 2, -1, -1):
+            Pp = Fp[k + 1] @ cov[k] @ Fp[k + 1].T + Qs[k + 1]
+            C = np.linalg.solve(Pp.T, (cov[k] @ Fp[k + 1].T).T).T
+            X[k] = X[k] + C @ (X[k + 1] - Fp[k + 1] @ X[k])
+    return xs[:, n], np.sqrt(np.maximum(ps[:, n, n], 0.0)), ll, X[:, n, :]
 
 
 def estimate_disturbance(problems: Sequence, values: Mapping[str, float], template,
                          family: str, node: str, channel: int = 0,
                          linearisations: Mapping[str, Linearisation] | None = None,
+                         nuisance: Mapping[str, np.ndarray] | None = None,
                          q_grid_W: Sequence[float] = Q_GRID_W) -> DisturbanceEstimate:
     """Smoothed unknown heat flow on ``node`` over the days.
 
@@ -199,39 +232,49 @@ def estimate_disturbance(problems: Sequence, values: Mapping[str, float], templa
     node : node the unknown heat flow enters
     channel : output column that measures the family's first node
     linearisations : day_id -> :class:`Linearisation` (computed if not given)
+    nuisance : day_id -> (T, p) output sensitivities to the existing free parameters; the
+        same smoother maps them to heat-flow directions the refit could also take
     q_grid_W : random-walk step stds tried [W per 10 s]
     """
     lins = dict(linearisations or {})
-    resid = {}
+    resid, trans = {}, {}
     for prob in problems:
         if prob.day_id not in lins:
             lins[prob.day_id] = linearise(prob, values, template, family)
+        trans[prob.day_id] = _transitions(lins[prob.day_id], prob.dt_s)
         pred = prob.simulate(param_arrays(values, template, prob.day_id))[0]
         resid[prob.day_id] = prob.measured[:, channel] - pred[:, channel]
     rvar = {d: max(float(np.nanvar(np.diff(r))) / 2.0, 1e-8) for d, r in resid.items()}
+    nz = {d: (np.zeros((resid[d].size, 0)) if nuisance is None else np.asarray(nuisance[d]))
+          for d in resid}
     best = None
     for q in q_grid_W:
         runs = {}
         ll = 0.0
         for prob in problems:
-            d, sd, lld = _kf_day(lins[prob.day_id], node, resid[prob.day_id], prob.dt_s, q,
-                                 rvar[prob.day_id])
-            runs[prob.day_id] = (d, sd)
-            ll += lld
+            d = prob.day_id
+            runs[d] = _kf_day(lins[d], trans[d], node, resid[d], nz[d][:, :0], prob.dt_s, q,
+                              rvar[d])
+            ll += runs[d][2]
         if best is None or ll > best[0]:
             best = (ll, q, runs)
     ll, q, runs = best
-    parts, sds, ts, slices = [], [], [], {}
+    if nuisance is not None:
+        runs = {prob.day_id: _kf_day(lins[prob.day_id], trans[prob.day_id], node,
+                                     resid[prob.day_id], nz[prob.day_id], prob.dt_s, q,
+                                     rvar[prob.day_id]) for prob in problems}
+    parts, sds, ts, nus, slices = [], [], [], [], {}
     row = 0
     for prob in problems:
-        d, sd = runs[prob.day_id]
+        d, sd, _, nu = runs[prob.day_id]
         parts.append(d)
         sds.append(sd)
+        nus.append(nu)
         ts.append(prob.time_s)
         slices[prob.day_id] = slice(row, row + d.size)
         row += d.size
     return DisturbanceEstimate(node, np.concatenate(parts), np.concatenate(sds), float(q),
-                               float(ll), slices, np.concatenate(ts))
+                               float(ll), slices, np.concatenate(ts), np.vstack(nus))
 
 
 @dataclass(frozen=True)
@@ -241,12 +284,15 @@ class DisturbanceFit:
     Attributes
     ----------
     candidate : candidate name
-    node : node of the heat flow
-    r2 : uncentred R^2 of ``d_hat = b q_c`` [-]
+    node : node of the estimated heat flow (the measured node)
+    r2 : partial R^2 of ``d_hat = b q_c + N g`` (N: the existing parameters' heat-flow
+        directions, projected out) [-]
     coefficient : b, the multiple of the nominal candidate heat flow [-]
     parameter_estimate : b times the nominal parameter [candidate unit]
     sign_ok : b > 0 (the candidate's physical sign)
     rms_heat_flow_W : RMS of the estimated unknown heat flow [W]
+    z : b over its standard error from the smoother's posterior std (pointwise,
+        ignores the smoothing's autocorrelation: a ranking score, not a test) [-]
     """
 
     candidate: str
@@ -256,34 +302,46 @@ class DisturbanceFit:
     parameter_estimate: float
     sign_ok: bool
     rms_heat_flow_W: float
+    z: float = 0.0
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
 
 
 def candidate_signature(c: Candidate, lin: Linearisation, dt_s: float,
-                        s_day: np.ndarray | None = None) -> np.ndarray:
+                        s_day: np.ndarray | None = None) -> tuple[str, np.ndarray]:
     """Heat-flow signature [W] of a candidate along one day's trajectory (nominal value).
+
+    A heat flow on the measured node (cabin air, coolant, catalyst) is its physical heat
+    flow. A heat flow on an unmeasured node (interior mass, shell) or a sensor effect is
+    mapped to the measured node: the heat flow there that gives the same output shift
+    ``delta = nominal * s`` with the other nodes unaffected,
+    ``q_eq = C_0 (d delta/dt - A_00 delta)``.
 
     Parameters
     ----------
     c : the candidate
     lin : the day's :class:`Linearisation`
     dt_s : sample period [s]
-    s_day : (T,) the candidate's output sensitivity (needed for a sensor candidate)
+    s_day : (T,) the candidate's output sensitivity (needed unless the candidate heats
+        the measured node)
+
+    Returns
+    -------
+    (node of the signature, (T,) signature [W])
     """
     T = lin.A.shape[0]
-    if c.kind == "sensor":
+    measured = lin.nodes[0]
+    if c.kind == "sensor" or c.node != measured:
         if s_day is None:
-            raise ConfigError(f"candidate {c.name}: a sensor signature needs its sensitivity")
+            raise ConfigError(f"candidate {c.name}: its signature needs its sensitivity")
         delta = c.nominal() * s_day
-        j = lin.nodes.index(c.node)
-        return lin.capacities[j] * (np.gradient(delta, dt_s) - lin.A[:, j, j] * delta)
+        return measured, lin.capacities[0] * (np.gradient(delta, dt_s) - lin.A[:, 0, 0] * delta)
     params = dict(lin.params)
     for p in c.effect_object.parameters:
         params.setdefault(p.name, np.full(T, float(p.value)))
     params[c.parameter] = np.full(T, c.nominal())
-    return np.broadcast_to(c.heat_flow(params, lin.temps, lin.inputs), (T,)).astype(float)
+    return measured, np.broadcast_to(c.heat_flow(params, lin.temps, lin.inputs), (T,)).astype(float)
 
 
 def regress_on_candidates(estimates: Mapping[str, DisturbanceEstimate],
@@ -294,24 +352,43 @@ def regress_on_candidates(estimates: Mapping[str, DisturbanceEstimate],
     Parameters
     ----------
     estimates : node -> :class:`DisturbanceEstimate`
-    signatures : candidate name -> (N,) signature over the same samples [W]
+    signatures : candidate name -> (node, (N,) signature over the same samples [W])
     candidates : the candidates
     """
     out = {}
     for c in candidates:
-        if c.name not in signatures or c.node not in estimates:
+        if c.name not in signatures:
             continue
-        d = estimates[c.node].heat_flow_W
-        q = signatures[c.name]
+        node, sig = signatures[c.name]
+        if node not in estimates:
+            continue
+        est = estimates[node]
+        Q = _orth(est.nuisance_W)
+        d = est.heat_flow_W - Q @ (Q.T @ est.heat_flow_W)
+        q = sig - Q @ (Q.T @ sig)
         qq = float(q @ q)
         dd = float(d @ d)
         if qq == 0 or dd == 0:
             continue
         b = float(d @ q) / qq
-        r2 = 1.0 - float(np.sum((d - b * q) ** 2)) / dd
-        out[c.name] = DisturbanceFit(c.name, c.node, r2, b, b * c.nominal(), b > 0,
-                                     float(np.sqrt(dd / d.size)))
+        r2 = float(d @ q) ** 2 / (qq * dd)
+        se = float(np.sqrt(np.sum(q * q * est.std_W ** 2))) / qq
+        out[c.name] = DisturbanceFit(c.name, node, r2, b, b * c.nominal(), b > 0,
+                                     float(np.sqrt(np.mean(est.heat_flow_W ** 2))),
+                                     b / se if se > 0 else 0.0)
     return out
+
+
+def _orth(A: np.ndarray) -> np.ndarray:
+    if A.size == 0:
+        return np.zeros((A.shape[0], 0))
+    nrm = np.linalg.norm(A, axis=0)
+    A = A[:, nrm > 0] / nrm[nrm > 0]
+    if A.shape[1] == 0:
+        return A
+    Qm, R = np.linalg.qr(A)
+    dg = np.abs(np.diag(R))
+    return Qm[:, dg > 1e-8 * dg.max()]
 
 
 def sensitivity_by_day(sens: Sensitivities, name: str, problems: Sequence, channel: int = 0

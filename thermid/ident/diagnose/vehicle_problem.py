@@ -16,7 +16,6 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import replace
 
 import numba
-
 import numpy as np
 import pandas as pd
 

@@ -1,0 +1,78 @@
+# thermid pipeline: a thin layer over the CLI (settings in params.yaml).
+# Each stage runs the same by hand, e.g. `thermid fit cabin --lake lake --out results/fits/cabin.json`.
+# Input: raw test-day folders under data/raw (`thermid testbench make-sample --out data/raw`
+# or real days); `python -m thermid.demo` writes the sample and runs `dvc repro`.
+stages:
+  ingest:
+    # the lake persists between runs: the CLI skips days whose raw files are unchanged
+    cmd: thermid ingest --all data/raw --lake lake ${ingest}
+    deps:
+      - data/raw
+      - thermid/pipelines
+      - thermid/data_schema
+      - thermid/vehicles
+    params:
+      - ingest
+    outs:
+      - lake:
+          persist: true
+          cache: false
+  fit:
+    foreach: ${fit}
+    do:
+      cmd: thermid fit ${key} --lake lake --out results/fits/${key}.json ${item}
+      deps:
+        - lake
+        - thermid/ident
+        - thermid/sim
+      params:
+        - fit.${key}
+      outs:
+        - results/fits/${key}.json:
+            cache: false
+  validate:
+    foreach: ${validate}
+    do:
+      cmd: thermid validate --lake lake --fit results/fits/${key}.json --out results/validation/${key}.json ${item}
+      deps:
+        - lake
+        - results/fits/${key}.json
+        - thermid/ident
+      params:
+        - validate.${key}
+      outs:
+        - results/validation/${key}.json:
+            cache: false
+  diagnose:
+    foreach: ${diagnose}
+    do:
+      cmd: thermid diagnose --lake lake --fit results/fits/${key}.json --out results/diagnosis/${key}.json ${item}
+      deps:
+        - lake
+        - results/fits/${key}.json
+        - results/validation/${key}.json
+        - thermid/ident
+      params:
+        - diagnose.${key}
+      outs:
+        - results/diagnosis/${key}.json:
+            cache: false
+  report:
+    cmd:
+      - thermid metrics --results results --lake lake --out metrics.json
+      - thermid report --results results --lake lake --out reports_out/report.html ${report}
+    deps:
+      - lake
+      - results/fits
+      - results/validation
+      - results/diagnosis
+      - thermid/reports
+    params:
+      - report
+    outs:
+      - reports_out/report.html:
+          cache: false
+    metrics:
+      - metrics.json:
+          cache: false
+          persist: true

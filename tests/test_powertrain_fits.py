@@ -1,0 +1,153 @@
+"""Powertrain-side identification on seeded simulator days (thesis §3.3-3.8, §4.4-4.7).
+
+Truth parameters differ from the simulator defaults the fits start from; noise is added
+to the measured temperatures and the compressor power.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from thermid.ident.catalyst import CatalystFitter, synthetic_catalyst_day
+from thermid.ident.compressor import identify_compressor, select_inputs, synthetic_hot_day
+from thermid.ident.coolant import CoolantFitter, coolant_problem, pooled_mae, synthetic_coolant_day
+from thermid.ident.heater_rules import (
+    day_events,
+    recover_heater_rules,
+    synthetic_cd_drive,
+    validate_heater_energy,
+)
+from thermid.ident.problem import DayProblem
+
+COOLANT_TRUTH = dict(alpha_fuel=0.34, hA_cool_0=11.0, hA_cool_1=27.0, hA_cool_2=37.0,
+                     hA_cool_3=46.0, k_heater_loss=0.25, C_cool=1.3e5)
+CATALYST_TRUTH = dict(hA_cat_0=6.5, hA_cat_v=0.5, k_cat_T=0.006, C1=12.0, C2=0.85, C3=70.0,
+                      C4=0.18, C5=-0.04, C6=0.008, C7=80.0, C8=140.0)
+HEATER_TRUTH = dict(P1_degC=68.0, P2_degC=54.0, P3_degC=50.5, T_heater_alone_off_degC=58.0,
+                    P_heater_max_W=5500.0, P_heater_reduced_W=1800.0)
+
+
+@pytest.fixture(scope="module")
+def coolant_days():
+    spec = [("cruise20", "cruise", -4, 20, 1), ("cruise55", "cruise", -4, 55, 2),
+            ("cruise55w", "cruise", 5, 55, 3), ("cold_m4", "cold_mtudc", -4, 20, 4),
+            ("cold_m10", "cold_mtudc", -10, 20, 5), ("cold_m7", "cold_mtudc", -7, 20, 6),
+            ("cold_m2", "cold_mtudc", -2, 20, 7)]
+    return {f"V01/{n}": synthetic_coolant_day(k, seed=s, ambient_degC=a, speed_mph=v,
+                                              truth=COOLANT_TRUTH, noise_K=0.3)
+            for n, k, a, v, s in spec}
+
+
+def test_coolant_fit_heldout_mae(coolant_days):
+    probs = {d: coolant_problem(d, df) for d, df in coolant_days.items()}
+    assert all(isinstance(p, DayProblem) for p in probs.values())
+    ids = list(probs)
+    fitter = CoolantFitter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        fitter.fit([probs[d] for d in ids[:5]])
+    res = fitter.validate([probs[d] for d in ids[5:]])
+    mae = pooled_mae(res.heldout_metrics, "coolant_temp_degC")
+    assert mae <= 0.9
+    v = res.values()
+    assert abs(v["alpha_fuel"] - COOLANT_TRUTH["alpha_fuel"]) < 0.02
+    assert abs(v["hA_cool_2"] - COOLANT_TRUTH["hA_cool_2"]) < 2.0
+    assert set(res.heldout_metrics) == {"V01/cold_m7", "V01/cold_m2"}
+
+
+def test_coolant_draw_derivation_replays_truth():
+    day = synthetic_coolant_day("cold_mtudc", seed=3, ambient_degC=-7, noise_K=0.0)
+    p = coolant_problem("V01/x", day)
+    y = p.simulate({"T_cool0": np.array([-7.0])})[0, :, 0]
+    assert np.max(np.abs(y - p.measured[:, 0])) < 0.05  # derived draw matches the truth
+
+
+@pytest.fixture(scope="module")
+def catalyst_days():
+    spec = [(-10, 5, 1500, 1.0), (0, 15, 1800, 0.97), (10, 25, 1300, 1.03), (20, 0, 2000, 1.0),
+            (-5, 20, 1600, 0.99), (5, 10, 1700, 1.02)]
+    return {f"V01/cat{i}": synthetic_catalyst_day(seed=i, ambient_degC=a, speed_m_s=v, rpm=r,
+                                                  lam=lam, truth=CATALYST_TRUTH)
+            for i, (a, v, r, lam) in enumerate(spec)}
+
+
+def test_catalyst_fit_heldout_mae(catalyst_days):
+    ids = list(catalyst_days)
+    fitter = CatalystFitter()
+    fit = fitter.fit({d: catalyst_days[d] for d in ids[:4]})
+    fitter.validate({d: catalyst_days[d] for d in ids[4:]})
+    assert len(fit.heldout) == 2
+    assert fit.heldout_mae("all") <= 1.1
+    assert fit.heldout_mae("heatup") <= 1.1 and fit.heldout_mae("cooldown") <= 1.1
+    assert abs(fit.values()["hA_cat_0"] - CATALYST_TRUTH["hA_cat_0"]) < 0.3
+    assert all(isinstance(p, DayProblem) for p in fitter.problems({ids[0]: catalyst_days[ids[0]]}))
+
+
+@pytest.fixture(scope="module")
+def cd_drives():
+    return {f"V01/cd{i}": synthetic_cd_drive(seed=i, ambient_degC=a, truth=HEATER_TRUTH)
+            for i, a in enumerate([-4, -10, -7, -2, -8, -5])}
+
+
+def test_heater_rules_and_energy(cd_drives):
+    ids = list(cd_drives)
+    rules = recover_heater_rules({d: cd_drives[d] for d in ids[:4]})
+    v = rules.values()
+    for k in ("P1_degC", "P2_degC", "P3_degC", "T_heater_alone_off_degC"):
+        assert abs(v[k] - HEATER_TRUTH[k]) < 0.5, k
+        lo, hi = rules.estimates[k].ci95
+        assert lo <= v[k] <= hi
+    assert abs(v["P_heater_reduced_W"] - 1800.0) < 50.0
+    assert abs(v["P_heater_max_W"] - 5500.0) < 100.0
+    validate_heater_energy(rules, {d: cd_drives[d] for d in ids[4:]})
+    assert len(rules.heldout) == 2
+    assert all(abs(m["error_percent"]) <= 2.0 for m in rules.heldout.values())
+    assert "P1_degC" in rules.report()
+
+
+def test_day_events_finds_the_cycle(cd_drives):
+    ev = day_events(next(iter(cd_drives.values())))
+    assert len(ev["alone_off"]) == 1 and len(ev["P1"]) >= 2 and len(ev["P3"]) >= 1
+
+
+@pytest.fixture(scope="module")
+def hot_days():
+    spec = [(22, 300), (27, 600), (31, 900), (35, 700), (41, 850), (29, 800)]
+    return {f"V01/hot{i}": synthetic_hot_day(seed=i, ambient_degC=a, ghi_W_m2=g)
+            for i, (a, g) in enumerate(spec)}
+
+
+def test_compressor_input_decision(hot_days):
+    dec = select_inputs({d: hot_days[d] for d in list(hot_days)[:3]}, seed=0)
+    assert dec.inputs[:2] == ("ambient_temp_degC", "supply_air_temp_degC")
+    assert "cabin_air_temp_degC" in dec.inputs  # the recirculated load the pair misses
+    assert abs(dec.residual_r["cabin_air_temp_degC"]) > 0.1
+
+
+def test_compressor_network(hot_days, tmp_path):
+    from thermid.ident.compressor_nn import TrainOptions
+    from thermid.sim.compressor_net import CompressorNetwork
+
+    ids = list(hot_days)
+    ident = identify_compressor(
+        {d: hot_days[d] for d in ids[:5]}, {ids[5]: hot_days[ids[5]]},
+        inputs=("ambient_temp_degC", "supply_air_temp_degC", "cabin_air_temp_degC", "blower_pct"),
+        n_cv=3, adam_options=TrainOptions(max_epochs=600), save_to=tmp_path / "compressor_net.npz")
+    assert ident.lm.regression["test"].r >= 0.99
+    err = ident.heldout[ids[5]]["error_percent"]
+    assert abs(err) <= 3.0
+    assert ident.cv is not None and math.isfinite(ident.cv.summary()["std"])
+    assert ident.lm_epochs_to_adam is not None and ident.lm_epochs_to_adam < ident.adam.best_epoch
+    print(f"LM epochs to Adam's val MSE: {ident.lm_epochs_to_adam}, Adam best epoch "
+          f"{ident.adam.best_epoch}")
+    net = CompressorNetwork.load(tmp_path / "compressor_net.npz")
+    day = hot_days[ids[5]]
+    p = net.power_W(day["ambient_temp_degC"], day["supply_air_temp_degC"],
+                    day["cabin_air_temp_degC"], day["blower_pct"])
+    assert np.allclose(p, ident.lm.network.power_W(day["ambient_temp_degC"], day["supply_air_temp_degC"],
+                                                   day["cabin_air_temp_degC"], day["blower_pct"]))
+    assert "Cross-validation" in ident.report()

@@ -1,0 +1,309 @@
+"""Where the model fails: rolling error, worst segments, regime maps, whiteness, xcorr.
+
+Residual convention: ``e = y - yhat`` (measured minus predicted) [channel unit].
+
+* :func:`rolling_rmse` - centred rolling RMS error over a window.
+* :func:`worst_segments` - fixed windows ranked by their share of the total squared
+  error, with a clock label ("14:00-16:00") and a regime description ("in sun, driving").
+* :func:`regime_error_map` - RMSE, bias and SSE share per bin of a regime channel.
+* :func:`acf_with_bounds` - residual autocorrelation with white-noise and Bartlett bounds.
+* :func:`prewhitened_ccf` / :func:`cross_correlations` - cross-correlation of the residual
+  with every channel after prewhitening both with an AR model fitted to the residual;
+  the prewhitened residual is ~white, so ``+-1.96/sqrt(n)`` bounds hold whatever the
+  colour of the other channel.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from thermid.errors import ConfigError
+
+REGIME_CHANNELS: dict[str, tuple[float, ...]] = {
+    "ambient_temp_degC": (-40, -10, 0, 10, 20, 50),
+    "ghi_W_m2": (-1, 50, 200, 500, 2000),
+    "vehicle_speed_m_s": (-1, 0.5, 10, 20, 80),
+    "blower_pct": (-1, 20, 50, 80, 101),
+    "engine_on": (-0.5, 0.5, 1.5),
+    "heater_on": (-0.5, 0.5, 1.5),
+}
+"""Regime channels and their bin edges (engine/heater: off, on)."""
+
+
+def rolling_rmse(e: np.ndarray, window: int) -> np.ndarray:
+    """Centred rolling RMS of ``e`` over ``window`` samples (NaN ignored) [unit of e]."""
+    s = pd.Series(np.asarray(e, dtype=float) ** 2)
+    return np.sqrt(s.rolling(window, center=True, min_periods=1).mean().to_numpy())
+
+
+def _clock(h: float) -> str:
+    h = h % 24.0
+    return f"{int(h):02d}:{int(round((h - int(h)) * 60)) % 60:02d}"
+
+
+def describe_regime(ch: Mapping[str, np.ndarray]) -> str:
+    """Words for the mean conditions of a segment (sun, driving, engine, heater)."""
+    words = []
+    g = ch.get("ghi_W_m2")
+    if g is not None and np.size(g):
+        m = float(np.nanmean(g))
+        words.append("in sun" if m > 200 else "overcast" if m > 50 else "no sun")
+    v = ch.get("vehicle_speed_m_s")
+    if v is not None and np.size(v):
+        words.append("driving" if float(np.nanmean(v > 0.5)) > 0.5 else "parked")
+    for name, word in (("engine_on", "engine on"), ("heater_on", "heater on")):
+        x = ch.get(name)
+        if x is not None and np.size(x) and float(np.nanmean(x)) > 0.5:
+            words.append(word)
+    a = ch.get("ambient_temp_degC")
+    if a is not None and np.size(a):
+        words.append(f"ambient {float(np.nanmean(a)):.0f} degC")
+    return ", ".join(words)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One window of a day and its share of the total squared error.
+
+    Attributes
+    ----------
+    day_id, channel : where
+    start_s, end_s : window [s from the day's start]
+    label : clock-time label, e.g. ``"14:00-16:00"`` (elapsed hours if no clock)
+    sse : sum of squared errors in the window [unit^2]
+    share : sse / total sse over every day and window [-]
+    rmse : RMS error in the window [unit]
+    regime : words for the conditions
+    """
+
+    day_id: str
+    channel: str
+    start_s: float
+    end_s: float
+    label: str
+    sse: float
+    share: float
+    rmse: float
+    regime: str
+
+    def to_dict(self) -> dict:
+        return dict(self.__dict__)
+
+    def sentence(self) -> str:
+        return f"{self.day_id} {self.label} ({self.regime}) carries {100 * self.share:.0f} %"
+
+
+def worst_segments(problems: Sequence, residuals: Mapping[str, np.ndarray], *,
+                   window_s: float = 1800.0, top: int = 5) -> list[Segment]:
+    """Windows of ``window_s`` ranked by their share of the total squared error.
+
+    Parameters
+    ----------
+    problems : the days (``time_s``, ``channels``, ``output_names``, ``start_hour``)
+    residuals : day_id -> (T, n_out) measured - predicted
+    window_s : window length [s]
+    top : how many to return (all if 0)
+    """
+    segs = []
+    for prob in problems:
+        e = np.asarray(residuals[prob.day_id], dtype=float)
+        t = prob.time_s
+        ch = getattr(prob, "channels", None)
+        h0 = getattr(prob, "start_hour", None)
+        for c, name in enumerate(prob.output_names):
+            for a in np.arange(0.0, t[-1] + 1e-9, window_s):
+                sel = (t >= a) & (t < a + window_s)
+                ee = e[sel, c]
+                ee = ee[np.isfinite(ee)]
+                if ee.size == 0:
+                    continue
+                b = min(a + window_s, t[-1])
+                label = (f"{_clock(h0 + a / 3600)}-{_clock(h0 + b / 3600)}" if h0 is not None
+                         else f"{a / 3600:.1f}-{b / 3600:.1f} h")
+                regime = describe_regime({k: np.asarray(ch[k])[sel] for k in ch.columns}
+                                         if ch is not None else {})
+                segs.append(Segment(prob.day_id, name, float(a), float(b), label,
+                                    float(ee @ ee), 0.0, float(np.sqrt(np.mean(ee * ee))), regime))
+    total = sum(s.sse for s in segs) or 1.0
+    segs = [Segment(**{**s.__dict__, "share": s.sse / total}) for s in segs]
+    segs.sort(key=lambda s: -s.sse)
+    return segs[:top] if top else segs
+
+
+def regime_error_map(problems: Sequence, residuals: Mapping[str, np.ndarray],
+                     channels: Mapping[str, Sequence[float]] | None = None, output: int = 0
+                     ) -> dict[str, list[dict]]:
+    """Error per regime bin: channel -> rows ``{bin, n, rmse, bias, sse_share}``.
+
+    Parameters
+    ----------
+    problems : the days (their ``channels`` tables hold the regime signals)
+    residuals : day_id -> (T, n_out) measured - predicted
+    channels : regime channel -> bin edges (default :data:`REGIME_CHANNELS`)
+    output : output column
+    """
+    edges_of = REGIME_CHANNELS if channels is None else dict(channels)
+    e_all = np.concatenate([np.asarray(residuals[p.day_id])[:, output] for p in problems])
+    total = float(np.nansum(e_all ** 2)) or 1.0
+    out = {}
+    for name, edges in edges_of.items():
+        if not all(name in getattr(p, "channels", {}) for p in problems):
+            continue
+        x = np.concatenate([np.asarray(p.channels[name], dtype=float) for p in problems])
+        rows = []
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            sel = (x > lo) & (x <= hi) & np.isfinite(e_all)
+            if not sel.any():
+                continue
+            ee = e_all[sel]
+            rows.append({"bin": f"({lo:g}, {hi:g}]", "n": int(sel.sum()),
+                         "rmse": float(np.sqrt(np.mean(ee * ee))), "bias": float(np.mean(ee)),
+                         "sse_share": float(ee @ ee) / total})
+        out[name] = rows
+    return out
+
+
+def acf(e: np.ndarray, max_lag: int) -> np.ndarray:
+    """Sample autocorrelation at lags 0..max_lag (NaN removed) [-]."""
+    x = np.asarray(e, dtype=float)
+    x = x[np.isfinite(x)] - np.nanmean(x)
+    n = x.size
+    den = float(x @ x)
+    if den == 0:
+        return np.zeros(max_lag + 1)
+    return np.array([float(x[: n - k] @ x[k:]) / den for k in range(max_lag + 1)])
+
+
+@dataclass(frozen=True)
+class Whiteness:
+    """Residual autocorrelation test.
+
+    Attributes
+    ----------
+    acf : (L + 1,) autocorrelation at lags 0..L [-]
+    white_bound : 1.96 / sqrt(n), the 95 % bound for white noise [-]
+    bartlett_bound : (L + 1,) 95 % Bartlett bounds 1.96 sqrt((1 + 2 sum_{j<k} r_j^2)/n) [-]
+    fraction_outside : share of lags 1..L outside the white-noise bound [-]
+    ljung_box_p : Ljung-Box p-value over lags 1..L [-]
+    """
+
+    acf: np.ndarray
+    white_bound: float
+    bartlett_bound: np.ndarray
+    fraction_outside: float
+    ljung_box_p: float
+
+    def to_dict(self) -> dict:
+        return {"acf": self.acf.tolist(), "white_bound": self.white_bound,
+                "bartlett_bound": self.bartlett_bound.tolist(),
+                "fraction_outside": self.fraction_outside, "ljung_box_p": self.ljung_box_p,
+                "white": self.ljung_box_p >= 0.05}
+
+
+def acf_with_bounds(e: np.ndarray, max_lag: int = 30) -> Whiteness:
+    """Autocorrelation of the residual with white-noise and Bartlett bounds.
+
+    Parameters
+    ----------
+    e : residual [unit]
+    max_lag : largest lag [samples]
+    """
+    x = np.asarray(e, dtype=float)
+    n = int(np.isfinite(x).sum())
+    if n <= max_lag + 1:
+        raise ConfigError(f"{n} valid residuals are too few for {max_lag} lags")
+    r = acf(x, max_lag)
+    wb = 1.96 / np.sqrt(n)
+    cum = np.concatenate([[0.0], np.cumsum(r[1:] ** 2)])[:-1]
+    bb = 1.96 * np.sqrt((1.0 + 2.0 * cum) / n)
+    q = n * (n + 2) * float(np.sum(r[1:] ** 2 / (n - np.arange(1, max_lag + 1))))
+    return Whiteness(r, float(wb), bb, float(np.mean(np.abs(r[1:]) > wb)),
+                     float(stats.chi2.sf(q, max_lag)))
+
+
+def fit_ar(e: np.ndarray, max_order: int = 10) -> np.ndarray:
+    """AR coefficients a (x_k = sum a_i x_{k-i} + w_k) by least squares, order by AIC."""
+    x = np.asarray(e, dtype=float)
+    x = x[np.isfinite(x)]
+    x = x - x.mean()
+    best = (np.inf, np.zeros(0))
+    for p in range(0, max_order + 1):
+        if x.size <= 3 * p + 10:
+            break
+        if p == 0:
+            w = x
+            a = np.zeros(0)
+        else:
+            X = np.column_stack([x[p - i - 1: x.size - i - 1] for i in range(p)])
+            a = np.linalg.lstsq(X, x[p:], rcond=None)[0]
+            w = x[p:] - X @ a
+        aic = w.size * np.log(max(float(w @ w) / w.size, 1e-300)) + 2 * p
+        if aic < best[0]:
+            best = (aic, a)
+    return best[1]
+
+
+def ar_filter(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Apply the AR whitening filter w_k = x_k - sum a_i x_{k-i} (first p samples dropped)."""
+    x = np.asarray(x, dtype=float)
+    p = a.size
+    w = x[p:].copy()
+    for i in range(p):
+        w -= a[i] * x[p - i - 1: x.size - i - 1]
+    return w
+
+
+def prewhitened_ccf(residual: np.ndarray, signal: np.ndarray, max_lag: int = 30,
+                    ar: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+    """Cross-correlation of the prewhitened residual with the equally filtered signal at
+    lags 0..max_lag (signal leading the residual), and the 95 % bound.
+
+    Parameters
+    ----------
+    residual : residual, no NaN [unit]
+    signal : channel, same length [its unit]
+    max_lag : largest lag [samples]
+    ar : AR coefficients of the whitening filter (default: fitted to ``residual``)
+    """
+    a = fit_ar(residual) if ar is None else ar
+    rw = ar_filter(residual, a)
+    sw = ar_filter(signal, a)
+    rw = rw - rw.mean()
+    sw = sw - sw.mean()
+    n = rw.size
+    den = float(np.sqrt((rw @ rw) * (sw @ sw)))
+    if den == 0:
+        return np.zeros(max_lag + 1), 1.96 / np.sqrt(max(n, 1))
+    c = np.array([float(rw[k:] @ sw[: n - k]) / den for k in range(max_lag + 1)])
+    return c, 1.96 / np.sqrt(n)
+
+
+def cross_correlations(problems: Sequence, residuals: Mapping[str, np.ndarray], *,
+                       output: int = 0, max_lag: int = 30) -> list[dict]:
+    """Prewhitened cross-correlation of the residual with EVERY available channel.
+
+    Returns rows ``{channel, max_abs_ccf, lag_s, bound, significant}`` sorted by
+    ``max_abs_ccf``; the residual's AR filter is fitted on the days joined.
+    """
+    e = np.concatenate([np.asarray(residuals[p.day_id])[:, output] for p in problems])
+    ok = np.isfinite(e)
+    a = fit_ar(e[ok])
+    names = sorted(set.intersection(*[set(getattr(p, "channels", pd.DataFrame()).columns)
+                                      for p in problems]))
+    dt = float(problems[0].dt_s) if hasattr(problems[0], "dt_s") else 1.0
+    rows = []
+    for name in names:
+        x = np.concatenate([np.asarray(p.channels[name], dtype=float) for p in problems])
+        if not np.all(np.isfinite(x[ok])) or np.ptp(x[ok]) == 0:
+            continue
+        c, bnd = prewhitened_ccf(e[ok], x[ok], max_lag, a)
+        k = int(np.argmax(np.abs(c)))
+        rows.append({"channel": name, "max_abs_ccf": float(abs(c[k])), "lag_s": k * dt,
+                     "bound": bnd, "significant": bool(abs(c[k]) > bnd)})
+    rows.sort(key=lambda r: -r["max_abs_ccf"])
+    return rows
