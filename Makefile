@@ -22,7 +22,7 @@ demo: install
 
 ## test: the test suite
 test: install
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile -p no:cacheprovider
+	$(BIN)/python -m pytest -n 2 --dist loadfile -p no:cacheprovider
 
 ## bench: benchmark scripts (ratios against peers measured in the same run)
 bench: install

@@ -17,7 +17,9 @@ fit:
   coolant: {}
   catalyst: {}
   heater: {}
-  compressor: {}
+  compressor:
+    network: results/models/compressor_net.npz
+    cv-runs: 10
 validate:
   cabin: {}
 diagnose:

@@ -93,7 +93,7 @@ def make_project(root: Path) -> tuple[Path, Path]:
                "manifest": {"scenario": scen, "date": day[:10], "vehicle_model": "volt_gen2",
                             "test_heater": [{"power_W": 1500}] if "thermal" in scen else []},
                "gaps": [{"channel": "ghi_W_m2", "start": "t=100 s", "end": "t=160 s",
-                         "duration_s": 60.0}] if scen == "heatup" else []}
+                         "duration_s": 60.0}] if "heatup" in scen else []}
         (lake / "days" / vid).mkdir(parents=True, exist_ok=True)
         (lake / "days" / vid / f"{day}.json").write_text(json.dumps(rep, sort_keys=True))
         manifest["days"][f"{vid}/{day}"] = {"files": {"can/hs.blf": f"{i:064x}"},

@@ -169,3 +169,28 @@ def test_effect_registry_errors(tmp_path):
     with pytest.raises(EffectError, match="registered no effect"):
         load_effect_file(f)
     assert {e.name for e in BUILTIN_EFFECTS} >= {"solar_glass", "infiltration", "coolant_loss_blower"}
+
+
+def test_effect_file_reload_and_no_shadowing(tmp_path):
+    from thermid.sim.effects import get_effect, load_effect_file
+
+    f = tmp_path / "seat.py"
+    f.write_text(
+        "from thermid.sim.effects import Effect, register_effect\n"
+        "from thermid.sim.parameters import Parameter\n"
+        "register_effect(Effect('seat_heater_t', 'seat heaters', 'interior_mass', inputs=('seat_on',),\n"
+        "    parameters=(Parameter('P_seat_W', 100.0, 'W', 0, 500),),\n"
+        "    heat_flow=lambda p, x, u: {'interior_mass': p['P_seat_W'] * u['seat_on']}))\n"
+    )
+    a = load_effect_file(f)
+    b = load_effect_file(f)  # loading twice is harmless
+    assert [e.name for e in a] == [e.name for e in b] == ["seat_heater_t"]
+    assert get_effect("seat_heater_t").origin == str(f.resolve())
+    g = tmp_path / "shadow.py"
+    g.write_text(
+        "from thermid.sim.effects import Effect, register_effect\n"
+        "register_effect(Effect('occupants', 'fake', 'cabin_air', heat_flow=lambda p, x, u: {}))\n"
+    )
+    with pytest.raises(EffectError, match="already registered by thermid"):
+        load_effect_file(g)
+    assert get_effect("occupants").origin == "thermid"

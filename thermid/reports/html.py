@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -182,7 +183,7 @@ def heldout_figures(inp: ReportInputs, settings: ReportSettings
             fig = overlay_figure(inp, day, s, ch, inputs, f"{model}, held-out day {day}")
             if fig is None:
                 continue
-            key = f"heldout-{model}-{day}".replace("/", "-")
+            key = re.sub(r"[^A-Za-z0-9_-]+", "-", f"heldout-{model}-{day}")
             figs.append(ReportFigure(
                 key, family, f"{model}: held-out {day}",
                 f"Held-out day {day} for the {model} model (predicted by a fit on the other "
@@ -200,13 +201,15 @@ def _models(inp: ReportInputs) -> list[dict[str, Any]]:
         out.append({
             "name": model, "kind": d.get("kind", "") or (inp.validations.get(model) or {})
             .get("kind", ""),
-            "parameters": parameter_rows(core), "correlation": correlation_table(core),
+            "parameters": parameter_rows(core or (d if isinstance(d.get("parameters"), list)
+                                                  else None)),
+            "correlation": correlation_table(core),
             "statistics": fit_statistics(core),
             "metrics": metric_rows(core, inp.heldout_metrics(model)),
             "warnings": list((core or {}).get("warnings") or []) + notes,
             "days": [x.get("id", "") for x in (core or {}).get("days") or []],
             "extra": [] if core else _generic_tables(
-                {k: v for k, v in d.items() if k not in ("history", "points")}),
+                {k: v for k, v in d.items() if k not in ("history", "points", "parameters")}),
         })
     return out
 

@@ -149,7 +149,11 @@ class ReportInputs:
 
     # ------------------------------------------------------------------ look-ups
     def day(self, day_id: str) -> DayInfo | None:
-        """The :class:`DayInfo` of ``day_id``, ``None`` if not in the lake."""
+        """The :class:`DayInfo` of ``day_id``, ``None`` if not in the lake.
+
+        A segment id ``"<vehicle>/<test_day>#<segment>"`` names its day.
+        """
+        day_id = day_id.split("#", 1)[0]
         for d in self.days:
             if d.day_id == day_id:
                 return d
@@ -168,11 +172,12 @@ class ReportInputs:
         out: dict[str, dict[str, Any]] = {}
         core = fit_core(self.fits.get(model))
         raw = self.fits.get(model) or {}
+        held_days = set(((core or {}).get("metrics") or {}).get("heldout") or {})
         for src in (raw, core or {}):
             for day, s in sorted((src.get("series") or {}).items()):
                 n = normalise_series(s)
                 if n is not None:
-                    out[day] = {**n, "heldout": False}
+                    out[day] = {**n, "heldout": day in held_days}
         val = self.validations.get(model) or {}
         for key in ("heldout_series", "series"):
             for day, s in sorted((val.get(key) or {}).items()):
@@ -205,7 +210,7 @@ class ReportInputs:
 
         from thermid.pipelines.lake import partition_dir
 
-        vehicle, _, test_day = day_id.partition("/")
+        vehicle, _, test_day = day_id.split("#", 1)[0].partition("/")
         p = partition_dir(self.lake, "fused", vehicle, test_day) / "part-0.parquet"
         if not p.is_file():
             return None

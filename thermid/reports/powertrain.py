@@ -163,11 +163,47 @@ def fig_4_10(inp: ReportInputs) -> ReportFigure | None:
     return _catalyst_fig(inp, "heat")
 
 
+def energy_comparisons(inp: ReportInputs, model: str) -> dict[str, dict[str, float]]:
+    """Day -> ``{measured_J, predicted_J, error_percent}`` held-out energy checks of a fit."""
+    d = inp.fits.get(model) or {}
+    held = (d.get("metrics") or {}).get("heldout") or {}
+    return {k: v for k, v in sorted(held.items()) if isinstance(v, dict)
+            and v.get("measured_J") is not None and v.get("predicted_J") is not None}
+
+
+def _energy_bars(inp: ReportInputs, model: str, key: str, thesis: str, title: str,
+                 what: str) -> ReportFigure | None:
+    comp = energy_comparisons(inp, model)
+    if not comp:
+        return None
+    days = list(comp)
+    x = np.arange(len(days))
+    e_m = np.array([comp[d]["measured_J"] for d in days]) / 3.6e6
+    e_p = np.array([comp[d]["predicted_J"] for d in days]) / 3.6e6
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.6 * len(days) + 2.5), 4.0))
+    ax.bar(x - 0.2, e_m, 0.4, color="0.3", label="measured")
+    ax.bar(x + 0.2, e_p, 0.4, color="tab:red", label="model")
+    for i, d in enumerate(days):
+        ax.annotate(f"{comp[d].get('error_percent', float('nan')):+.1f} %",
+                    (x[i] + 0.2, e_p[i]), ha="center", va="bottom", fontsize=7)
+    ax.set_xticks(x, [d.replace("/", "/\n", 1) for d in days], fontsize=7)
+    ax.set_xlabel("held-out day [-]")
+    ax.set_ylabel(f"{what} energy over the day [kWh]")
+    ax.legend(loc="best")
+    ax.set_title(title)
+    fig.tight_layout()
+    return ReportFigure(
+        key, thesis, title,
+        f"Regenerates thesis {thesis} ({title.lower()}): {what} energy of each held-out "
+        "day, measured and model, with the model's error over the day (labels).",
+        "thesis", fig)
+
+
 def _energy_fig(inp: ReportInputs, model: str, channel: str, key: str, thesis: str,
                 title: str, what: str) -> ReportFigure | None:
     days = _days(inp, model, channel)
     if not days:
-        return None
+        return _energy_bars(inp, model, key, thesis, title, what)
     picks = sorted(days)[:3]
     fig, ax = plt.subplots(figsize=(8.0, 4.2))
     colors = ("tab:blue", "tab:orange", "tab:green")
@@ -212,6 +248,7 @@ def fig_4_12(inp: ReportInputs) -> ReportFigure | None:
 def fig_3_9(inp: ReportInputs) -> ReportFigure | None:
     """Fig. 3.9: regression of network output on target per split (R values)."""
     d = inp.fits.get("compressor") or {}
+    d = d.get("lm") or d  # thermid.compressor_identification nests the saved fit under "lm"
     reg = d.get("regression") or {}
     if not reg:
         return None

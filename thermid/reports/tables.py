@@ -107,6 +107,11 @@ def energy_errors(inp: ReportInputs, model: str = "heater",
     """
     from thermid.ident.metrics import cumulative_energy_error_percent
 
+    held_e = ((inp.fits.get(model) or {}).get("metrics") or {}).get("heldout") or {}
+    given = {d: float(v["error_percent"]) for d, v in sorted(held_e.items())
+             if isinstance(v, dict) and v.get("error_percent") is not None}
+    if given:
+        return given
     series = inp.series(model)
     held = {d: s for d, s in series.items() if s["heldout"]}
     out = {}
@@ -130,7 +135,8 @@ def energy_errors(inp: ReportInputs, model: str = "heater",
 def compressor_r(inp: ReportInputs) -> float | None:
     """Regression R of the compressor network on all points (else test, else val)."""
     d = inp.fits.get("compressor") or {}
-    reg = d.get("regression") or (d.get("fit") or {}).get("regression") or {}
+    reg = (d.get("regression") or (d.get("lm") or {}).get("regression")
+           or (d.get("fit") or {}).get("regression") or {})
     for split in ("all", "test", "val", "train"):
         r = (reg.get(split) or {}).get("r")
         if r is not None and math.isfinite(float(r)):

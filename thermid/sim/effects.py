@@ -141,6 +141,7 @@ class Effect:
 
 
 _REGISTRY: dict[str, Effect] = {}
+_CURRENT_ORIGIN = ["thermid"]  # origin given to effects registered right now (a user file path)
 
 
 def register_effect(obj: Effect | Callable[[], Effect]) -> Effect | Callable[[], Effect]:
@@ -152,6 +153,8 @@ def register_effect(obj: Effect | Callable[[], Effect]) -> Effect | Callable[[],
     eff = obj() if callable(obj) and not isinstance(obj, Effect) else obj
     if not isinstance(eff, Effect):
         raise EffectError(f"register_effect expects an Effect, got {type(eff).__name__}")
+    if eff.origin == "thermid" and _CURRENT_ORIGIN[-1] != "thermid":
+        object.__setattr__(eff, "origin", _CURRENT_ORIGIN[-1])
     old = _REGISTRY.get(eff.name)
     if old is not None and old.origin != eff.origin:
         raise EffectError(
@@ -186,23 +189,31 @@ def load_effect_file(path: str | Path) -> list[Effect]:
     p = Path(path).resolve()
     if not p.is_file():
         raise EffectError(f"effect file {p} does not exist")
-    digest = hashlib.sha256(str(p).encode()).hexdigest()[:12]
+    digest = hashlib.sha256(str(p).encode() + p.read_bytes()).hexdigest()[:12]
     modname = f"thermid_user_effects_{digest}"
+    if modname in sys.modules:  # same file, same content: already loaded
+        return [e for e in _REGISTRY.values() if e.origin == str(p)]
+    # a changed file replaces the effects it registered before
+    for name in [n for n, e in _REGISTRY.items() if e.origin == str(p)]:
+        del _REGISTRY[name]
     before = set(_REGISTRY)
     spec = importlib.util.spec_from_file_location(modname, p)
     if spec is None or spec.loader is None:
         raise EffectError(f"cannot import effect file {p}")
     module = importlib.util.module_from_spec(spec)
     sys.modules[modname] = module
+    _CURRENT_ORIGIN.append(str(p))
     try:
         spec.loader.exec_module(module)
+    except EffectError:
+        sys.modules.pop(modname, None)
+        raise
     except Exception as exc:  # a user's file may fail in any way; say where
+        sys.modules.pop(modname, None)
         raise EffectError(f"effect file {p} failed to import: {exc!r}") from exc
+    finally:
+        _CURRENT_ORIGIN.pop()
     new = [n for n in _REGISTRY if n not in before]
-    for n in new:
-        eff = _REGISTRY[n]
-        if eff.origin == "thermid":
-            object.__setattr__(eff, "origin", str(p))
     if not new:
         raise EffectError(f"effect file {p} registered no effect (use @register_effect)")
     return [_REGISTRY[n] for n in new]

@@ -493,17 +493,18 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
        record, OUT, Y, t_warm)
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
 def controller_step(k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
-    """Stepping path, phase 1, for the whole batch."""
-    for b in prange(S.shape[0]):
+    """Stepping path, phase 1, for the whole batch (serial: one step is too little work
+    to share between threads)."""
+    for b in range(S.shape[0]):
         _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
 
 
-@numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
 def integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y, prev_eng):
-    """Stepping path, phase 2 (plus summaries), for the whole batch."""
-    for b in prange(S.shape[0]):
+    """Stepping path, phase 2 (plus summaries), for the whole batch (serial)."""
+    for b in range(S.shape[0]):
         if D[b, d_eng] > 0.5 and prev_eng[b] < 0.5:
             Y[b, y_nev] += 1.0
         prev_eng[b] = D[b, d_eng]
