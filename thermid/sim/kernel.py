@@ -481,16 +481,11 @@ def _run_batch_py(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow
         Yb[0, y_Tc] = Sb[0, s_Tc]
 
 
-run_batch_parallel = numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")(_run_batch_py)
-run_batch_serial = numba.njit(cache=True, fastmath=True, error_model="numpy")(_run_batch_py)
-
-
-def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-              record, OUT, Y, t_warm):
-    """Run the fast path; small batches run serially (thread start-up would dominate)."""
-    fn = run_batch_parallel if S.shape[0] >= 4 else run_batch_serial
-    fn(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-       record, OUT, Y, t_warm)
+# One compiled variant only: numba's cache keys on the function, so a serial and a
+# parallel dispatcher of the same Python function would overwrite each other's cache
+# entries. The parallel variant is also the faster one even for a single member (its
+# gufunc arguments are known not to alias, so states stay in registers).
+run_batch = numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")(_run_batch_py)
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")

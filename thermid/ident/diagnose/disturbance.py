@@ -13,9 +13,11 @@ state is discretised exactly (matrix exponential per sample); filterpy's
 random-walk intensity is chosen by maximum likelihood over a short grid.
 
 Each candidate's heat-flow signature (its heat flow with the nominal parameter along the
-trajectory; for a sensor lag the equivalent air-node heat flow
-``C_i (d delta/dt - A_00 delta)`` of its output shift ``delta``) is then regressed on the
-``d_hat`` of its node, with the existing parameters' directions (their output
+trajectory; for a sensor lag or a heat flow on an unmeasured node the equivalent
+measured-node heat flow of its output shift ``delta``, in the same linear model the
+smoother uses: ``C_0 (d delta/dt - A_00 delta - A_0u x_u)`` where the unmeasured nodes
+``x_u`` respond to ``delta``, ``dx_u/dt = A_uu x_u + A_u0 delta``) is then regressed on
+the ``d_hat`` of the measured node, with the existing parameters' directions (their output
 sensitivities through the same linear smoother) as nuisance regressors:
 ``d_hat = b q_c + N g``; the partial R^2 of ``q_c``, the coefficient (``b`` times the
 nominal value = estimated parameter) and the sign.
@@ -24,7 +26,7 @@ nominal value = estimated parameter) and the sign.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -69,6 +71,54 @@ class Linearisation:
     A: np.ndarray
     nodes: tuple[str, ...]
     capacities: np.ndarray
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+
+def _unmeasured_transitions(lin: Linearisation, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-sample exact (zero-order hold) discretisation of the unmeasured nodes driven by
+    the measured node, ``dx_u/dt = A_uu x_u + A_u0 x_0``: (Phi_u, Gamma_u) (cached)."""
+    key = ("unmeasured", float(dt))
+    if key not in lin._cache:
+        T, n, _ = lin.A.shape
+        u = n - 1
+        Phi = np.empty((T, u, u))
+        Gam = np.empty((T, u))
+        M = np.zeros((n, n))
+        for k in range(T):
+            M[:u, :u] = lin.A[k, 1:, 1:] * dt
+            M[:u, u] = lin.A[k, 1:, 0] * dt
+            E = expm(M)
+            Phi[k] = E[:u, :u]
+            Gam[k] = E[:u, u]
+        lin._cache[key] = (Phi, Gam)
+    return lin._cache[key]
+
+
+def equivalent_heat_flow(lin: Linearisation, delta: np.ndarray, dt_s: float) -> np.ndarray:
+    """Heat flow [W] on the measured node that shifts its temperature by ``delta`` [K] in
+    the linearised family model (the unmeasured nodes respond to the shift).
+
+    ``q = C_0 (d delta/dt - A_00 delta - A_0u x_u)`` with
+    ``dx_u/dt = A_uu x_u + A_u0 delta``, ``x_u(0) = 0``.
+
+    Parameters
+    ----------
+    lin : the day's :class:`Linearisation`
+    delta : (T,) shift of the measured node [K]
+    dt_s : sample period [s]
+    """
+    delta = np.asarray(delta, dtype=float)
+    T, n, _ = lin.A.shape
+    coupling = np.zeros(T)
+    if n > 1:
+        Phi, Gam = _unmeasured_transitions(lin, dt_s)
+        x = np.zeros(n - 1)
+        X = np.zeros((T, n - 1))
+        for k in range(T - 1):
+            x = Phi[k] @ x + Gam[k] * delta[k]
+            X[k + 1] = x
+        coupling = np.einsum("tj,tj->t", lin.A[:, 0, 1:], X)
+    return lin.capacities[0] * (np.gradient(delta, dt_s) - lin.A[:, 0, 0] * delta - coupling)
 
 
 def _node_heat(model, params, temps, u) -> dict[str, np.ndarray]:
@@ -315,8 +365,10 @@ def candidate_signature(c: Candidate, lin: Linearisation, dt_s: float,
     A heat flow on the measured node (cabin air, coolant, catalyst) is its physical heat
     flow. A heat flow on an unmeasured node (interior mass, shell) or a sensor effect is
     mapped to the measured node: the heat flow there that gives the same output shift
-    ``delta = nominal * s`` with the other nodes unaffected,
-    ``q_eq = C_0 (d delta/dt - A_00 delta)``.
+    ``delta = nominal * s`` in the linear model the smoother uses, the unmeasured nodes
+    responding to the shift (:func:`equivalent_heat_flow`). The timing differs: shell heat
+    reaches the air through the wall conductance, glass heat through the interior mass,
+    and the smoother's air-node heat flow carries the same coupling.
 
     Parameters
     ----------
@@ -335,8 +387,7 @@ def candidate_signature(c: Candidate, lin: Linearisation, dt_s: float,
     if c.kind == "sensor" or c.node != measured:
         if s_day is None:
             raise ConfigError(f"candidate {c.name}: its signature needs its sensitivity")
-        delta = c.nominal() * s_day
-        return measured, lin.capacities[0] * (np.gradient(delta, dt_s) - lin.A[:, 0, 0] * delta)
+        return measured, equivalent_heat_flow(lin, c.nominal() * np.asarray(s_day), dt_s)
     params = dict(lin.params)
     for p in c.effect_object.parameters:
         params.setdefault(p.name, np.full(T, float(p.value)))

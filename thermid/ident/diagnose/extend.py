@@ -76,6 +76,7 @@ class Extension:
     realised_drop : SSE before - after [unit^2]
     waterfall : worst segments before with their SSE before and after
     accepted : the decision; ``reason`` says why
+    previous : the fit before the change (for before/after figures)
     """
 
     candidate: Candidate
@@ -93,6 +94,7 @@ class Extension:
     waterfall: list[dict]
     accepted: bool
     reason: str
+    previous: FitResult | None = None
 
     def to_dict(self) -> dict:
         return {"candidate": self.candidate.describe(), "before": self.before, "after": self.after,
@@ -170,7 +172,7 @@ def extend(problems: Sequence, result: FitResult, template, effect: str | Candid
     reason = (f"LR p = {lr_p:.2g}" + ("" if not heldout else
               f", held-out RMSE {before['heldout_rmse']:.3g} -> {after['heldout_rmse']:.3g}"))
     ext = Extension(cand, before, after, res2, tmpl2, new, new_h, res2.aic - result.aic,
-                    res2.bic - result.bic, lr, lr_p, result.chi2 - res2.chi2, wf, accepted, reason)
+                    res2.bic - result.bic, lr, lr_p, result.chi2 - res2.chi2, wf, accepted, reason, result)
     if lineage is not None:
         append_lineage({"model": model_name, "action": "add_effect", "what": f"add {cand.effect}",
                         "effect": cand.describe(), "why": why or f"candidate {cand.name}",

@@ -68,6 +68,11 @@ class VehicleDayProblem:
     channels : every available channel of the day (for regime maps and
         cross-correlation); default: the inputs
     start_hour : local clock time of the first sample [h], for segment labels
+    initial_parameters : parameter name -> the states it sets at the start [degC], e.g.
+        ``{"T_i0": ("cabin_air_temp_degC", "cabin_sensor_temp_degC")}``: per-day
+        initial-state parameters of a lake fit (:mod:`thermid.ident.sim_problem`)
+    base_parameters : values of parameters not passed to :meth:`simulate` [their units]
+    data_hash : hash of the day's data, written to fit results
     """
 
     def __init__(
@@ -83,6 +88,9 @@ class VehicleDayProblem:
         initial: Mapping[str, float] | None = None,
         channels: pd.DataFrame | None = None,
         start_hour: float | None = None,
+        initial_parameters: Mapping[str, Sequence[str]] | None = None,
+        base_parameters: Mapping[str, float] | None = None,
+        data_hash: str | None = None,
     ) -> None:
         self.day_id = day_id
         self.inputs = pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in dict(inputs).items()})
@@ -95,6 +103,9 @@ class VehicleDayProblem:
         self.initial = dict(initial or {})
         self.channels = self.inputs if channels is None else channels
         self.start_hour = start_hour
+        self.initial_parameters = {k: tuple(v) for k, v in dict(initial_parameters or {}).items()}
+        self.base_parameters = {k: float(v) for k, v in dict(base_parameters or {}).items()}
+        self.data_hash = data_hash
         n = len(self.inputs)
         if self.measured.shape != (n, len(self.output_names)):
             raise ConfigError(
@@ -120,18 +131,38 @@ class VehicleDayProblem:
 
     # ------------------------------------------------------------------ simulation
     def _params(self, params: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        known = set(self.model.parameters)
+        known = set(self.model.parameters) | set(self.initial_parameters)
         unknown = [k for k in params if k not in known]
         if unknown:
             raise ConfigError(f"{self.day_id}: unknown parameters {unknown}")
-        return {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in params.items()}
+        out = {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in params.items()}
+        for k, v in self.base_parameters.items():
+            if k in self.model.parameters and k not in out:
+                out[k] = np.array([v])
+        return out
 
     def simulate_full(self, params: Mapping[str, np.ndarray], inputs: pd.DataFrame | None = None,
                       initial: Mapping[str, np.ndarray | float] | None = None) -> SimResult:
-        """Full :class:`SimResult` (every state and derived signal) for a batch."""
+        """Full :class:`SimResult` (every state and derived signal) for a batch.
+
+        Parameters
+        ----------
+        params : parameter name -> (B,) values [their units]; initial-state parameters
+            (``initial_parameters``) set their states unless ``initial`` is given
+        inputs : other inputs (default the day's)
+        initial : initial states by name [degC] (default ``initial`` of the day)
+        """
         p = self._params(params)
-        user = [k for k in p if k not in PIDX]
         ini = dict(self.initial) if initial is None else dict(initial)
+        init_p = {k: p.pop(k) for k in list(p) if k in self.initial_parameters}
+        if initial is None and init_p:
+            b = max(v.size for v in list(p.values()) + list(init_p.values()))
+            ini = {k: np.broadcast_to(np.asarray(v, dtype=float), (b,)).copy()
+                   for k, v in ini.items()}
+            for k, v in init_p.items():
+                for s in self.initial_parameters[k]:
+                    ini[s] = np.broadcast_to(v, (b,)).astype(float)
+        user = [k for k in p if k not in PIDX]
         u = self.inputs if inputs is None else inputs
         if user or any(get_effect(n).kernel_code is None for n in self.model.effects):
             with _one_numba_thread():
@@ -173,7 +204,12 @@ class VehicleDayProblem:
         return out
 
     def initial_guess(self, name: str) -> float | None:
-        """No per-day parameters: initial states come from ``initial``."""
+        """Start of an initial-state parameter [degC]: the day's ``initial`` value of the
+        first state it sets; ``None`` for any other name."""
+        states = self.initial_parameters.get(name, ())
+        for s in states:
+            if s in self.initial:
+                return float(np.asarray(self.initial[s]).ravel()[0])
         return None
 
 
