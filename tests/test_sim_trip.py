@@ -143,3 +143,13 @@ def test_trained_compressor_network_drives_the_sim(tmp_path):
     assert np.all(p1[~on] == 0.0)
     e0, e1 = base.summary_dict()["compressor_energy_J"], withnet.summary_dict()["compressor_energy_J"]
     assert e1 == pytest.approx(e0, rel=0.03)
+
+
+def test_hot_trip_cools_without_heating():
+    """A/C operation: no heater power, the idle heater loop stays at ambient, compressor runs."""
+    cond = TripConditions(ambient_temp_degC=38.0, ghi_W_m2=800.0, start_utc="2026-07-15T17:00:00Z")
+    t = simulate_trip(cond).table
+    assert t["heater_power_W"].max() == 0.0
+    assert t["heater_loop_temp_degC"].max() <= 38.0 + 1e-9
+    assert t["compressor_power_W"].mean() > 300.0
+    assert t["supply_air_temp_degC"].iloc[600:].max() < 38.0

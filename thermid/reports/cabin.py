@@ -145,17 +145,19 @@ def _pick_heat_cool(inp: ReportInputs) -> list[tuple[str, str]]:
                 break
     if not out:  # by trend: the day whose cabin rises most, then the one that falls most
         trend = {}
-        for d in held:
+        for d in held:  # the 24 h soak is Fig. 4.5, not a heat-up or cool-down test
+            if any(k in _scenario(inp, d) for k in ("solar", "soak")) or d == tm:
+                continue
             got = day_channel(series[d], CABIN)
             if got is not None and np.isfinite(got[1]).sum() > 2:
                 m = got[1][np.isfinite(got[1])]
                 trend[d] = float(m[-1] - m[0])
-        if trend:
-            up = max(trend, key=trend.get)
+        up = max(trend, key=trend.get, default=None)
+        if up is not None and trend[up] > 1.0:
             out.append((up, "heat-up"))
-            down = min(trend, key=trend.get)
-            if down != up:
-                out.append((down, "cool-down"))
+        down = min(trend, key=trend.get, default=None)
+        if down is not None and trend[down] < -1.0 and down != up:
+            out.append((down, "cool-down"))
     return out
 
 
@@ -189,7 +191,8 @@ def fig_4_4(inp: ReportInputs) -> ReportFigure | None:
     return ReportFigure(
         "fig-4-4", "Fig. 4.4", "Cabin temperature validation, heating and cooling",
         "Regenerates thesis Fig. 4.4 (validation of cabin temperature during heating and "
-        "cooling): (a) a heat-up and (b) a cool-down day, "
+        "cooling): " + " and ".join(f"({'ab'[j]}) {w} day {d}" for j, (d, w) in
+                                   enumerate(picks)) + ", "
         + ("each predicted by a fit that did not see it (leave-one-day-out)"
            if held else "from the fit days (no held-out prediction available)")
         + "; measured vs model and the residual.", "thesis", fig)

@@ -387,7 +387,11 @@ def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
     if integrated:
         mode = int(D[b, d_mode])
         if mode == MODE_COLD_START or mode == MODE_ELECTRIC:
-            S[b, s_Thl] = S[b, s_Thl] + h * (D[b, d_Ph] - (D[b, d_msup] * CPA * (D[b, d_Tsup] - (P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb))) ) / P[b, p_C_hl]
+            # the isolated loop loses only the heat the core gives to the air (none when cooling)
+            q_core = D[b, d_msup] * CPA * (D[b, d_Tsup] - (P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb))
+            if q_core < 0.0:
+                q_core = 0.0
+            S[b, s_Thl] = S[b, s_Thl] + h * (D[b, d_Ph] - q_core) / P[b, p_C_hl]
         else:
             S[b, s_Thl] = S[b, s_Thl] + h * (tc - S[b, s_Thl]) / P[b, p_taumix]
         S[b, s_soc] = S[b, s_soc] - h * D[b, d_Pbatt] / P[b, p_Ebatt]
