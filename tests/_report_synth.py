@@ -155,4 +155,6 @@ def make_project(root: Path) -> tuple[Path, Path]:
         "candidates": [{"effect": "solar_glazing", "score": 12.5, "p_value": 0.001},
                        {"effect": "occupant", "score": 1.2, "p_value": 0.4}],
         "lineage": [{"step": 1, "edit": "add solar_glazing", "bic": -120.0}]}))
+    (results / "lineage.jsonl").write_text(json.dumps(
+        {"step": 2, "effect": "occupants", "why": "residual at boarding"}) + "\n")
     return results, lake

@@ -83,6 +83,7 @@ def test_report_sections_and_numbers(built):
     for text in ("Summary against the thesis", "Provenance", "Data coverage",
                  "Table 4.1: cabin thermal masses", "Held-out days", "Diagnosis and lineage",
                  "timestamp goes backwards", "solar_glazing", "add solar_glazing",
+                 "residual at boarding",
                  "Thesis figures not yet regenerated", "Fig. 4.12"):
         assert text in html, text
     assert "meets thesis" in html  # cabin MAE 0.9 degC against 1.2 degC

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-from thermid.errors import ThermidError
+from thermid.errors import ConfigError, ThermidError
 
 
 def _fail(exc: Exception) -> None:
@@ -97,6 +97,8 @@ def diagnose_cmd(
     """Localise the model error and rank the missing effects three ways."""
     import warnings
 
+    import numpy as np
+
     from thermid.ident.diagnose.lakefit import fit_days
     from thermid.ident.diagnose.localise import (
         acf_with_bounds,
@@ -117,8 +119,6 @@ def diagnose_cmd(
             segs = worst_segments(fd.problems, resid, window_s=window_s, top=5)
             regimes = regime_error_map(fd.problems, resid)
             xc = cross_correlations(fd.problems, resid)
-            import numpy as np
-
             e = np.concatenate([resid[p.day_id][:, 0] for p in fd.problems])
             e = e[np.isfinite(e)]
             white = acf_with_bounds(e, min(30, max(e.size // 3 - 2, 1)))
@@ -175,8 +175,8 @@ def extend_cmd(
     from thermid.ident.diagnose.extend import extend
     from thermid.ident.diagnose.lakefit import fit_days
 
-    if (effect is None) == (effect_file is None) and effect_file is None:
-        _fail(ThermidError("give --effect NAME or --effect-file path.py"))
+    if effect is None and effect_file is None:
+        _fail(ConfigError("give --effect NAME or --effect-file path.py"))
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

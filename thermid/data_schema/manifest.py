@@ -119,6 +119,8 @@ class TestDayManifest(BaseModel):
     clock_offsets_s : logger name -> logger clock minus CAN clock [s]; loggers absent here
         get an estimated offset
     test_heater : known resistive heater schedule (characterisation day)
+    indoors : ``True`` for a test run indoors (no sun; the radiative "sky" is the room at
+        ambient temperature), e.g. the thermal-mass characterisation and dyno cells
     notes : free text
     """
 
@@ -140,6 +142,7 @@ class TestDayManifest(BaseModel):
     loggers: dict[str, LoggerPosition] = Field(default_factory=dict)
     clock_offsets_s: dict[str, float] = Field(default_factory=dict)
     test_heater: list[TestHeaterInterval] = Field(default_factory=list)
+    indoors: bool = False
     notes: str = ""
 
     @field_validator("timezone")

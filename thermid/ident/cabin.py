@@ -292,6 +292,13 @@ def _scenario(report: Mapping[str, Any]) -> str:
     return str(m.get("scenario", ""))
 
 
+def is_indoors(report: Mapping[str, Any]) -> bool:
+    """``True`` if the day ran indoors: the manifest's ``indoors`` flag, or a scenario that
+    is always indoors (the thermal-mass characterisation)."""
+    m = report.get("manifest", report)
+    return bool(m.get("indoors", False)) or _scenario(report) in INDOOR_SCENARIOS
+
+
 def lake_days(lake: str | Path, scenarios: Sequence[str] | None = None,
               exclude: Sequence[str] = ()) -> list[tuple[str, str]]:
     """Days of the lake whose manifest scenario is in ``scenarios`` (all if ``None``)
@@ -339,7 +346,7 @@ def lake_problems(fitter: ThermalMassFitter, lake: str | Path,
     probs = []
     for v, t in days:
         frame, rep = load_day(lake, v, t)
-        sky = "ambient" if _scenario(rep) in INDOOR_SCENARIOS else "swinbank"
+        sky = "ambient" if is_indoors(rep) else "swinbank"
         probs.append(fitter.make_problem(frame, rep, day_id=f"{v}/{t}",
                                          data_hash=_day_hash(rep), sky_temp=sky))
     return probs

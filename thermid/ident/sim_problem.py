@@ -201,6 +201,20 @@ def supply_mass_flow_from_blower(
     return out
 
 
+def _inlet_air_temp(ambient_degC: np.ndarray, cabin_degC: np.ndarray | None) -> np.ndarray:
+    """HVAC inlet air temperature [degC]: the recirculated fraction of cabin air mixed with
+    fresh ambient air (``recirc_frac`` of :data:`thermid.sim.layout.ALL_PARAMETERS`, the
+    same mixing the simulator's climate control uses)."""
+    from thermid.sim.layout import ALL_PARAMETERS
+
+    r = ALL_PARAMETERS["recirc_frac"].value
+    amb = np.asarray(ambient_degC, float)
+    if cabin_degC is None:
+        return amb
+    cab = np.asarray(cabin_degC, float)
+    return np.where(np.isfinite(cab), r * cab + (1.0 - r) * amb, amb)
+
+
 def day_inputs(
     frame: pd.DataFrame,
     manifest: Any = None,
@@ -291,7 +305,8 @@ def day_inputs(
             mean("blower_pct"), blower or default_blower_curve(),
             vent_mode=np.round(mean("vent_mode")) if "vent_mode" in cols else None,
             engine_on=np.round(mean("engine_on")) if "engine_on" in cols else None,
-            inlet_air_temp_degC=u["ambient_temp_degC"])
+            inlet_air_temp_degC=_inlet_air_temp(u["ambient_temp_degC"],
+                                                mean("cabin_air_temp_degC") if "cabin_air_temp_degC" in cols else None))
     else:
         mdot = np.zeros(n)
     no_sup = ~np.isfinite(sup) & (mdot > 0)

@@ -260,6 +260,9 @@ def build_report(results: str | Path = "results", lake: str | Path = "lake", *,
         if isinstance(lin, list | dict):
             lineage += [{"name": k, "tables": _generic_tables(
                 {"lineage": lin} if isinstance(lin, list) else lin)}]
+    if inp.lineage:
+        lineage.append({"name": "results/lineage.jsonl",
+                        "tables": _generic_tables({"edits": inp.lineage})})
     for k, v in sorted(inp.extra.items()):
         if "lineage" in k:
             lineage.append({"name": k, "tables": _generic_tables(v)})

@@ -146,6 +146,7 @@ class ReportInputs:
     days: list[DayInfo] = field(default_factory=list)
     rejected: list[dict[str, Any]] = field(default_factory=list)
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
+    lineage: list[dict[str, Any]] = field(default_factory=list)
 
     # ------------------------------------------------------------------ look-ups
     def day(self, day_id: str) -> DayInfo | None:
@@ -287,6 +288,14 @@ def load_inputs(results: str | Path = "results", lake: str | Path = "lake") -> R
         d = read_json(p)
         if d is not None:
             inp.extra[rel] = d
+    lin = results / "lineage.jsonl"  # `thermid extend` appends one JSON object per edit
+    if lin.is_file():
+        for n, line in enumerate(lin.read_text(encoding="utf-8").splitlines(), 1):
+            if line.strip():
+                try:
+                    inp.lineage.append(json.loads(line))
+                except json.JSONDecodeError as exc:
+                    raise ConfigError(f"{lin}, line {n}: not valid JSON ({exc})") from exc
     if (lake / "fused").is_dir():
         inp.days = _day_infos(lake)
     inp.rejected = _rejected(lake)

@@ -69,7 +69,7 @@ CONTROL_PARAMETERS: tuple[Parameter, ...] = (
     _P("P_battery_heater_W", 2500.0, "W", 0.0, 10000.0, "battery heater power (§3.5: 2.5 kW)"),
     _P("T_battery_heater_on_degC", 3.0, "degC", -40.0, 40.0, "battery heater on below this (§3.5: 3 degC)"),
     _P("battery_heater_band_K", 1.0, "K", 0.0, 10.0, "battery heater hysteresis band"),
-    _P("air_density_kg_m3", 1.2, "kg/m3", 0.5, 2.0, "air density used to turn blower volume flow into mass flow"),
+    _P("air_density_kg_m3", 101325.0 / (287.058 * 293.15), "kg/m3", 0.5, 2.0, "air density at 20 degC; scaled by 293.15 K / T_inlet for the blower mass flow"),
 )
 
 CATALYST_HEATUP_PARAMETERS: tuple[Parameter, ...] = (

@@ -187,8 +187,9 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
         vflow = _interp_uniform(fan, fan_grid, flow_on)
     else:
         vflow = _interp_uniform(fan, fan_grid, flow_off)
-    mdot = P[b, p_rho] * vflow
     t_in = P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb
+    # blower volume flow at the inlet air density (ideal gas at p_rho's reference pressure)
+    mdot = P[b, p_rho] * (293.15 / (t_in + K0)) * vflow
     t_des = U[k, u_Tset] + P[b, p_kpsup] * err
     if t_des > P[b, p_Tsupmax]:
         t_des = P[b, p_Tsupmax]

@@ -221,7 +221,8 @@ def _engine_for(p_trac_W: np.ndarray, engine_on: np.ndarray, model: VehicleModel
 
 def _manifest(vehicle: str, test_day: str, date: str, site: Mapping[str, Any], scenario: str, *,
               heading_deg: float, occupants: int, setpoint_degC: float, notes: str,
-              loggers: Mapping[str, str] | None = None, test_heater: list | None = None) -> dict[str, Any]:
+              loggers: Mapping[str, str] | None = None, test_heater: list | None = None,
+              indoors: bool = False) -> dict[str, Any]:
     m: dict[str, Any] = {
         "schema_version": 1,
         "vehicle_id": vehicle,
@@ -237,6 +238,7 @@ def _manifest(vehicle: str, test_day: str, date: str, site: Mapping[str, Any], s
         "can_channels": {1: "hs", 2: "sw"},
         "loggers": dict(LOGGERS if loggers is None else loggers),
         "clock_offsets_s": {},
+        "indoors": bool(indoors),
         "notes": notes,
     }
     if test_heater:
@@ -273,7 +275,7 @@ def _run(
     test_day = f"{date}_{day_name}"
     manifest = _manifest(vehicle, test_day, date, site, scenario, heading_deg=heading_deg,
                          occupants=occupants, setpoint_degC=setpoint_degC, notes=notes,
-                         test_heater=test_heater)
+                         test_heater=test_heater, indoors=not weather)
     pos_cols = [c for c in truth.columns if c.startswith("cabin_") and c.endswith("_temp_degC")]
     meta = {
         "scenario": scenario,

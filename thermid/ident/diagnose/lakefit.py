@@ -149,10 +149,10 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     FitError : a day is not in the lake (every missing day is named)
     """
     from thermid.ident.cabin import (
-        INDOOR_SCENARIOS,
         ThermalMassFitter,
         _day_hash,
         _scenario,
+        is_indoors,
         load_day,
     )
     from thermid.pipelines.lake import list_days
@@ -176,7 +176,7 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     for v, t in keys:
         frame, rep = load_day(lake, v, t)
         sc = _scenario(rep)
-        sky = "ambient" if sc in INDOOR_SCENARIOS else "swinbank"
+        sky = "ambient" if is_indoors(rep) else "swinbank"
         sp = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=_day_hash(rep),
                                  sky_temp=sky)
         tz = (rep.get("manifest", rep) or {}).get("timezone")
