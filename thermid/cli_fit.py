@@ -80,14 +80,12 @@ def fit_blower_cmd(
 
     from thermid.ident.blower_fit import fit_blower_curve
     from thermid.ident.cabin import _parse_days
-    from thermid.pipelines.lake import list_days, partition_dir, read_flowbench
+    from thermid.pipelines.lake import list_days, read_flowbench
 
     try:
         keys = _parse_days(days)
         if keys is None:
-            keys = [(k.vehicle, k.test_day) for k in list_days(lake)
-                    if (partition_dir(lake, "flowbench", k.vehicle, k.test_day)
-                        / "part-0.parquet").exists()]
+            keys = [(k.vehicle, k.test_day) for k in list_days(lake, kind="flowbench")]
         if not keys:
             raise FitError(f"no flow-bench table in {lake}; ingest a flow_bench day first")
         df = pd.concat([read_flowbench(lake, v, t) for v, t in keys], ignore_index=True)

@@ -159,6 +159,21 @@ def fit_blower_curve(
     :class:`BlowerFitResult`
     """
     df = flowbench_df.copy()
+    # the lake's flow-bench table (thermid.data_schema FLOWBENCH) names
+    df = df.rename(columns={k: v for k, v in (("manometer_dp_Pa", "dp_Pa"), ("air_pressure_Pa", "baro_Pa"))
+                            if k in df.columns and v not in df.columns})
+    geometry_notes: list[str] = []
+    for col, name in (("orifice_bore_m", "bore"), ("pipe_diameter_m", "pipe")):
+        if col in df.columns:
+            vals = np.unique(df[col].dropna().to_numpy(float))
+            if len(vals) > 1:
+                raise ConfigError(f"flow-bench table has several {col} values {vals.tolist()}; fit one plate at a time")
+            if len(vals) == 1:
+                if name == "bore":
+                    bore_m = float(vals[0])
+                else:
+                    pipe_m = float(vals[0])
+                geometry_notes.append(f"{col} = {vals[0]:g} m from the table")
     need = {"fan_setting", "vent_mode", "engine_on"}
     missing = need - set(df.columns)
     if missing:
@@ -167,7 +182,7 @@ def fit_blower_curve(
         raise ConfigError("flow-bench table needs a 'dp_Pa' or a 'dp_mm_oil' column")
     if df.empty:
         raise ConfigError("flow-bench table is empty")
-    notes: list[str] = []
+    notes: list[str] = list(geometry_notes)
     temp = df["air_temp_degC"].to_numpy(float) if "air_temp_degC" in df else np.full(len(df), 20.0)
     baro = df["baro_Pa"].to_numpy(float) if "baro_Pa" in df else np.full(len(df), 101325.0)
     if "air_temp_degC" not in df:

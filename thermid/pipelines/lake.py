@@ -224,9 +224,10 @@ def read_day_report(lake: str | Path, vehicle: str, test_day: str) -> dict[str, 
     return json.loads(p.read_text(encoding="utf-8"))
 
 
-def list_days(lake: str | Path) -> list[DayKey]:
-    """Days with a fused table in the lake, sorted by (vehicle, test_day)."""
-    root = Path(lake) / "fused"
+def list_days(lake: str | Path, kind: str = "fused") -> list[DayKey]:
+    """Days with a ``kind`` table in the lake (``"fused"`` time series, or ``"flowbench"``
+    readings), sorted by (vehicle, test_day)."""
+    root = Path(lake) / kind
     out = []
     for d in root.glob("vehicle=*/test_day=*"):
         if (d / "part-0.parquet").exists():
