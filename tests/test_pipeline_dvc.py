@@ -97,8 +97,8 @@ def test_dvc_pipeline_on_a_fresh_clone(tmp_path):
     assert sorted(set(RUN.findall(out))) == stages, out[-3000:]
     for model in params["fit"]:
         assert (clone / "results" / "fits" / f"{model}.json").is_file(), model
-    for sub in ("validation", "diagnosis"):
-        for model in params[sub]:
+    for sub, key in (("validation", "validate"), ("diagnosis", "diagnose")):
+        for model in params[key]:
             assert (clone / "results" / sub / f"{model}.json").is_file(), (sub, model)
     report = clone / "reports_out" / "report.html"
     assert report.is_file() and (clone / "metrics.json").is_file()
