@@ -20,7 +20,7 @@ from typing import Any
 
 from thermid.errors import ConfigError
 from thermid.testbench.hidden_effects import apply_hidden_effects
-from thermid.testbench.scenarios import DAYS, DEFAULT_DAYS, SCENARIO_NAMES, SCENARIOS, build_day
+from thermid.testbench.scenarios import DAYS, SAMPLE_DAYS, SCENARIO_NAMES, SCENARIOS, build_day
 from thermid.testbench.sensors import SensorConfig
 from thermid.testbench.writers import write_day
 
@@ -121,7 +121,7 @@ def make_sample(
     seed : seed [-]
     vehicles : vehicle ids
     scenarios : scenario names (default all); each writes its
-        :data:`~thermid.testbench.scenarios.DEFAULT_DAYS` day, or every variant in
+        :data:`~thermid.testbench.scenarios.SAMPLE_DAYS` days, or every variant in
         :data:`~thermid.testbench.scenarios.DAYS` with ``all_variants``
     effects : hidden effects on every day (default :data:`DEMO_EFFECTS`)
     all_variants : write every day variant of each scenario
@@ -136,7 +136,7 @@ def make_sample(
         raise ConfigError(f"unknown scenarios {unknown}; known: {list(SCENARIOS)}")
     days: list[str] = []
     for s in scenarios:
-        days += [d for d, (sc, _) in DAYS.items() if sc == s] if all_variants else [DEFAULT_DAYS[s]]
+        days += [d for d, (sc, _) in DAYS.items() if sc == s] if all_variants else list(SAMPLE_DAYS[s])
     effects = tuple(effects)
     written = []
     for v in vehicles:

@@ -77,6 +77,7 @@ __all__ = [
     "SCENARIO_NAMES",
     "DAYS",
     "DEFAULT_DAYS",
+    "SAMPLE_DAYS",
     "thermal_mass",
     "flow_bench",
     "solar_soak",
@@ -752,7 +753,17 @@ DEFAULT_DAYS: Mapping[str, str] = MappingProxyType({
     "coolant_cruise": "coolant_cruise_55mph", "cold_mtudc": "cold_mtudc_m10",
     "catalyst": "catalyst_m5_idle", "hot_ac": "hot_ac_35", "anl_dyno": "anl_dyno_m7",
 })
-"""The day of each scenario in the demo fleet (:func:`thermid.testbench.fleet.make_sample`)."""
+"""The first (main) day of each scenario."""
+SAMPLE_DAYS: Mapping[str, tuple[str, ...]] = MappingProxyType({
+    "thermal_mass": ("thermal_mass",), "flow_bench": ("flow_bench",), "solar_soak": ("solar_soak",),
+    "coolant_cruise": ("coolant_cruise_20mph", "coolant_cruise_55mph"),
+    "cold_mtudc": ("cold_mtudc_m4", "cold_mtudc_m10"),
+    "catalyst": ("catalyst_m5_idle", "catalyst_20_50kmh"),
+    "hot_ac": ("hot_ac_35",), "anl_dyno": ("anl_dyno_m7",),
+})
+"""The days of each scenario in the demo fleet (:func:`thermid.testbench.fleet.make_sample`):
+the thesis's two cruise speeds (§4.4), two cold drives (§4.4, §4.6) and two catalyst
+conditions (§4.5), so the coolant lookup and the catalyst h(ambient, speed) see both."""
 
 
 def build_day(name: str, seed: int = 0, vehicle: str = "V01", effects: Sequence[str] = (),
