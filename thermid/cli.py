@@ -45,8 +45,8 @@ def simulate(
     out: Path = typer.Option(Path("runs/trip"), help="output folder"),
 ) -> None:
     """Simulate one trip; write trip.parquet, energy.json and a Fig. 5.7-like figure."""
+    from thermid.reports.trip_outputs import write_trip_outputs
     from thermid.sim.cycles import load_speed_trace
-    from thermid.sim.run import write_trip_outputs
     from thermid.sim.trip import TripConditions, simulate_trip
 
     cyc: object = cycle

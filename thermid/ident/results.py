@@ -32,8 +32,6 @@ from __future__ import annotations
 import html
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from thermid.atomic import atomic_write_text
 from thermid.errors import ConfigError
 from thermid.sim.parameters import Parameter, ParameterSet
 
@@ -79,17 +78,7 @@ def write_json_atomic(path: str | Path, obj: Any) -> Path:
     """Write ``obj`` as deterministic JSON to ``path`` via a temporary file + ``os.replace``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = dumps_deterministic(obj)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return atomic_write_text(path, dumps_deterministic(obj))
 
 
 def code_version() -> str:

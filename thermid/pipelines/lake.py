@@ -29,6 +29,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from thermid.atomic import atomic_write_text
 from thermid.data_schema.arrow import arrow_schema
 from thermid.data_schema.channels import DAY_MANIFEST, Table, get_table
 from thermid.data_schema.validation import validate
@@ -93,18 +94,7 @@ def write_parquet(df: pd.DataFrame | pa.Table, path: str | Path,
 
 def write_json(obj: Any, path: str | Path) -> Path:
     """Write JSON atomically (sorted keys, 2-space indent, trailing newline)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(obj, fh, indent=2, sort_keys=True, default=str)
-            fh.write("\n")
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    return p
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=str) + "\n")
 
 
 def _replace_dir(src: Path, dst: Path) -> None:

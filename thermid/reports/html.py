@@ -286,7 +286,7 @@ def build_report(results: str | Path = "results", lake: str | Path = "lake", *,
 def write_report(out: str | Path, results: str | Path = "results", lake: str | Path = "lake",
                  **kwargs: Any) -> Report:
     """Build the report and write it to ``out`` atomically (UTF-8, ``\\n`` line ends)."""
-    from thermid.sim.run import atomic_write_bytes
+    from thermid.atomic import atomic_write_bytes
 
     rep = build_report(results, lake, **kwargs)
     atomic_write_bytes(Path(out), rep.html.encode("utf-8"))

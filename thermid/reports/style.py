@@ -25,7 +25,7 @@ plt.rcParams.update(RC)
 
 def save_figure(fig, stem: Path, formats: tuple[str, ...] = ("svg", "png")) -> list[Path]:
     """Save ``fig`` as ``stem.<fmt>`` with metadata stripped so reruns are byte-identical."""
-    from thermid.sim.run import atomic_write_bytes
+    from thermid.atomic import atomic_write_bytes
 
     paths = []
     for fmt in formats:

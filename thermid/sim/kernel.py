@@ -117,20 +117,6 @@ E_FUEL, E_CLOSS, E_CLBLOW, E_DRAW, E_H2C, E_CATCOOL, E_CATV2, E_BH, E_BAMB, E_BJ
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _interp(x, xp, fp):
-    n = xp.shape[0]
-    if x <= xp[0]:
-        return fp[0]
-    if x >= xp[n - 1]:
-        return fp[n - 1]
-    i = 0
-    while xp[i + 1] < x:
-        i += 1
-    w = (x - xp[i]) / (xp[i + 1] - xp[i])
-    return fp[i] + w * (fp[i + 1] - fp[i])
-
-
-@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _interp_uniform(x, xp, fp):
     """Linear interpolation on a uniform grid ``xp`` (O(1) lookup), clipped at the ends."""
     n = xp.shape[0]
