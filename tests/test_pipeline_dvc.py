@@ -127,7 +127,7 @@ def test_dvc_pipeline_on_a_fresh_clone(tmp_path):
     # 5. one more test day: ingest re-ingests that day only
     manifest_before = (clone / "lake" / "manifest.json").read_text()
     _run([sys.executable, "-m", "thermid.cli", "testbench", "day", "--scenario",
-          "coolant_cruise_20mph", "--out", "data/raw", "--vehicle", "V01"], clone)
+          "hot_ac_25", "--out", "data/raw", "--vehicle", "V01"], clone)
     out = _run([str(DVC), "repro", "ingest"], clone)
     assert RUN.findall(out) == ["ingest"], out[-3000:]
     m = re.search(r"(\d+) ingested, (\d+) skipped, (\d+) rejected", out)

@@ -670,6 +670,19 @@ def synthetic_cabin_day(
     res = model.simulate(u, dt_s=1.0, n_sub=1, params={k: float(v) for k, v in tr.items()},
                          initial=init)
     cabin = res.output("cabin_air_temp_degC")[0]
+    if "blower_pct" in cols:
+        # the blower mass flow depends on the HVAC inlet air (recirculated cabin air mixed
+        # with ambient, as in the simulator): iterate to the consistent truth
+        from thermid.ident.sim_problem import _inlet_air_temp, supply_mass_flow_from_blower
+        from thermid.sim.blower import default_blower_curve
+
+        for _ in range(3):
+            u["supply_mass_flow_kg_s"] = supply_mass_flow_from_blower(
+                cols["blower_pct"], default_blower_curve(),
+                inlet_air_temp_degC=_inlet_air_temp(amb, cabin))
+            res = model.simulate(u, dt_s=1.0, n_sub=1, params={k: float(v) for k, v in tr.items()},
+                                 initial=init)
+            cabin = res.output("cabin_air_temp_degC")[0]
     meas = cabin + ar1_noise(n, noise_std_K, noise_rho, rng)
     man["test_day"] = day
     frame = pd.DataFrame({"time_utc": t0_utc + pd.to_timedelta(t, unit="s"), "time_s": t})

@@ -34,7 +34,7 @@ counted only while the heater-core inlet temperature stays within ``valve_tol_K`
 coolant temperature now and over the next ``valve_window_s`` samples (the heater valve is open and the core is fed by engine coolant;
 otherwise it is fed by the isolated electric-heater loop; the look-ahead rejects the
 seconds after a cold soak when both loops still sit at ambient). ``r`` is the recirculated
-fraction (``recirc_frac``, 0.5) and ``rho`` the air density of the model (1.2 kg/m^3).
+fraction (``recirc_frac``, 0.5) and ``rho`` the inlet air density (ideal gas, as the model).
 While the valve is open the electric heater power also goes into the shared loop:
 ``heater_to_coolant_W = heater_power_W`` (else 0).
 
@@ -108,7 +108,7 @@ def prescribed_inputs(
     *,
     blower: BlowerCurve | None = None,
     recirc_frac: float = 0.5,
-    air_density_kg_m3: float = 1.2,
+    air_density_kg_m3: float = 101325.0 / (287.058 * 293.15),
     valve_tol_K: float = 2.0,
     valve_window_s: int = 10,
 ) -> dict[str, np.ndarray]:
@@ -119,7 +119,7 @@ def prescribed_inputs(
     day : fused day table with canonical channels (1 Hz grid)
     blower : blower curve turning the fan setting into volume flow; default curve if ``None``
     recirc_frac : recirculated fraction r of the HVAC inlet air [-]
-    air_density_kg_m3 : air density of the supply mass flow [kg m^-3]
+    air_density_kg_m3 : air density at 20 degC [kg m^-3]; scaled by 293.15 K / T_inlet
     valve_tol_K : heater valve counted open when |T_core,in - T_coolant| < this [K]
         now and over the next ``valve_window_s`` samples
     valve_window_s : look-ahead of that test [samples of the 1 Hz grid]
@@ -147,11 +147,12 @@ def prescribed_inputs(
     v_off = blower.volume_flow_m3_s(fan, "face", False)
     v_on = blower.volume_flow_m3_s(fan, "face", True)
     vflow = np.where(eng > 0.5, v_on, v_off)
-    mdot = air_density_kg_m3 * vflow
     t_cool = _col(day, "coolant_temp_degC", np.nan) if "coolant_temp_degC" in day.columns else np.full(n, np.nan)
     cab_name = "cabin_air_temp_degC" if "cabin_air_temp_degC" in day.columns else "can_cabin_air_temp_degC"
     t_cab = _col(day, cab_name, None) if cab_name in day.columns else amb.copy()
     t_in = recirc_frac * t_cab + (1.0 - recirc_frac) * amb
+    # blower volume flow at the inlet air density (as the simulator's climate control)
+    mdot = air_density_kg_m3 * (293.15 / (t_in + 273.15)) * vflow
     if "supply_air_temp_degC" in day.columns and "heater_core_inlet_temp_degC" in day.columns:
         t_sup = _col(day, "supply_air_temp_degC")
         t_hc = _col(day, "heater_core_inlet_temp_degC")
