@@ -70,3 +70,36 @@ def test_from_frame_with_blower_curve():
         res = fit_heater_core_from_frame(df, curve, M_COOL)  # noise-free: no interval
     assert res.ua.value == pytest.approx(UA, rel=1e-4)
     assert res.ua.stderr is None and res.ua.ci95 is None
+
+
+def test_regulated_samples_are_left_out():
+    """Only samples with the blend door open (cabin well below set-point) carry the core's
+    capacity; regulated samples (lower supply temperature) would bias UA low (§3.6)."""
+    import pandas as pd
+
+    from thermid.ident.heater_core_fit import fit_heater_core_from_frame
+    from thermid.ident.sim_problem import _inlet_air_temp
+    from thermid.sim.blower import default_blower_curve
+    from thermid.sim.heater_core import heater_core
+
+    n = 2000
+    rng = np.random.default_rng(5)
+    cabin = np.linspace(-5.0, 22.0, n)
+    amb = np.full(n, -8.0)
+    t_in = _inlet_air_temp(amb, cabin)
+    pct = np.full(n, 75.0)
+    curve = default_blower_curve()
+    m_air = curve.mass_flow_kg_s(np.full(n, 6.0), "face", True, t_in)
+    t_cool = np.full(n, 70.0)
+    out = heater_core(m_air, 0.12, t_in, t_cool, 260.0)["air_out_temp_degC"]
+    regulated = cabin > 22.0 - 3.0
+    sup = np.where(regulated, t_in + 0.5 * (out - t_in), out) + rng.normal(0, 0.1, n)
+    df = pd.DataFrame({"time_s": np.arange(n, dtype=float), "ambient_temp_degC": amb,
+                       "cabin_air_temp_degC": cabin, "supply_air_temp_degC": sup,
+                       "heater_core_inlet_temp_degC": t_cool, "blower_pct": pct,
+                       "engine_on": np.ones(n), "setpoint_degC": np.full(n, 22.0)})
+    good = fit_heater_core_from_frame(df, curve, 0.12)
+    assert good.ua.value == pytest.approx(260.0, rel=0.02)
+    assert int(good.used.sum()) < int((~regulated).sum()) + 1
+    biased = fit_heater_core_from_frame(df.drop(columns=["setpoint_degC"]), curve, 0.12)
+    assert biased.ua.value < 0.9 * 260.0

@@ -126,10 +126,11 @@ def fit_heater_core_cmd(
         frames, used = [], []
         offset = 0.0
         for v, t in keys:
-            df, _ = load_day(lake, v, t)
+            df, rep = load_day(lake, v, t)
             if not all(c in df.columns and np.isfinite(df[c].to_numpy(float)).any() for c in need):
                 continue
             df = df.copy()
+            df["setpoint_degC"] = float((rep.get("manifest", rep) or {}).get("setpoint_degC", 22.0))
             df["time_s"] = df["time_s"].to_numpy(float) + offset
             offset = float(df["time_s"].iloc[-1]) + 1.0
             frames.append(df)

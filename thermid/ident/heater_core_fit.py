@@ -232,6 +232,7 @@ def fit_heater_core_from_frame(
     *,
     air_in_column: str = "ambient_temp_degC",
     n_fan_settings: int = 8,
+    capacity_margin_K: float = 3.0,
     **kwargs: Any,
 ) -> HeaterCoreFitResult:
     """:func:`fit_heater_core_ua` on a fused lake table.
@@ -247,6 +248,9 @@ def fit_heater_core_from_frame(
     coolant_mass_flow_kg_s : coolant flow through the core [kg s^-1]
     air_in_column : column holding T_air,in [degC]
     n_fan_settings : fan settings spanned by ``blower_pct`` 0..100 % [-]
+    capacity_margin_K : with ``cabin_air_temp_degC`` and ``setpoint_degC`` columns, only
+        samples with the cabin more than this below the set-point are used (blend door
+        open, core at capacity) [K]
     kwargs : passed to :func:`fit_heater_core_ua`
     """
     need = ["supply_air_temp_degC", "heater_core_inlet_temp_degC", air_in_column, "blower_pct"]
@@ -255,6 +259,19 @@ def fit_heater_core_from_frame(
         raise ConfigError(f"heater-core fit needs columns {missing}")
     setting = blower_pct_to_setting(df["blower_pct"].to_numpy(float), n_fan_settings)
     t_in = df[air_in_column].to_numpy(float)
+    t_sup = df["supply_air_temp_degC"].to_numpy(float).copy()
+    if "cabin_air_temp_degC" in df.columns and air_in_column == "ambient_temp_degC":
+        # the HVAC inlet mixes recirculated cabin air with fresh air (as the simulator does)
+        from thermid.ident.sim_problem import _inlet_air_temp
+
+        t_in = _inlet_air_temp(t_in, df["cabin_air_temp_degC"].to_numpy(float))
+        if "setpoint_degC" in df.columns:
+            # only while the cabin is well below its set-point does the climate control ask
+            # for the hottest air, so the blend door is open and the core runs at its
+            # eps-NTU capacity; elsewhere the supply temperature is regulated (§3.6)
+            regulated = df["cabin_air_temp_degC"].to_numpy(float) > (
+                df["setpoint_degC"].to_numpy(float) - capacity_margin_K)
+            t_sup[regulated] = np.nan
     vent = df["vent_mode"].to_numpy(float) if "vent_mode" in df else np.zeros(len(df))
     eng = df["engine_on"].to_numpy(float) if "engine_on" in df else np.zeros(len(df))
     m_air = np.full(len(df), np.nan)
@@ -266,6 +283,6 @@ def fit_heater_core_from_frame(
                     setting[sel], "face" if v == 0 else "defrost", bool(e),
                     np.nan_to_num(t_in[sel], nan=20.0))
     t = df["time_s"].to_numpy(float) if "time_s" in df else None
-    return fit_heater_core_ua(t_in, df["supply_air_temp_degC"].to_numpy(float),
+    return fit_heater_core_ua(t_in, t_sup,
                               df["heater_core_inlet_temp_degC"].to_numpy(float), m_air,
                               coolant_mass_flow_kg_s, time_s=t, **kwargs)
