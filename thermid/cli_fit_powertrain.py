@@ -14,6 +14,7 @@ from pathlib import Path
 import typer
 
 from thermid.errors import FitError, ThermidError
+from thermid.ident.cabin import day_hash
 
 
 def _fail(exc: Exception) -> None:
@@ -38,11 +39,6 @@ def _select(lake: Path, days: str | None, scenarios: tuple[str, ...], holdout: i
     return frames, reps, fit_ids, held_ids
 
 
-def _hash(rep) -> str | None:
-    h = rep.get("raw_sha256")
-    return str(h) if h else None
-
-
 def fit_coolant_cmd(
     lake: Path = typer.Option(Path("lake"), help="lake root folder"),
     days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
@@ -57,7 +53,7 @@ def fit_coolant_cmd(
     try:
         frames, reps, fit_ids, held_ids = _select(lake, days, COOLANT_SCENARIOS, holdout)
         extra = tuple(e.strip() for e in effect.split(",") if e.strip()) if effect else ()
-        probs = {d: coolant_problem(d, frames[d], extra_effects=extra, data_hash=_hash(reps[d]))
+        probs = {d: coolant_problem(d, frames[d], extra_effects=extra, data_hash=day_hash(reps[d]))
                  for d in frames}
         fitter = CoolantFitter(extra_effects=extra)
         with warnings.catch_warnings():
@@ -90,7 +86,7 @@ def fit_catalyst_cmd(
         fitter = CatalystFitter()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            fit = fitter.fit({d: frames[d] for d in fit_ids}, {d: _hash(reps[d]) for d in fit_ids})
+            fit = fitter.fit({d: frames[d] for d in fit_ids}, {d: day_hash(reps[d]) for d in fit_ids})
             if held_ids:
                 fitter.validate({d: frames[d] for d in held_ids})
     except (ThermidError, FileNotFoundError) as exc:
@@ -138,7 +134,7 @@ def fit_heater_cmd(
         _fail(exc)
     typer.echo(rules.report())
     d = rules.to_dict()
-    d["days"] = [{"id": i, "hash": _hash(reps[i])} for i in fit_ids]
+    d["days"] = [{"id": i, "hash": day_hash(reps[i])} for i in fit_ids]
     write_json_atomic(out, d)
     typer.echo(f"wrote {out}")
 
@@ -169,7 +165,7 @@ def fit_compressor_cmd(
         _fail(exc)
     typer.echo(ident.report())
     d = ident.to_dict()
-    d["days"] = [{"id": i, "hash": _hash(reps[i])} for i in fit_ids]
+    d["days"] = [{"id": i, "hash": day_hash(reps[i])} for i in fit_ids]
     write_json_atomic(out, d)
     typer.echo(f"wrote {out} and {network}")
 

@@ -334,7 +334,8 @@ def load_day(lake: str | Path, vehicle: str, test_day: str) -> tuple[pd.DataFram
     return read_day(lake, vehicle, test_day), report
 
 
-def _day_hash(report: Mapping[str, Any]) -> str | None:
+def day_hash(report: Mapping[str, Any]) -> str | None:
+    """The sha256 of a lake day's raw files (from its day report), ``None`` if absent."""
     h = report.get("raw_sha256")
     return str(h) if h else None
 
@@ -348,7 +349,7 @@ def lake_problems(fitter: ThermalMassFitter, lake: str | Path,
         frame, rep = load_day(lake, v, t)
         sky = "ambient" if is_indoors(rep) else "swinbank"
         probs.append(fitter.make_problem(frame, rep, day_id=f"{v}/{t}",
-                                         data_hash=_day_hash(rep), sky_temp=sky))
+                                         data_hash=day_hash(rep), sky_temp=sky))
     return probs
 
 

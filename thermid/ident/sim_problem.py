@@ -81,7 +81,7 @@ from thermid.sim.blower import (
 )
 from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
 from thermid.sim.layout import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-from thermid.sim.model import VehicleModel, simulate_with_user_params
+from thermid.sim.model import VehicleModel
 from thermid.sim.parameters import Parameter, ParameterSet
 from thermid.sim.solar import cabin_solar_inputs, sky_temperature_degC
 
@@ -662,7 +662,7 @@ class SimDayProblem:
         return model_p, init, b
 
     def _run(self, inputs: Mapping[str, np.ndarray], model_p, init) -> np.ndarray:
-        res = simulate_with_user_params(self.model, inputs, params=model_p, initial=init,
+        res = self.model.simulate(inputs, params=model_p, initial=init,
                                         dt_s=self.dt_s, n_sub=self.n_sub)
         return res.outputs
 

@@ -11,7 +11,7 @@ stepping path; everything else runs in the compiled kernel. Both give the same n
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -246,7 +246,8 @@ class VehicleModel:
             sample of ``dt_s`` [s]; extra columns are passed to numpy-path effects
         dt_s : sample period [s]; inputs are held over a sample
         n_sub : Euler sub-steps per sample (step = dt_s / n_sub)
-        params : parameter overrides, each a scalar or a (B,) array for a batch
+        params : parameter overrides, each a scalar or a (B,) array for a batch (parameters
+            of numpy-path effects included)
         initial : initial states by name (scalars or (B,) arrays); default: ambient,
             SOC 0.91
         record : keep the time series (else only the summaries)
@@ -286,8 +287,9 @@ class VehicleModel:
             K.run_batch(S, M, P, U, F, float(dt_s), int(n_sub), integrated, fan_grid, flow_off,
                         flow_on, pw, eff, record, OUT, Y, float(t_warmup_s))
         else:
-            self._run_stepping(py_heat, cols, S, M, P, U, F, float(dt_s), int(n_sub), integrated,
-                               fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y, float(t_warmup_s))
+            self._run_stepping(py_heat, cols, dict(params or {}), S, M, P, U, F, float(dt_s), int(n_sub),
+                               integrated, fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y,
+                               float(t_warmup_s))
         if self.compressor_net is not None and record:
             self._apply_compressor_net(OUT, Y, cols, float(dt_s))
         return SimResult(np.arange(T) * float(dt_s), OUT if record else OUT[:0], OUTPUT_NAMES, Y)
@@ -315,8 +317,8 @@ class VehicleModel:
         OUT[:, :, j] = p_net
         Y[:, SUMMARY_NAMES.index("compressor_energy_J")] = p_net.sum(axis=1) * dt
 
-    def _run_stepping(self, py_heat: Sequence[Effect], cols, S, M, P, U, F, dt, n_sub, integrated,
-                      fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y, t_warm) -> None:
+    def _run_stepping(self, py_heat: Sequence[Effect], cols, params, S, M, P, U, F, dt, n_sub,
+                      integrated, fan_grid, flow_off, flow_on, pw, eff, record, OUT, Y, t_warm) -> None:
         B, NS = S.shape
         D = np.zeros((B, len(DERIVED_NAMES)))
         QX = np.zeros((B, len(NODES)))
@@ -331,8 +333,12 @@ class VehicleModel:
                 raise EffectError(f"parameter {n!r} of a numpy effect has no value in the model")
         pvals: dict[str, np.ndarray] = {}
         for n in pnames:
-            pvals[n] = P[:, PIDX[n]] if n in PIDX else np.full(B, self.parameters[n].value)
-        self._py_param_overrides(pvals, B)
+            if n in PIDX:
+                pvals[n] = P[:, PIDX[n]]
+            elif n in params:  # a numpy effect's own parameter, possibly batched
+                pvals[n] = np.broadcast_to(np.asarray(params[n], dtype=np.float64), (B,)).copy()
+            else:
+                pvals[n] = np.full(B, self.parameters[n].value)
         for k in range(U.shape[0]):
             for j in range(n_sub):
                 K.controller_step(k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, pw, eff)
@@ -353,34 +359,6 @@ class VehicleModel:
         Y[:, SUMMARY_NAMES.index("final_soc_frac")] = S[:, SIDX["soc_frac"]]
         Y[:, SUMMARY_NAMES.index("final_coolant_degC")] = S[:, SIDX["coolant_temp_degC"]]
 
-    def _py_param_overrides(self, pvals: dict[str, np.ndarray], B: int) -> None:
-        ov = getattr(self, "_batch_overrides", None)
-        if ov:
-            for n, v in ov.items():
-                if n in pvals:
-                    pvals[n] = np.broadcast_to(np.asarray(v, float), (B,)).copy()
-
-
-def simulate_with_user_params(
-    model: VehicleModel, inputs, *, params: Mapping[str, np.ndarray | float] | None = None, **kw
-) -> SimResult:
-    """:meth:`VehicleModel.simulate` where ``params`` may include parameters of numpy-path
-    (user) effects as batched arrays too."""
-    params = dict(params or {})
-    user = {n: v for n, v in params.items() if n not in PIDX}
-    kern = {n: v for n, v in params.items() if n in PIDX}
-    if user:
-        B = max([np.size(v) for v in params.values()] + [1])
-        kern_B = dict(kern)
-        if B > 1 and not any(np.size(v) == B for v in kern.values()):
-            kern_B["C_i"] = np.full(B, model.parameters["C_i"].value) if "C_i" not in kern else kern["C_i"]
-        object.__setattr__(model, "_batch_overrides", user)
-        try:
-            return model.simulate(inputs, params=kern_B, **kw)
-        finally:
-            object.__setattr__(model, "_batch_overrides", None)
-    return model.simulate(inputs, params=kern, **kw)
-
 
 def builtin_numpy_equivalent(name: str) -> Effect:
     """The numpy twin of a built-in effect, registered nowhere (for path-agreement checks)."""
@@ -390,7 +368,3 @@ def builtin_numpy_equivalent(name: str) -> Effect:
         parameters=e.parameters, heat_flow=e.heat_flow, sign=e.sign, form=e.form,
         equation=e.equation, kernel_code=None, origin="check",
     )
-
-
-def effects_on(model: VehicleModel, names: Iterable[str]) -> bool:
-    return all(n in model.effects for n in names)

@@ -150,8 +150,8 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     """
     from thermid.ident.cabin import (
         ThermalMassFitter,
-        _day_hash,
         _scenario,
+        day_hash,
         is_indoors,
         load_day,
     )
@@ -177,7 +177,7 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         frame, rep = load_day(lake, v, t)
         sc = _scenario(rep)
         sky = "ambient" if is_indoors(rep) else "swinbank"
-        sp = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=_day_hash(rep),
+        sp = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=day_hash(rep),
                                  sky_temp=sky)
         tz = (rep.get("manifest", rep) or {}).get("timezone")
         vp = from_sim_problem(sp, timezone=tz)

@@ -23,7 +23,7 @@ from thermid.errors import ConfigError
 from thermid.ident.diagnose.vehicle_problem import VehicleDayProblem
 from thermid.ident.problem import ar1_noise
 from thermid.sim.geometry import CP_AIR_J_KG_K
-from thermid.sim.model import VehicleModel, simulate_with_user_params
+from thermid.sim.model import VehicleModel
 
 CABIN_BASE_EFFECTS: tuple[str, ...] = (
     "supply_air", "conv_air_mass", "conv_air_wall", "conv_ext_wall", "rad_mass_wall", "rad_wall_sky",
@@ -166,7 +166,7 @@ def make_day(day_id: str, seed: int, *, family: str = "cabin", hidden: Sequence[
         u_truth["supply_air_temp_degC"] = u["ambient_temp_degC"] + FOULING_RATIO * (
             u["supply_air_temp_degC"] - u["ambient_temp_degC"])
     tp = {k: np.array([float(v)]) for k, v in dict(truth_params or {}).items()}
-    res = simulate_with_user_params(truth, u_truth, params=tp, dt_s=dt_s, n_sub=n_sub)
+    res = truth.simulate(u_truth, params=tp, dt_s=dt_s, n_sub=n_sub)
     col = "cabin_sensor_temp_degC" if out == "cabin_air_temp_degC" else out
     y = res.output(col)[0]
     rng = np.random.default_rng(10_000 + seed)

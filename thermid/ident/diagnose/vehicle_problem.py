@@ -22,7 +22,7 @@ import pandas as pd
 from thermid.errors import ConfigError
 from thermid.sim.effects import get_effect
 from thermid.sim.layout import PIDX, SIDX
-from thermid.sim.model import SimResult, VehicleModel, simulate_with_user_params
+from thermid.sim.model import SimResult, VehicleModel
 
 OUTPUT_MAP: dict[str, str] = {
     "cabin_air_temp_degC": "cabin_sensor_temp_degC",
@@ -166,7 +166,7 @@ class VehicleDayProblem:
         u = self.inputs if inputs is None else inputs
         if user or any(get_effect(n).kernel_code is None for n in self.model.effects):
             with _one_numba_thread():
-                return simulate_with_user_params(self.model, u, params=p, dt_s=self.dt_s,
+                return self.model.simulate(u, params=p, dt_s=self.dt_s,
                                                  n_sub=self.n_sub, initial=ini or None)
         return self.model.simulate(u, dt_s=self.dt_s, n_sub=self.n_sub, params=p,
                                    initial=ini or None)
