@@ -34,7 +34,10 @@ Inputs derived from the table
 =========================  ==============================================================
 model input                from
 =========================  ==============================================================
-ambient_temp_degC          ``ambient_temp_degC`` (CAN), else ``weather_air_temp_degC``
+ambient_temp_degC          ``ambient_temp_degC`` (CAN), else ``weather_air_temp_degC``;
+                           on an ``indoors`` day (manifest) a station file is the room
+                           thermometer and is preferred (the CAN outside-air signal has
+                           a 0.5 K quantum), CAN filling its gaps
 supply_air_temp_degC       ``supply_air_temp_degC``
 supply_mass_flow_kg_s      ``supply_mass_flow_kg_s`` if present, else blower curve (§2.4,
                            Fig. 4.2) at the fan setting of ``blower_pct``, the vent mode and
@@ -129,15 +132,42 @@ def initial_state_parameter(name: str, value: float = 20.0, *, vary: bool = True
 
 
 # ----------------------------------------------------------------------------- resampling
-def _interval_means(t: np.ndarray, x: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """Mean of the finite samples of x with edges[j] <= t < edges[j+1]; NaN if none."""
-    idx = np.searchsorted(edges, t, side="right") - 1
-    ok = np.isfinite(x) & (idx >= 0) & (idx < edges.size - 1)
+def _interval_means(t: np.ndarray, x: np.ndarray, edges: np.ndarray, *,
+                    instantaneous: bool = False) -> np.ndarray:
+    """Mean of the finite samples of x in each interval [edges[j], edges[j+1]); NaN if none.
+
+    ``instantaneous=False`` (inputs held over a sample, zero-order hold): a sample at t
+    stands for [t, t + dt) and belongs to the interval with edges[j] <= t < edges[j+1].
+    ``instantaneous=True`` (measured states, e.g. a temperature at t): a sample lying on
+    an edge counts half in each neighbouring interval (trapezoidal weights), so the
+    weighted mean time of a window of regular samples is its centre. Without this a
+    window of 10 one-second samples t_k - 5 .. t_k + 4 centres on t_k - 0.5 s, a timing
+    error that a fast air mode turns into a C_i bias of several standard errors.
+    """
     n = edges.size - 1
-    s = np.bincount(idx[ok], weights=x[ok], minlength=n)[:n]
-    c = np.bincount(idx[ok], minlength=n)[:n]
+    fin = np.isfinite(x)
+    idx = np.searchsorted(edges, t, side="right") - 1
+    w = np.ones(t.size)
+    extra_idx = np.empty(0, dtype=int)
+    extra_w = np.empty(0)
+    extra_x = np.empty(0)
+    if instantaneous and t.size > 1:
+        tol = 1e-6 * float(np.median(np.diff(t)))
+        pos = np.clip(idx, 0, edges.size - 1)
+        on_edge = np.abs(t - edges[pos]) <= tol
+        on_edge &= (idx >= 0) & (idx <= n)
+        w = np.where(on_edge, 0.5, 1.0)
+        # the other half goes to the interval on the left of the edge
+        left = on_edge & (idx >= 1) & fin
+        extra_idx, extra_w, extra_x = idx[left] - 1, np.full(int(left.sum()), 0.5), x[left]
+    ok = fin & (idx >= 0) & (idx < n)
+    ii = np.r_[idx[ok], extra_idx]
+    ww = np.r_[w[ok], extra_w]
+    xx = np.r_[x[ok], extra_x]
+    s = np.bincount(ii, weights=ww * xx, minlength=n)[:n]
+    c = np.bincount(ii, weights=ww, minlength=n)[:n]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(c > 0, s / np.maximum(c, 1), np.nan)
+        return np.where(c > 0, s / np.where(c > 0, c, 1.0), np.nan)
 
 
 def _fill_input(name: str, x: np.ndarray, day_id: str, default: float | None = None) -> np.ndarray:
@@ -259,7 +289,15 @@ def day_inputs(
 
     cols = set(frame.columns)
     u: dict[str, np.ndarray] = {}
-    if "ambient_temp_degC" in cols and np.isfinite(frame["ambient_temp_degC"].to_numpy(float)).any():
+    has_station = ("weather_air_temp_degC" in cols
+                   and np.isfinite(frame["weather_air_temp_degC"].to_numpy(float)).any())
+    if has_station and bool(m.get("indoors", False)):
+        # indoors the station is the room thermometer: better than the car's outside-air
+        # sensor (CAN OtsAirTmp, 0.5 K quantum); the CAN value fills its gaps
+        amb = mean("weather_air_temp_degC")
+        if "ambient_temp_degC" in cols:
+            amb = np.where(np.isfinite(amb), amb, mean("ambient_temp_degC"))
+    elif "ambient_temp_degC" in cols and np.isfinite(frame["ambient_temp_degC"].to_numpy(float)).any():
         amb = mean("ambient_temp_degC")
         if "weather_air_temp_degC" in cols:  # bus asleep: the weather station fills in
             w = mean("weather_air_temp_degC")
@@ -402,7 +440,7 @@ def measured_outputs(frame: pd.DataFrame, names: Sequence[str], *, step_s: float
                     axis=1)
         else:
             raise ConfigError(f"measured channel {name!r} not in the day table")
-        out[:, j] = _interval_means(t, x, centred)
+        out[:, j] = _interval_means(t, x, centred, instantaneous=True)
     return out
 
 

@@ -70,6 +70,7 @@ def make_day(
     sensor_config: SensorConfig | None = None,
     can_format: str = "blf",
     overwrite: bool = True,
+    record_clock_offsets: bool = False,
     **options: Any,
 ) -> Path:
     """Simulate and write one test day.
@@ -86,6 +87,8 @@ def make_day(
         :class:`SensorConfig`)
     can_format : ``"blf"``, ``"asc"`` or ``"both"``
     overwrite : replace an existing day folder
+    record_clock_offsets : write the EasyLog clock offsets into the manifest
+        (:func:`thermid.testbench.writers.write_day`)
     options : scenario options (e.g. ``duration_s=600``)
 
     Returns
@@ -99,7 +102,7 @@ def make_day(
     return write_day(
         Path(out), day.manifest, day.truth, seed=day_seed(seed, vehicle, day.truth_meta["day"]),
         sensor_config=applied.sensor_config, can_format=can_format, flowbench=day.flowbench,
-        truth_meta=meta, overwrite=overwrite,
+        truth_meta=meta, overwrite=overwrite, record_clock_offsets=record_clock_offsets,
     )
 
 

@@ -62,6 +62,7 @@ from thermid.sim.solar import cabin_solar_inputs, clear_sky_ghi, sun_position
 from thermid.testbench.hidden_effects import apply_hidden_effects
 from thermid.testbench.truth import (
     TRUTH_N_SUB,
+    CabinNonUniformity,
     FleetVehicle,
     check_finite,
     summarise_series,
@@ -254,8 +255,11 @@ def _run(
     weather: bool, heading_deg: float, occupants: int, setpoint_degC: float, notes: str,
     options: Mapping[str, Any], vent_mode: float = 0.0, fan_setting: np.ndarray | None = None,
     test_heater: list | None = None, extra: Mapping[str, np.ndarray] | None = None,
+    nonuniformity: CabinNonUniformity | None = None, indoors: bool | None = None,
 ) -> ScenarioDay:
-    """Simulate the truth vehicle on ``inputs`` and assemble the day."""
+    """Simulate the truth vehicle on ``inputs`` and assemble the day (``nonuniformity``:
+    cabin position coefficients, default :class:`CabinNonUniformity`; ``indoors``:
+    manifest flag, default ``not weather``)."""
     applied = apply_hidden_effects(effects)
     fv = FleetVehicle(vehicle, fleet_seed)
     model = fv.model(applied.sim_effects, control=control, parameters=applied.parameters,
@@ -271,12 +275,14 @@ def _run(
         sim, inp, start_utc=start, model=model, bus_profile=bus_profile, vent_mode=vent_mode,
         weather=weather, sun_elevation_deg=inputs.get("sun_elevation_deg", -90.0),
         fan_setting=fan_setting, truth_options=applied.truth_options, extra=extra,
+        nonuniformity=nonuniformity,
     )
     check_finite(truth)
     test_day = f"{date}_{day_name}"
     manifest = _manifest(vehicle, test_day, date, site, scenario, heading_deg=heading_deg,
                          occupants=occupants, setpoint_degC=setpoint_degC, notes=notes,
-                         test_heater=test_heater, indoors=not weather)
+                         test_heater=test_heater,
+                         indoors=(not weather) if indoors is None else bool(indoors))
     pos_cols = [c for c in truth.columns if c.startswith("cabin_") and c.endswith("_temp_degC")]
     meta = {
         "scenario": scenario,
@@ -327,10 +333,22 @@ def thermal_mass(
     seed: int = 0, vehicle: str = "V01", effects: Sequence[str] = (), *,
     heater_W: float = 1000.0, lead_s: float = 300.0, heat_s: float = 3600.0, cool_s: float = 3600.0,
     ambient_degC: float = 20.0, drift_K: float = 0.3, date: str = "2026-02-10",
-    fleet_seed: int = 0,
+    fleet_seed: int = 0, uniform_cabin: bool = False, room_thermometer: bool = False,
 ) -> ScenarioDay:
     """Cabin thermal-mass characterisation (§2.5, §4.1): stationary, indoors, vehicle off,
     doors shut, no occupants; a known resistive heater 1 h on, then 1 h off.
+
+    With ``uniform_cabin=True`` and no hidden effects the truth has exactly the structure
+    of the fitted cabin model (Eq. (3.1)-(3.3), one well-mixed air node: every EasyLog
+    position sees T_i, :meth:`CabinNonUniformity.uniform`); only the measurement chain
+    (probe lag, noise, resolution, logger clocks, CAN quantisation) stays. The default
+    ``False`` keeps the stratified cabin of :class:`CabinNonUniformity`.
+
+    With ``room_thermometer=True`` the lab air temperature is also logged by a station
+    file (TOA5, 1 min averages, the weather-station writer; GHI 0, albedo 0.2) while
+    the manifest stays ``indoors``; the ingest then has a room temperature better than
+    the car's outside-air sensor, whose CAN signal ``OtsAirTmp`` has a 0.5 K quantum
+    (comparable to the whole lab drift). Default ``False``: no station file indoors.
 
     Parameters
     ----------
@@ -342,6 +360,8 @@ def thermal_mass(
     ambient_degC : lab air temperature [degC]; drifts by +-``drift_K`` [K] over 4 h
     date : ISO date
     fleet_seed : seed of the fleet parameters
+    uniform_cabin : well-mixed truth cabin (see above)
+    room_thermometer : log the lab air temperature in a station file (see above)
     """
     n = int(lead_s + heat_s + cool_s)
     t = np.arange(n, dtype=float)
@@ -361,12 +381,15 @@ def thermal_mass(
     return _run(
         scenario="thermal_mass", day_name="thermal_mass", date=date, local_start="09:55:00",
         site=site, vehicle=vehicle, effects=effects, fleet_seed=fleet_seed, control="prescribed",
-        inputs=inputs, initial=initial, bus_profile="vehicle_off", weather=False, heading_deg=0.0,
-        occupants=0, setpoint_degC=22.0, test_heater=sched,
+        inputs=inputs, initial=initial, bus_profile="vehicle_off", weather=bool(room_thermometer),
+        indoors=True, heading_deg=0.0, occupants=0, setpoint_degC=22.0, test_heater=sched,
         notes=(f"Indoor cabin thermal-mass test (thesis 2.5, 4.1): vehicle off, doors shut, "
                f"{heater_W:g} W resistive heater {heat_s / 3600:g} h on then {cool_s / 3600:g} h off."),
         options={"heater_W": heater_W, "lead_s": lead_s, "heat_s": heat_s, "cool_s": cool_s,
-                 "ambient_degC": ambient_degC, "drift_K": drift_K},
+                 "ambient_degC": ambient_degC, "drift_K": drift_K,
+                 **({"uniform_cabin": True} if uniform_cabin else {}),
+                 **({"room_thermometer": True} if room_thermometer else {})},
+        nonuniformity=CabinNonUniformity.uniform() if uniform_cabin else None,
     )
 
 

@@ -169,6 +169,18 @@ class CabinNonUniformity:
     mean_residual: float = 0.1
     full_flow_m3_s: float = 0.11
 
+    @classmethod
+    def uniform(cls) -> CabinNonUniformity:
+        """A well-mixed cabin: every position reads the model air node T_i exactly.
+
+        All deviation coefficients are zero, so the truth cabin has the structure of the
+        fitted three-node model (§3.2: one air temperature); for coverage checks of the
+        cabin identification on testbench days.
+        """
+        return cls(k_strat_K_kW=0.0, defrost_strat_factor=0.0, k_wall_strat=0.0, k_jet_head=0.0,
+                   k_jet_ip=0.0, k_shelf_K_kW=0.0, k_shelf_mass=0.0,
+                   heights={p: 0.0 for p in POSITIONS}, mean_residual=0.0)
+
 
 def cabin_position_temperatures(
     sim: pd.DataFrame,

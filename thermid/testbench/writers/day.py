@@ -103,6 +103,7 @@ def write_day(
     station: str | None = None,
     truth_meta: dict[str, Any] | None = None,
     overwrite: bool = False,
+    record_clock_offsets: bool = False,
 ) -> Path:
     """Write one raw test-day folder atomically and its truth JSON.
 
@@ -133,6 +134,11 @@ def write_day(
     station : weather station name; default ``<site name>_Met``
     truth_meta : extra truth (e.g. simulator parameters) for the truth JSON
     overwrite : replace an existing day folder instead of raising
+    record_clock_offsets : write each EasyLog's clock offset at the day start (logger
+        clock minus CAN clock [s], as drawn or configured) into the manifest's
+        ``clock_offsets_s``, as a lab that synchronised and noted its loggers would;
+        the ingest then uses them instead of estimating them. Default ``False``: the
+        manifest's own ``clock_offsets_s`` are written unchanged
 
     Returns
     -------
@@ -251,6 +257,10 @@ def write_day(
                                 manometer_resolution_Pa=config.manometer_resolution_Pa)
             record["files"].append(p.relative_to(tmp).as_posix())
 
+        if record_clock_offsets and loggers:
+            m = {**m, "clock_offsets_s": {**dict(m.get("clock_offsets_s") or {}),
+                                          **{k: float(v["clock_offset_s"])
+                                             for k, v in sorted(loggers.items())}}}
         write_manifest(tmp / "testday.yaml", m)
         record["files"] = sorted(record["files"] + ["testday.yaml"])
         if final.exists():
