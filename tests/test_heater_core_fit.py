@@ -67,7 +67,8 @@ def test_from_frame_with_blower_curve():
                        "heater_core_inlet_temp_degC": t_c, "supply_air_temp_degC": out,
                        "vent_mode": 0, "engine_on": 0})
     with pytest.warns(IdentifiabilityWarning, match="no interval could be computed"):
-        res = fit_heater_core_from_frame(df, curve, M_COOL)  # noise-free: no interval
+        # noise-free, lag-free data: no de-lag, no interval
+        res = fit_heater_core_from_frame(df, curve, M_COOL, sensor_tau_s={})
     assert res.ua.value == pytest.approx(UA, rel=1e-4)
     assert res.ua.stderr is None and res.ua.ci95 is None
 
@@ -98,8 +99,93 @@ def test_regulated_samples_are_left_out():
                        "cabin_air_temp_degC": cabin, "supply_air_temp_degC": sup,
                        "heater_core_inlet_temp_degC": t_cool, "blower_pct": pct,
                        "engine_on": np.ones(n), "setpoint_degC": np.full(n, 22.0)})
-    good = fit_heater_core_from_frame(df, curve, 0.12)
+    good = fit_heater_core_from_frame(df, curve, 0.12, sensor_tau_s={})  # lag-free data
     assert good.ua.value == pytest.approx(260.0, rel=0.02)
     assert int(good.used.sum()) < int((~regulated).sum()) + 1
-    biased = fit_heater_core_from_frame(df.drop(columns=["setpoint_degC"]), curve, 0.12)
+    biased = fit_heater_core_from_frame(df.drop(columns=["setpoint_degC"]), curve, 0.12,
+                                        sensor_tau_s={})
     assert biased.ua.value < 0.9 * 260.0
+
+
+def test_delag_inverts_a_first_order_lag():
+    from thermid.ident.heater_core_fit import delag
+    from thermid.testbench.sensors import first_order_lag
+
+    t = np.arange(900, dtype=float)
+    x = 20.0 + 30.0 * (1.0 - np.exp(-t / 200.0))  # a warm-up
+    y = first_order_lag(x, 1.0, 5.0)
+    lag_err = np.abs(y - x)[60:-60].max()
+    rec = delag(y, 5.0, 1.0, half_window_s=10.0)
+    assert lag_err > 0.5  # the lagged reading is ~0.7 K low early in the warm-up
+    # >= 85 % of the lag undone; the rest is the half-sample delay of the sampled lag
+    assert np.nanmax(np.abs(rec - x)[60:-60]) < 0.15 * lag_err
+    assert np.isnan(rec[:20]).all() and np.isfinite(rec[20:-20]).all()
+    with pytest.raises(Exception, match="tau_s >= 0"):
+        delag(y, -1.0, 1.0)
+
+
+def test_between_day_interval_widens_for_scatter():
+    from thermid.ident.heater_core_fit import _between_day_interval
+
+    agree = {"a": (250.0, 1.0), "b": (250.5, 1.0), "c": (249.8, 1.0)}
+    se, ci, note = _between_day_interval(250.1, 0.6, agree)
+    assert se == 0.6 and ci == pytest.approx((250.1 - 1.959964 * 0.6, 250.1 + 1.959964 * 0.6))
+    assert "pooled interval kept" in note
+    scatter = {"a": (240.0, 1.0), "b": (250.0, 1.0), "c": (260.0, 1.0)}
+    se, ci, note = _between_day_interval(250.0, 0.6, scatter)
+    # tau^2 = (Q - 2) / (3 - 1) with Q = 200: tau ~ 9.95, se = sqrt((1 + tau^2) / 3)
+    assert se == pytest.approx(np.sqrt((1.0 + 99.0) / 3.0), rel=1e-6)
+    from scipy import stats
+
+    assert ci[1] - 250.0 == pytest.approx(stats.t.ppf(0.975, 2) * se)
+    assert "DerSimonian-Laird" in note
+
+
+@pytest.fixture(scope="module")
+def heating_days(tmp_path_factory):
+    """Two cold MTUDC drives and a cold dyno day of one fleet vehicle with the demo
+    fleet's hidden effects and default sensors (5 s thermocouples, 20 s EasyLogs),
+    written by the testbench writers and ingested."""
+    from thermid.ident.cabin import load_day
+    from thermid.pipelines.ingest import ingest_all
+    from thermid.pipelines.lake import list_days
+    from thermid.testbench import fleet
+
+    root = tmp_path_factory.mktemp("hc_days")
+    paths = [fleet.make_day(root / "raw", n, fleet.DEMO_EFFECTS, seed=5, vehicle="V03")
+             for n in ("cold_mtudc_m10", "cold_mtudc_m4", "anl_dyno_m7")]
+    summary = ingest_all(paths, root / "lake")
+    assert not summary.rejected
+    frames = []
+    for k in list_days(root / "lake"):
+        df, rep = load_day(root / "lake", k.vehicle, k.test_day)
+        df = df.copy()
+        df["setpoint_degC"] = float(rep["manifest"]["setpoint_degC"])
+        df["day_id"] = f"{k.vehicle}/{k.test_day}"
+        frames.append(df)
+    import json
+
+    truth = json.loads((root / "raw" / "_truth" / "V03" / f"{paths[0].name}.json").read_text())
+    return pd.concat(frames, ignore_index=True), truth["model"]["parameters"]["UA_core_W_K"]
+
+
+def test_interval_covers_truth_on_testbench_days(heating_days):
+    """The supply-air, core-inlet and cabin probes lag the warm-up; de-lagged (default)
+    the 95 % interval covers the truth UA, the raw readings bias UA low by > 3 %. The
+    vehicle's own blower curve gives the air mass flow (the truth the testbench used)."""
+    import warnings
+
+    from thermid.testbench.truth import FleetVehicle
+
+    df, ua_true = heating_days
+    curve = FleetVehicle("V03").blower_curve()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = fit_heater_core_from_frame(df, curve, 0.12)
+        raw = fit_heater_core_from_frame(df, curve, 0.12, sensor_tau_s={})
+    lo, hi = res.ua.ci95
+    assert lo <= ua_true <= hi, (res.ua.value, res.ua.ci95, ua_true)
+    assert res.ua.value == pytest.approx(ua_true, rel=0.015)
+    assert raw.ua.value < 0.97 * ua_true
+    per_day = res.fit.settings["per_day_UA_hc_W_K"]
+    assert len(per_day) == 3 and "between-day" in res.fit.ci_note

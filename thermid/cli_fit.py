@@ -35,6 +35,27 @@ def _blower(path: Path | None):
     return blower_curve_from_json(path)
 
 
+def _vehicle_blower_curves(lake: Path, vehicles: list[str]) -> dict:
+    """Each vehicle's blower curve fitted on its flow-bench days in the lake (§2.4), the
+    default curve for a vehicle without one."""
+    import pandas as pd
+
+    from thermid.ident.blower_fit import fit_blower_curve
+    from thermid.pipelines.lake import list_days, read_flowbench
+    from thermid.sim.blower import default_blower_curve
+
+    bench = [(k.vehicle, k.test_day) for k in list_days(lake, kind="flowbench")]
+    out = {}
+    for v in vehicles:
+        mine = [t for vv, t in bench if vv == v]
+        if mine:
+            df = pd.concat([read_flowbench(lake, v, t) for t in mine], ignore_index=True)
+            out[v] = fit_blower_curve(df, source=",".join(f"{v}/{t}" for t in mine)).curve
+        else:
+            out[v] = default_blower_curve()
+    return out
+
+
 @fit_app.command("cabin")
 def fit_cabin_cmd(
     lake: Path = typer.Option(Path("lake"), help="lake root folder"),
@@ -103,7 +124,8 @@ def fit_heater_core_cmd(
     days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
                              "day with supply-air and heater-core inlet temperatures"),
     out: Path = typer.Option(Path("results/fits/heater_core.json"), help="heater-core fit JSON"),
-    blower: Path = typer.Option(None, help="blower fit JSON; default curve"),
+    blower: Path = typer.Option(None, help="blower fit JSON for every vehicle; default: each "
+                                "vehicle's flow-bench days in the lake, else the default curve"),
     coolant_flow_kg_s: float = typer.Option(None, help="coolant mass flow through the core "
                                             "[kg/s]; default the simulator's m_coolant_core_kg_s"),
 ) -> None:
@@ -116,7 +138,7 @@ def fit_heater_core_cmd(
     from thermid.ident.cabin import _parse_days, load_day
     from thermid.ident.heater_core_fit import fit_heater_core_from_frame
     from thermid.pipelines.lake import list_days
-    from thermid.sim.blower import default_blower_curve
+    from thermid.sim.blower import BlowerCurve
     from thermid.sim.layout import ALL_PARAMETERS
 
     need = ("supply_air_temp_degC", "heater_core_inlet_temp_degC", "blower_pct")
@@ -131,13 +153,18 @@ def fit_heater_core_cmd(
                 continue
             df = df.copy()
             df["setpoint_degC"] = float((rep.get("manifest", rep) or {}).get("setpoint_degC", 22.0))
+            df["day_id"] = f"{v}/{t}"
+            df["vehicle_id"] = v
             df["time_s"] = df["time_s"].to_numpy(float) + offset
             offset = float(df["time_s"].iloc[-1]) + 1.0
             frames.append(df)
             used.append(f"{v}/{t}")
         if not frames:
             raise FitError(f"no day in {lake} has {', '.join(need)}")
-        curve = _blower(blower) or default_blower_curve()
+        curve = _blower(blower) or _vehicle_blower_curves(lake, sorted({v for v, _ in keys}))
+        if not isinstance(curve, BlowerCurve):
+            for v, c in curve.items():
+                typer.echo(f"blower curve of {v}: {c.source}")
         m_cool = (coolant_flow_kg_s if coolant_flow_kg_s is not None
                   else ALL_PARAMETERS["m_coolant_core_kg_s"].value)
         with warnings.catch_warnings():

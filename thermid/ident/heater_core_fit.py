@@ -11,13 +11,28 @@ T_air,out = T_air,in + eps C_min / C_air (T_coolant,in - T_air,in) (Eq. (3.20), 
 with a minus sign in the thesis; the air gains heat). The fit is a one-parameter
 :class:`~thermid.ident.engine.GreyBoxFitter` problem, so it gets the same intervals
 (with the autocorrelation correction), warnings and JSON as every other fit.
+
+Sensor lag
+----------
+The map is static, but the samples used come from warm-ups, where the coolant, the
+supply air and the cabin all rise. Each probe is a first-order lag ``tau dy/dt = x - y``
+(project CAN thermocouples at the supply vent and the core inlet ~5 s, EasyLog cabin
+probes ~20 s; :data:`SENSOR_TAU_S`), so during a warm-up every reading is low by about
+``tau dy/dt``. The errors do not cancel: on the demo fleet's drives the lagging
+supply-air reading alone lowered UA by ~4 %, the lagging cabin reading (inlet air) by
+up to ~6 %, and the fitted UA came out 244 W/K [230, 258] against a true 260 W/K.
+:func:`fit_heater_core_from_frame` therefore de-lags each channel with the inverse of
+the lag, ``x = y + tau dy/dt`` (:func:`delag`, derivative from a centred moving mean),
+before Eq. (3.18). The air mass flow needs the vehicle's own blower curve (§2.4): the
+default curve of a car whose blower moves 2 % more air biases UA by about 2 %.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -32,6 +47,63 @@ from thermid.sim.heater_core import effectiveness_counterflow, heater_core
 from thermid.sim.parameters import Parameter, ParameterSet
 
 OUTPUT = "supply_air_temp_degC"
+SENSOR_TAU_S: Mapping[str, float] = MappingProxyType({
+    "supply_air_temp_degC": 5.0, "heater_core_inlet_temp_degC": 5.0,
+    "cabin_air_temp_degC": 20.0,
+})
+"""First-order time constants of the probes behind the heater-core channels [s]: the
+project's CAN thermocouples (supply vent, core inlet) and the EasyLog cabin probes
+(the air-temperature loggers of Table 2.2)."""
+
+
+def delag(values: np.ndarray, tau_s: float, dt_s: float, *, half_window_s: float = 10.0
+          ) -> np.ndarray:
+    """Undo a first-order sensor lag: ``x = y + tau dy/dt`` [unit of ``values``].
+
+    The derivative is the centred difference of a centred moving mean over
+    ``2 half_window_s + dt`` (it smooths the noise the inversion would amplify). Missing
+    samples are bridged linearly inside the series; the first and last 2 ``half_window_s``
+    and the ends of a missing stretch come out NaN.
+
+    Parameters
+    ----------
+    values : readings y on a uniform grid
+    tau_s : sensor time constant [s]; 0 returns a copy
+    dt_s : grid step [s]
+    half_window_s : half-width of the smoothing window and of the difference [s]
+    """
+    y = np.asarray(values, dtype=float)
+    if tau_s < 0 or dt_s <= 0 or half_window_s < 0:
+        raise ConfigError(f"delag needs tau_s >= 0, dt_s > 0 and half_window_s >= 0 "
+                          f"(got {tau_s}, {dt_s}, {half_window_s})")
+    if tau_s == 0 or y.size == 0:
+        return y.copy()
+    h = max(1, int(round(half_window_s / dt_s)))
+    if y.size <= 2 * h:
+        return np.full(y.shape, np.nan)
+    yi = pd.Series(y).interpolate(limit_area="inside").to_numpy()
+    sm = pd.Series(yi).rolling(2 * h + 1, center=True).mean().to_numpy()
+    d = np.full(y.shape, np.nan)
+    d[h:-h] = (sm[2 * h:] - sm[:-2 * h]) / (2 * h * dt_s)
+    return np.where(np.isfinite(y), y + tau_s * d, np.nan)
+
+
+def _delag_segments(values: np.ndarray, time_s: np.ndarray, tau_s: float,
+                    half_window_s: float, day: np.ndarray | None = None) -> np.ndarray:
+    """:func:`delag` on each stretch of uniform time steps and of one ``day`` label
+    (days concatenated: a derivative across a day boundary would be meaningless)."""
+    out = np.full(values.shape, np.nan)
+    if values.size < 2:
+        return out
+    step = np.diff(time_s)
+    dt = float(np.median(step))
+    brk = np.abs(step - dt) > 1e-6 * dt
+    if day is not None:
+        brk |= np.asarray(day)[1:] != np.asarray(day)[:-1]
+    breaks = np.flatnonzero(brk) + 1
+    for a, b in zip(np.r_[0, breaks], np.r_[breaks, values.size], strict=True):
+        out[a:b] = delag(values[a:b], tau_s, dt, half_window_s=half_window_s)
+    return out
 
 
 def measured_effectiveness(
@@ -167,6 +239,7 @@ def fit_heater_core_ua(
     loss: str = "linear",
     f_scale_K: float = 1.0,
     day_id: str = "heater_core",
+    day: np.ndarray | None = None,
 ) -> HeaterCoreFitResult:
     """Fit the heater-core UA [W K^-1] to supply-air temperatures.
 
@@ -184,6 +257,8 @@ def fit_heater_core_ua(
     loss : least_squares loss (``"soft_l1"`` for outlier-robust)
     f_scale_K : inlier scale of a robust loss [K]
     day_id : id written to the fit result
+    day : day label per sample; with two or more days the interval also holds the
+        scatter between the per-day UA estimates (:func:`_between_day_interval`)
 
     Returns
     -------
@@ -214,6 +289,26 @@ def fit_heater_core_ua(
     res = fitter.fit([prob], model_structure={"model": "heater_core_counterflow_eps_ntu",
                                               "equations": "thesis Eq. (3.14)-(3.20)"})
     ua = res.parameters["UA_hc"]
+    if day is not None:
+        labels = np.asarray(day, dtype=object)
+        per_day = {}
+        for lab in sorted(set(labels[used].tolist()), key=str):
+            sel = labels == lab
+            if (used & sel).sum() < 3:
+                continue
+            r = fit_heater_core_ua(t_in[sel], t_out[sel], t_c[sel], m_air[sel],
+                                   coolant_mass_flow_kg_s, time_s=t[sel], ua_init_W_K=ua.value,
+                                   ua_bounds_W_K=ua_bounds_W_K, min_delta_K=min_delta_K,
+                                   loss=loss, f_scale_K=f_scale_K, day_id=str(lab))
+            if r.ua.stderr is not None and r.ua.stderr > 0:
+                per_day[str(lab)] = (r.ua.value, r.ua.stderr)
+        if len(per_day) >= 2:
+            se, ci, note = _between_day_interval(ua.value, ua.stderr, per_day)
+            ua = replace(ua, stderr=se, ci95=ci)
+            res = replace(res, parameters=ParameterSet.of([ua]),
+                          ci_note=f"{res.ci_note}; {note}",
+                          settings={**res.settings, "per_day_UA_hc_W_K": {
+                              k: {"value": v, "stderr": e} for k, (v, e) in per_day.items()}})
     c_air = m_air * CP_AIR_J_KG_K
     c_cool = np.broadcast_to(np.asarray(coolant_mass_flow_kg_s, float), t_in.shape) * \
         CP_COOLANT_J_KG_K
@@ -225,14 +320,60 @@ def fit_heater_core_ua(
     return HeaterCoreFitResult(ua, res, eps_meas, eps_model, ntu, used)
 
 
+def _between_day_interval(value: float, stderr: float | None,
+                          per_day: Mapping[str, tuple[float, float]]
+                          ) -> tuple[float, tuple[float, float], str]:
+    """Standard error and 95 % interval of a pooled UA that also hold the day-to-day
+    scatter (DerSimonian-Laird random effects over the per-day estimates).
+
+    The pooled least-squares interval only knows the residual noise of each sample; a
+    day-specific error (a lagging or stratified cabin reading, a blower-curve error,
+    a clock offset) shifts all samples of that day together and shows only as scatter
+    between days. With per-day estimates y_i +- s_i (k days), w_i = 1/s_i^2,
+    Q = sum w_i (y_i - y_w)^2 and the between-day variance
+    tau^2 = max(0, (Q - (k - 1)) / (sum w - sum w^2 / sum w)); the standard error is
+    the larger of the pooled one and (sum 1/(s_i^2 + tau^2))^-1/2, and with tau^2 > 0
+    the interval uses the t quantile with k - 1 degrees of freedom.
+    """
+    y = np.array([v for v, _ in per_day.values()])
+    s2 = np.array([e for _, e in per_day.values()]) ** 2
+    k = y.size
+    w = 1.0 / s2
+    yw = float(np.sum(w * y) / np.sum(w))
+    q = float(np.sum(w * (y - yw) ** 2))
+    tau2 = max(0.0, (q - (k - 1)) / (np.sum(w) - np.sum(w * w) / np.sum(w)))
+    se_re = float(np.sqrt(1.0 / np.sum(1.0 / (s2 + tau2))))
+    se0 = float(stderr) if stderr is not None else 0.0
+    se = max(se0, se_re)
+    if tau2 > 0:
+        from scipy import stats
+
+        half = float(stats.t.ppf(0.975, k - 1)) * se
+        how = f"t quantile with {k - 1} dof"
+    else:
+        half = 1.959964 * se if se > se0 else None
+        how = "normal quantile"
+    if half is None:  # the pooled interval already covers the day-to-day scatter
+        return se0, (value - 1.959964 * se0, value + 1.959964 * se0), (
+            f"between-day check over {k} days: scatter within the per-day errors "
+            f"(Q = {q:.2f}), pooled interval kept")
+    return se, (value - half, value + half), (
+        f"between-day random effects over {k} days (DerSimonian-Laird, Q = {q:.2f}, "
+        f"tau = {np.sqrt(tau2):.3g} W/K): stderr {se0:.3g} -> {se:.3g} W/K, {how}")
+
+
 def fit_heater_core_from_frame(
     df: pd.DataFrame,
-    blower_curve: BlowerCurve,
+    blower_curve: BlowerCurve | Mapping[str, BlowerCurve],
     coolant_mass_flow_kg_s: float,
     *,
     air_in_column: str = "ambient_temp_degC",
     n_fan_settings: int = 8,
     capacity_margin_K: float = 3.0,
+    sensor_tau_s: Mapping[str, float] | None = None,
+    derivative_half_window_s: float = 10.0,
+    day_column: str = "day_id",
+    vehicle_column: str = "vehicle_id",
     **kwargs: Any,
 ) -> HeaterCoreFitResult:
     """:func:`fit_heater_core_ua` on a fused lake table.
@@ -244,19 +385,39 @@ def fit_heater_core_from_frame(
     Parameters
     ----------
     df : fused table (canonical channels)
-    blower_curve : fan setting -> volume flow
+    blower_curve : fan setting -> volume flow; or one curve per vehicle id (each
+        vehicle's own flow-bench fit, §2.4), looked up by the ``vehicle_column``
     coolant_mass_flow_kg_s : coolant flow through the core [kg s^-1]
     air_in_column : column holding T_air,in [degC]
     n_fan_settings : fan settings spanned by ``blower_pct`` 0..100 % [-]
     capacity_margin_K : with ``cabin_air_temp_degC`` and ``setpoint_degC`` columns, only
         samples with the cabin more than this below the set-point are used (blend door
         open, core at capacity) [K]
+    sensor_tau_s : probe time constant per channel [s] (default :data:`SENSOR_TAU_S`);
+        each listed column is de-lagged (:func:`delag`) before use; ``{}`` uses the raw
+        readings
+    derivative_half_window_s : smoothing half-window of the de-lag derivative [s]
+    day_column : column labelling the day of each row, if present
+    vehicle_column : column of the vehicle id (per-vehicle blower curves)
     kwargs : passed to :func:`fit_heater_core_ua`
+
+    The table may hold several days one after the other; the de-lag restarts wherever
+    the ``day_column`` label or the time step changes.
     """
     need = ["supply_air_temp_degC", "heater_core_inlet_temp_degC", air_in_column, "blower_pct"]
     missing = [c for c in need if c not in df.columns]
     if missing:
         raise ConfigError(f"heater-core fit needs columns {missing}")
+    taus = dict(SENSOR_TAU_S if sensor_tau_s is None else sensor_tau_s)
+    if any(v > 0 for v in taus.values()):
+        t_axis = (df["time_s"].to_numpy(float) if "time_s" in df
+                  else np.arange(len(df), dtype=float))
+        df = df.copy()
+        for col, tau in taus.items():
+            if col in df.columns and tau > 0:
+                df[col] = _delag_segments(
+                    df[col].to_numpy(float), t_axis, float(tau), derivative_half_window_s,
+                    df[day_column].to_numpy() if day_column in df.columns else None)
     setting = blower_pct_to_setting(df["blower_pct"].to_numpy(float), n_fan_settings)
     t_in = df[air_in_column].to_numpy(float)
     t_sup = df["supply_air_temp_degC"].to_numpy(float).copy()
@@ -274,15 +435,30 @@ def fit_heater_core_from_frame(
             t_sup[regulated] = np.nan
     vent = df["vent_mode"].to_numpy(float) if "vent_mode" in df else np.zeros(len(df))
     eng = df["engine_on"].to_numpy(float) if "engine_on" in df else np.zeros(len(df))
+    if isinstance(blower_curve, BlowerCurve):
+        curves = {None: blower_curve}
+        row_vehicle = np.full(len(df), None, dtype=object)
+    else:
+        if vehicle_column not in df.columns:
+            raise ConfigError(f"per-vehicle blower curves need a {vehicle_column!r} column")
+        row_vehicle = df[vehicle_column].to_numpy(dtype=object)
+        missing = sorted(set(row_vehicle) - set(blower_curve))
+        if missing:
+            raise ConfigError(f"no blower curve for vehicle(s) {missing}; have "
+                              f"{sorted(blower_curve)}")
+        curves = dict(blower_curve)
     m_air = np.full(len(df), np.nan)
-    for v in (0, 1):
-        for e in (0, 1):
-            sel = (np.nan_to_num(vent, nan=0) == v) & (np.nan_to_num(eng, nan=0) == e)
-            if sel.any():
-                m_air[sel] = blower_curve.mass_flow_kg_s(
-                    setting[sel], "face" if v == 0 else "defrost", bool(e),
-                    np.nan_to_num(t_in[sel], nan=20.0))
+    for veh, curve in curves.items():
+        this = row_vehicle == veh if veh is not None else np.ones(len(df), dtype=bool)
+        for v in (0, 1):
+            for e in (0, 1):
+                sel = this & (np.nan_to_num(vent, nan=0) == v) & (np.nan_to_num(eng, nan=0) == e)
+                if sel.any():
+                    m_air[sel] = curve.mass_flow_kg_s(
+                        setting[sel], "face" if v == 0 else "defrost", bool(e),
+                        np.nan_to_num(t_in[sel], nan=20.0))
     t = df["time_s"].to_numpy(float) if "time_s" in df else None
+    days = df[day_column].to_numpy(dtype=object) if day_column in df.columns else None
     return fit_heater_core_ua(t_in, t_sup,
                               df["heater_core_inlet_temp_degC"].to_numpy(float), m_air,
-                              coolant_mass_flow_kg_s, time_s=t, **kwargs)
+                              coolant_mass_flow_kg_s, time_s=t, day=days, **kwargs)
