@@ -153,11 +153,13 @@ def heating_days(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("hc_days")
     paths = [fleet.make_day(root / "raw", n, fleet.DEMO_EFFECTS, seed=5, vehicle="V03")
-             for n in ("cold_mtudc_m10", "cold_mtudc_m4", "anl_dyno_m7")]
+             for n in ("cold_mtudc_m10", "cold_mtudc_m4", "anl_dyno_m7", "flow_bench")]
     summary = ingest_all(paths, root / "lake")
     assert not summary.rejected
     frames = []
     for k in list_days(root / "lake"):
+        if k.test_day.endswith("flow_bench"):
+            continue
         df, rep = load_day(root / "lake", k.vehicle, k.test_day)
         df = df.copy()
         df["setpoint_degC"] = float(rep["manifest"]["setpoint_degC"])
@@ -166,7 +168,8 @@ def heating_days(tmp_path_factory):
     import json
 
     truth = json.loads((root / "raw" / "_truth" / "V03" / f"{paths[0].name}.json").read_text())
-    return pd.concat(frames, ignore_index=True), truth["model"]["parameters"]["UA_core_W_K"]
+    return (pd.concat(frames, ignore_index=True), truth["model"]["parameters"]["UA_core_W_K"],
+            root / "lake")
 
 
 def test_interval_covers_truth_on_testbench_days(heating_days):
@@ -177,7 +180,7 @@ def test_interval_covers_truth_on_testbench_days(heating_days):
 
     from thermid.testbench.truth import FleetVehicle
 
-    df, ua_true = heating_days
+    df, ua_true, _ = heating_days
     curve = FleetVehicle("V03").blower_curve()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -189,3 +192,27 @@ def test_interval_covers_truth_on_testbench_days(heating_days):
     assert raw.ua.value < 0.97 * ua_true
     per_day = res.fit.settings["per_day_UA_hc_W_K"]
     assert len(per_day) == 3 and "between-day" in res.fit.ci_note
+    # a flow-bench calibration error of the air flows widens the interval
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        wide = fit_heater_core_from_frame(df, curve, 0.12, air_flow_rel_stderr=0.01)
+    assert wide.ua.value == res.ua.value and wide.ua.stderr > 2 * res.ua.stderr
+    assert "blower-curve calibration error added" in wide.fit.ci_note
+
+
+def test_cli_fit_heater_core_uses_the_vehicles_flow_bench(heating_days, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from thermid.cli import app
+
+    _, ua_true, lake = heating_days
+    out = tmp_path / "hc.json"
+    r = CliRunner().invoke(app, ["fit", "heater-core", "--lake", str(lake), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "blower curve of V03: V03/2026-02-11_flow_bench" in r.output
+    d = json.loads(out.read_text())
+    assert d["kind"] == "thermid.heater_core_fit"
+    assert d["summary"]["ua_W_K"] == pytest.approx(ua_true, rel=0.02)
+    assert "blower-curve calibration error added" in d["fit"]["ci_note"]

@@ -35,9 +35,11 @@ def _blower(path: Path | None):
     return blower_curve_from_json(path)
 
 
-def _vehicle_blower_curves(lake: Path, vehicles: list[str]) -> dict:
+def _vehicle_blower_curves(lake: Path, vehicles: list[str]) -> tuple[dict, dict]:
     """Each vehicle's blower curve fitted on its flow-bench days in the lake (§2.4), the
-    default curve for a vehicle without one."""
+    default curve for a vehicle without one; and the relative standard error of each
+    fitted curve (median over the bench points of stderr / flow; 0 for the default)."""
+    import numpy as np
     import pandas as pd
 
     from thermid.ident.blower_fit import fit_blower_curve
@@ -45,15 +47,21 @@ def _vehicle_blower_curves(lake: Path, vehicles: list[str]) -> dict:
     from thermid.sim.blower import default_blower_curve
 
     bench = [(k.vehicle, k.test_day) for k in list_days(lake, kind="flowbench")]
-    out = {}
+    out, rel = {}, {}
     for v in vehicles:
         mine = [t for vv, t in bench if vv == v]
         if mine:
             df = pd.concat([read_flowbench(lake, v, t) for t in mine], ignore_index=True)
-            out[v] = fit_blower_curve(df, source=",".join(f"{v}/{t}" for t in mine)).curve
+            fit = fit_blower_curve(df, source=",".join(f"{v}/{t}" for t in mine))
+            out[v] = fit.curve
+            pts = fit.points
+            r = (pts["stderr_m3_s"] / pts["volume_flow_m3_s"]).to_numpy(float)
+            r = r[np.isfinite(r) & (pts["volume_flow_m3_s"].to_numpy(float) > 0)]
+            rel[v] = float(np.median(r)) if r.size else 0.0
         else:
             out[v] = default_blower_curve()
-    return out
+            rel[v] = 0.0
+    return out, rel
 
 
 @fit_app.command("cabin")
@@ -145,7 +153,7 @@ def fit_heater_core_cmd(
     try:
         keys = _parse_days(days)
         keys = keys if keys is not None else [(k.vehicle, k.test_day) for k in list_days(lake)]
-        frames, used = [], []
+        frames, used, used_v = [], [], []
         offset = 0.0
         for v, t in keys:
             df, rep = load_day(lake, v, t)
@@ -159,18 +167,21 @@ def fit_heater_core_cmd(
             offset = float(df["time_s"].iloc[-1]) + 1.0
             frames.append(df)
             used.append(f"{v}/{t}")
+            used_v.append((v, t))
         if not frames:
             raise FitError(f"no day in {lake} has {', '.join(need)}")
-        curve = _blower(blower) or _vehicle_blower_curves(lake, sorted({v for v, _ in keys}))
+        curve, rel = _blower(blower), 0.0
+        if curve is None:
+            curve, rel = _vehicle_blower_curves(lake, sorted({v for v, _ in used_v}))
         if not isinstance(curve, BlowerCurve):
             for v, c in curve.items():
-                typer.echo(f"blower curve of {v}: {c.source}")
+                typer.echo(f"blower curve of {v}: {c.source} (relative stderr {rel[v]:.2%})")
         m_cool = (coolant_flow_kg_s if coolant_flow_kg_s is not None
                   else ALL_PARAMETERS["m_coolant_core_kg_s"].value)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = fit_heater_core_from_frame(pd.concat(frames, ignore_index=True), curve, m_cool,
-                                             day_id=",".join(used))
+                                             day_id=",".join(used), air_flow_rel_stderr=rel)
     except (ThermidError, FileNotFoundError) as exc:
         _fail(exc)
     typer.echo(res.report())

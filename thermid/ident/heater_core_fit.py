@@ -374,6 +374,7 @@ def fit_heater_core_from_frame(
     derivative_half_window_s: float = 10.0,
     day_column: str = "day_id",
     vehicle_column: str = "vehicle_id",
+    air_flow_rel_stderr: float | Mapping[str, float] = 0.0,
     **kwargs: Any,
 ) -> HeaterCoreFitResult:
     """:func:`fit_heater_core_ua` on a fused lake table.
@@ -399,6 +400,11 @@ def fit_heater_core_from_frame(
     derivative_half_window_s : smoothing half-window of the de-lag derivative [s]
     day_column : column labelling the day of each row, if present
     vehicle_column : column of the vehicle id (per-vehicle blower curves)
+    air_flow_rel_stderr : relative standard error of the blower curve's flows [-] (one
+        value, or one per vehicle id): a flow-bench calibration error scales every air
+        mass flow of that vehicle together, so it is added to the UA variance as
+        (f_v UA S sigma_v)^2 per vehicle, with S = d ln UA / d ln m_air (a refit with the
+        flows 1 % higher) and f_v the vehicle's share of the samples used
     kwargs : passed to :func:`fit_heater_core_ua`
 
     The table may hold several days one after the other; the de-lag restarts wherever
@@ -459,6 +465,27 @@ def fit_heater_core_from_frame(
                         np.nan_to_num(t_in[sel], nan=20.0))
     t = df["time_s"].to_numpy(float) if "time_s" in df else None
     days = df[day_column].to_numpy(dtype=object) if day_column in df.columns else None
-    return fit_heater_core_ua(t_in, t_sup,
-                              df["heater_core_inlet_temp_degC"].to_numpy(float), m_air,
-                              coolant_mass_flow_kg_s, time_s=t, day=days, **kwargs)
+    t_core = df["heater_core_inlet_temp_degC"].to_numpy(float)
+    res = fit_heater_core_ua(t_in, t_sup, t_core, m_air, coolant_mass_flow_kg_s, time_s=t,
+                             day=days, **kwargs)
+    rel = (air_flow_rel_stderr if isinstance(air_flow_rel_stderr, Mapping)
+           else {None: float(air_flow_rel_stderr)})
+    if any(float(v) > 0 for v in rel.values()) and res.ua.stderr is not None:
+        bumped = fit_heater_core_ua(t_in, t_sup, t_core, m_air * 1.01, coolant_mass_flow_kg_s,
+                                    time_s=t, **kwargs)
+        sens = float(np.log(bumped.ua.value / res.ua.value) / np.log(1.01))
+        n_used = max(int(res.used.sum()), 1)
+        var_add = 0.0
+        for veh, r in rel.items():
+            share = (1.0 if veh is None
+                     else float((res.used & (row_vehicle == veh)).sum()) / n_used)
+            var_add += (share * res.ua.value * sens * float(r)) ** 2
+        se0 = float(res.ua.stderr)
+        se = float(np.sqrt(se0 ** 2 + var_add))
+        q = (res.ua.ci95[1] - res.ua.value) / se0 if se0 > 0 else 1.959964
+        ua = replace(res.ua, stderr=se, ci95=(res.ua.value - q * se, res.ua.value + q * se))
+        fit = replace(res.fit, parameters=ParameterSet.of([ua]), ci_note=(
+            f"{res.fit.ci_note}; blower-curve calibration error added (S = {sens:.3f}, "
+            f"stderr {se0:.3g} -> {se:.3g} W/K)"))
+        res = replace(res, ua=ua, fit=fit)
+    return res
