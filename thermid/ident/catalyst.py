@@ -33,6 +33,18 @@ lambda of sample ``k0 + j - 1``.
 Validation replays whole held-out days through the simulator with the fitted
 parameters (:func:`validate_catalyst`).
 
+Sensor lag
+----------
+The brick temperature is read by a type-K thermocouple with a time constant of a few
+seconds (``sensor_tau_s``, :data:`CATALYST_SENSOR_TAU_S` = 5 s by default; a setting,
+not fitted). In the first minute of a cold start the brick heats by 3-10 K s^-1 and after
+engine stop it cools by ~0.3 K s^-1, so a 5 s lag alone puts the reading 15-25 K and
+~1.5 K behind the brick. Both models therefore compare the *sensor reading* with the
+data: the cool-down and the whole-day replays pass the model output through the
+first-order lag (:func:`~thermid.ident.coolant.sensor_lag`), and the algebraic heat-up
+fit is done on the brick temperature recovered from the reading
+(:func:`~thermid.ident.coolant.sensor_unlag`). ``sensor_tau_s = 0`` switches this off.
+
 Glossary
 --------
 ``hA_cat_0`` [W K^-1]; ``hA_cat_v`` [W s K^-1 m^-1]; ``k_cat_T`` [K^-1]; ``C1`` [K s^-C2];
@@ -59,6 +71,7 @@ from thermid.ident.coolant import (
     heldout_metrics,
     pooled_mae,
     prescribed_inputs,
+    sensor_unlag,
 )
 from thermid.ident.engine import GreyBoxFitter
 from thermid.ident.metrics import channel_metrics
@@ -75,6 +88,9 @@ CATALYST_SCENARIOS: tuple[str, ...] = ("catalyst",)
 HEATUP_NAMES = ("C1", "C2", "C3", "C4", "C5", "C6", "C7", "C8")
 T_LIGHT_OFF_DEGC = float(ALL_PARAMETERS["T_light_off_degC"].value)
 """Light-off temperature of §4.5 [degC] (300 degC)."""
+CATALYST_SENSOR_TAU_S = 5.0
+"""Time constant of the catalyst thermocouple [s] (type-K at the brick mid-plane; a
+datasheet value for a sheathed probe in exhaust gas, used as given, not fitted)."""
 
 
 # ----------------------------------------------------------------------------- segments
@@ -96,6 +112,7 @@ def cooldown_problems(
     min_len_s: float = 300.0,
     extra_effects: Sequence[str] = (),
     data_hash: str | None = None,
+    sensor_tau_s: float = CATALYST_SENSOR_TAU_S,
 ) -> list[PowertrainDayProblem]:
     """Engine-off segments of a day as cool-down DayProblems (``"<day>#off<k>"``).
 
@@ -106,6 +123,7 @@ def cooldown_problems(
     min_len_s : shortest segment kept [s]
     extra_effects : optional effects (e.g. ``catalyst_cooldown_speed_sq``)
     data_hash : lake hash of the day
+    sensor_tau_s : thermocouple time constant [s] (module docstring)
     """
     if CATALYST_OUTPUT not in day.columns:
         raise ConfigError(f"{day_id}: no {CATALYST_OUTPUT} channel")
@@ -121,20 +139,22 @@ def cooldown_problems(
         out.append(PowertrainDayProblem(
             f"{day_id}#off{k}", t[seg] - t[a], {n: v[seg] for n, v in u.items()}, y[seg],
             output_name=CATALYST_OUTPUT, effects=CATALYST_EFFECTS + tuple(extra_effects),
-            data_hash=data_hash))
+            data_hash=data_hash, sensor_tau_s=sensor_tau_s))
     return out
 
 
 def catalyst_day_problem(day_id: str, day: pd.DataFrame, *, extra_effects: Sequence[str] = (),
                          base_parameters: Mapping[str, float] | None = None,
-                         data_hash: str | None = None) -> PowertrainDayProblem:
-    """The whole day (heat-up and cool-down) as one catalyst DayProblem (for validation)."""
+                         data_hash: str | None = None,
+                         sensor_tau_s: float = CATALYST_SENSOR_TAU_S) -> PowertrainDayProblem:
+    """The whole day (heat-up and cool-down) as one catalyst DayProblem (for validation);
+    the output is the thermocouple reading (lag ``sensor_tau_s`` [s])."""
     if CATALYST_OUTPUT not in day.columns:
         raise ConfigError(f"{day_id}: no {CATALYST_OUTPUT} channel")
     return PowertrainDayProblem(
         day_id, day_time_s(day), prescribed_inputs(day), day[CATALYST_OUTPUT].to_numpy(float),
         output_name=CATALYST_OUTPUT, effects=CATALYST_EFFECTS + tuple(extra_effects),
-        base_parameters=base_parameters, data_hash=data_hash)
+        base_parameters=base_parameters, data_hash=data_hash, sensor_tau_s=sensor_tau_s)
 
 
 def cooldown_parameters(extra_effects: Sequence[str] = ()) -> ParameterSet:
@@ -173,12 +193,17 @@ class HeatupSegment:
 
 
 def heatup_segments(day_id: str, day: pd.DataFrame, *, min_len_s: float = 60.0,
-                    t_light_off_degC: float = T_LIGHT_OFF_DEGC) -> list[HeatupSegment]:
-    """Engine-on segments of a day that start below light-off (cold catalyst)."""
+                    t_light_off_degC: float = T_LIGHT_OFF_DEGC,
+                    sensor_tau_s: float = CATALYST_SENSOR_TAU_S) -> list[HeatupSegment]:
+    """Engine-on segments of a day that start below light-off (cold catalyst).
+
+    ``temp_degC`` is the brick temperature recovered from the thermocouple reading
+    (:func:`~thermid.ident.coolant.sensor_unlag` with ``sensor_tau_s`` [s]).
+    """
     t = day_time_s(day)
     u = prescribed_inputs(day)
-    y = day[CATALYST_OUTPUT].to_numpy(float)
     dt = float(np.median(np.diff(t)))
+    y = sensor_unlag(day[CATALYST_OUTPUT].to_numpy(float), dt, sensor_tau_s)
     out = []
     for k, (a, b) in enumerate(engine_segments(u["engine_on"], 1, int(min_len_s / dt))):
         pre = y[max(a - 4, 0):a + 1]
@@ -387,11 +412,14 @@ class CatalystFit:
     cooldown : :class:`FitResult` of Eq. (3.21) over engine-off segments
     heatup : :class:`HeatupFit` of Eq. (3.22)
     heldout : day_id -> {``all``, ``heatup``, ``cooldown``} -> metric dict [degC]
+    heldout_predictions : day_id -> predicted series of the held-out replay
+        (:func:`validate_catalyst`)
     """
 
     cooldown: FitResult
     heatup: HeatupFit
     heldout: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
+    heldout_predictions: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
 
     def values(self) -> dict[str, float]:
         """Every fitted shared parameter by name [their units]."""
@@ -412,6 +440,7 @@ class CatalystFitter:
     extra_effects : optional cool-down effects (``catalyst_cooldown_speed_sq``)
     min_cooldown_s : shortest engine-off segment used [s]
     max_nfev : residual evaluations of the cool-down fit [-]
+    sensor_tau_s : catalyst thermocouple time constant [s] (module docstring); 0 = none
 
     Attributes
     ----------
@@ -419,10 +448,11 @@ class CatalystFitter:
     """
 
     def __init__(self, *, extra_effects: Sequence[str] = (), min_cooldown_s: float = 300.0,
-                 max_nfev: int = 60) -> None:
+                 max_nfev: int = 60, sensor_tau_s: float = CATALYST_SENSOR_TAU_S) -> None:
         self.extra_effects = extra_effects
         self.min_cooldown_s = min_cooldown_s
         self.max_nfev = max_nfev
+        self.sensor_tau_s = sensor_tau_s
 
     def problems(self, days: Mapping[str, pd.DataFrame],
                  hashes: Mapping[str, str] | None = None) -> list[PowertrainDayProblem]:
@@ -430,7 +460,7 @@ class CatalystFitter:
         hashes = hashes or {}
         return [p for d, df in days.items() for p in cooldown_problems(
             d, df, min_len_s=self.min_cooldown_s, extra_effects=self.extra_effects,
-            data_hash=hashes.get(d))]
+            data_hash=hashes.get(d), sensor_tau_s=self.sensor_tau_s)]
 
     def fit(self, days: Mapping[str, pd.DataFrame], hashes: Mapping[str, str] | None = None) -> CatalystFit:
         """Fit the cool-down on engine-off segments and the heat-up on cold starts."""
@@ -445,7 +475,9 @@ class CatalystFitter:
         structure = {"nodes": ["catalyst"], "effects": list(CATALYST_EFFECTS + tuple(self.extra_effects)),
                      "control": "prescribed", "reference": "Eqs. (3.21)-(3.22), §3.7, §4.5"}
         cool = fitter.fit(probs, model_structure=structure)
-        segs = [s for d, df in days.items() for s in heatup_segments(d, df)]
+        cool.settings = {**cool.settings, "sensor_tau_s": float(self.sensor_tau_s)}
+        segs = [s for d, df in days.items()
+                for s in heatup_segments(d, df, sensor_tau_s=self.sensor_tau_s)]
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             heat = fit_heatup(segs)
@@ -459,23 +491,37 @@ class CatalystFitter:
             from thermid.errors import NotFittedError
 
             raise NotFittedError("CatalystFitter.validate before fit; call fit first")
-        self.result_.heldout = validate_catalyst(self.result_, days, extra_effects=self.extra_effects)
+        self.result_.heldout, self.result_.heldout_predictions = validate_catalyst(
+            self.result_, days, extra_effects=self.extra_effects, sensor_tau_s=self.sensor_tau_s,
+            return_predictions=True)
         return self.result_
 
 
 def validate_catalyst(fit: CatalystFit, days: Mapping[str, pd.DataFrame], *,
-                      extra_effects: Sequence[str] = ()) -> dict[str, dict[str, dict[str, float]]]:
+                      extra_effects: Sequence[str] = (), sensor_tau_s: float = CATALYST_SENSOR_TAU_S,
+                      return_predictions: bool = False):
     """Held-out metrics of whole days replayed with the fitted Eqs. (3.21)-(3.22).
+
+    Parameters
+    ----------
+    fit : the fitted models
+    days : day_id -> fused day table
+    extra_effects : optional cool-down effects of the fit
+    sensor_tau_s : thermocouple time constant [s]: the replay predicts the reading
+    return_predictions : also return the predicted series
 
     Returns
     -------
     metrics : day_id -> {``all``, ``heatup`` (engine on), ``cooldown`` (engine off)} ->
         metric dict (``mae``, ``rmse`` [degC], ...)
+    predictions : (with ``return_predictions``) day_id -> ``{time_s, measured, predicted,
+        engine_on}`` arrays (T,) [s, degC, degC, -]
     """
     vals = fit.values()
-    out = {}
+    out, preds = {}, {}
     for d, df in days.items():
-        prob = catalyst_day_problem(d, df, extra_effects=extra_effects, base_parameters=vals)
+        prob = catalyst_day_problem(d, df, extra_effects=extra_effects, base_parameters=vals,
+                                    sensor_tau_s=sensor_tau_s)
         template = ParameterSet.of([replace(ALL_PARAMETERS["C_cat"], vary=False),
                                     Parameter("T_cat0", 20.0, "degC", -50.0, 1200.0, per_day=True)])
         _, pred = heldout_metrics(ParameterSet.of([]), [prob], template)
@@ -483,7 +529,8 @@ def validate_catalyst(fit: CatalystFit, days: Mapping[str, pd.DataFrame], *,
         on = prob.inputs["engine_on"] > 0.5
         out[d] = {"all": channel_metrics(y, yh), "heatup": channel_metrics(y[on], yh[on]),
                   "cooldown": channel_metrics(y[~on], yh[~on])}
-    return out
+        preds[d] = {"time_s": prob.time_s, "measured": y, "predicted": yh, "engine_on": on.astype(float)}
+    return (out, preds) if return_predictions else out
 
 
 # ----------------------------------------------------------------------------- synthetic days
@@ -499,14 +546,19 @@ def synthetic_catalyst_day(
     t_start_degC: float | None = None,
     truth: Mapping[str, float] | None = None,
     noise_K: float = 0.5,
+    sensor_tau_s: float = CATALYST_SENSOR_TAU_S,
 ) -> pd.DataFrame:
     """A seeded heat-up + cool-down day from the simulator (tests/benchmarks, not thesis data).
 
     The engine runs from a cold soak for ``engine_on_s`` (engine speed stepping between
     ``rpm`` and ``rpm + 600``), then stays off for ``off_s`` while the vehicle drives at
     ``speed_m_s`` [m/s] in ``ambient_degC`` [degC]; lambda is ``lam`` [-] throughout.
-    ``truth`` overrides parameter values; ``noise_K`` is the sensor noise std [K].
+    ``truth`` overrides parameter values; the catalyst reading is the brick temperature
+    through a first-order thermocouple lag ``sensor_tau_s`` [s] plus white noise of std
+    ``noise_K`` [K].
     """
+    from thermid.ident.coolant import sensor_lag
+
     from thermid.ident.coolant import day_from_sim
     from thermid.sim.model import VehicleModel
 
@@ -528,5 +580,6 @@ def synthetic_catalyst_day(
     t0 = ambient_degC if t_start_degC is None else t_start_degC
     res = model.simulate(u, dt_s=1.0, initial={"catalyst_temp_degC": t0, "coolant_temp_degC": ambient_degC})
     f = res.frame(0)
+    f["catalyst_temp_degC"] = sensor_lag(f["catalyst_temp_degC"].to_numpy(float), 1.0, sensor_tau_s)
     day = day_from_sim(f, u, rng, noise_cat_K=noise_K)
     return day.drop(columns=["heater_core_inlet_temp_degC", "supply_air_temp_degC"])

@@ -183,6 +183,52 @@ def prescribed_inputs(
     }
 
 
+# ----------------------------------------------------------------------------- sensor
+def sensor_lag(u: np.ndarray, dt_s: float, tau_s: float, *, axis: int = 0) -> np.ndarray:
+    """First-order sensor lag :math:`\\tau \\dot y = u - y` of a sampled signal.
+
+    Exact zero-order-hold discretisation, the sensor starting in equilibrium
+    (``y[0] = u[0]``): :math:`y_k = y_{k-1} + (1 - e^{-\\Delta t/\\tau})(u_k - y_{k-1})`.
+
+    Parameters
+    ----------
+    u : true quantity on a uniform grid [any unit], time along ``axis``
+    dt_s : grid step [s], > 0
+    tau_s : time constant [s]; 0 returns a copy of ``u``
+    axis : time axis of ``u``
+    """
+    u = np.asarray(u, dtype=float)
+    if tau_s < 0 or dt_s <= 0:
+        raise ConfigError(f"sensor_lag needs tau_s >= 0 and dt_s > 0 (got {tau_s}, {dt_s})")
+    if tau_s == 0 or u.shape[axis] == 0:
+        return u.copy()
+    from scipy.signal import lfilter
+
+    a = -math.expm1(-dt_s / tau_s)
+    x = np.moveaxis(u, axis, 0)
+    zi = ((1.0 - a) * x[0])[None, ...]  # y[-1] = u[0]: the sensor starts in equilibrium
+    out, _ = lfilter([a], [1.0, a - 1.0], x, axis=0, zi=zi)
+    return np.moveaxis(out, 0, axis)
+
+
+def sensor_unlag(y: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
+    """Inverse of :func:`sensor_lag` on a measured series: the quantity the sensor saw.
+
+    :math:`u_k = y_{k-1} + (y_k - y_{k-1}) / (1 - e^{-\\Delta t/\\tau})`, ``u[0] = y[0]``;
+    NaN stays NaN. The noise is amplified by about ``1 / (1 - e^{-dt/tau})`` (5.5 for
+    a 5 s sensor at 1 s), which a least-squares fit over many samples averages out.
+    """
+    y = np.asarray(y, dtype=float)
+    if tau_s < 0 or dt_s <= 0:
+        raise ConfigError(f"sensor_unlag needs tau_s >= 0 and dt_s > 0 (got {tau_s}, {dt_s})")
+    if tau_s == 0 or y.size < 2:
+        return y.copy()
+    a = -math.expm1(-dt_s / tau_s)
+    u = y.copy()
+    u[1:] = y[:-1] + (y[1:] - y[:-1]) / a
+    return u
+
+
 # ----------------------------------------------------------------------------- problem
 class PowertrainDayProblem:
     """One day replayed through :class:`VehicleModel` prescribed mode (a DayProblem).
@@ -199,6 +245,9 @@ class PowertrainDayProblem:
     initial : other initial states [degC]
     n_sub : Euler sub-steps per sample [-]
     data_hash : hash of the lake data of the day
+    sensor_tau_s : time constant of the output sensor [s]: the model output is passed
+        through the first-order lag of :func:`sensor_lag` before it is compared with the
+        measurement (a thermocouple reads the catalyst brick with a delay); 0 = none
 
     Notes
     -----
@@ -219,6 +268,7 @@ class PowertrainDayProblem:
         initial: Mapping[str, float] | None = None,
         n_sub: int = 1,
         data_hash: str | None = None,
+        sensor_tau_s: float = 0.0,
     ) -> None:
         if output_name not in _STATE_PARAM:
             raise ConfigError(f"output_name must be one of {sorted(_STATE_PARAM)}, got {output_name!r}")
@@ -233,6 +283,9 @@ class PowertrainDayProblem:
         self.initial = dict(initial or {})
         self.n_sub = int(n_sub)
         self.data_hash = data_hash
+        if not (math.isfinite(sensor_tau_s) and sensor_tau_s >= 0.0):
+            raise ConfigError(f"{day_id}: sensor_tau_s must be >= 0 s, got {sensor_tau_s!r}")
+        self.sensor_tau_s = float(sensor_tau_s)
         n = self.time_s.size
         if n < 3 or self.measured.shape != (n, 1):
             raise ConfigError(f"{day_id}: need >= 3 samples and measured of shape ({n}, 1)")
@@ -259,7 +312,8 @@ class PowertrainDayProblem:
         res = self._model.simulate(self.inputs, dt_s=self.dt_s, n_sub=self.n_sub,
                                    params={k: np.broadcast_to(v, (B,)) for k, v in p.items()},
                                    initial=init)
-        return res.outputs[:, :, [SIDX[self.output_names[0]]]]
+        y = res.outputs[:, :, [SIDX[self.output_names[0]]]]
+        return sensor_lag(y, self.dt_s, self.sensor_tau_s, axis=1) if self.sensor_tau_s > 0 else y
 
     def simulate_k_step(self, params: Mapping[str, np.ndarray], k: int) -> None:
         """Not supported (the day is replayed in free run only): ``None``."""

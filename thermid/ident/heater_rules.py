@@ -313,7 +313,7 @@ def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, f
     Returns
     -------
     dict with ``time_s`` (T,) [s], ``measured_cum_J`` and ``predicted_cum_J`` (T,) [J],
-    ``measured_J``, ``predicted_J`` [J] and ``error_percent`` (predicted vs measured) [%]
+    ``measured_W`` and ``predicted_W`` heater power (T,) [W], ``measured_J``, ``predicted_J`` [J] and ``error_percent`` (predicted vs measured) [%]
     """
     from thermid.sim.model import VehicleModel
 
@@ -347,19 +347,33 @@ def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, f
     if cum_m[-1] <= 0:
         raise FitError("the drive has no measured heater energy to compare with")
     return {"time_s": t, "measured_cum_J": cum_m, "predicted_cum_J": cum_p,
+            "measured_W": p_meas, "predicted_W": p_pred,
             "measured_J": float(cum_m[-1]), "predicted_J": float(cum_p[-1]),
             "error_percent": float(100.0 * (cum_p[-1] - cum_m[-1]) / cum_m[-1])}
 
 
 def validate_heater_energy(rules: HeaterRules, days: Mapping[str, pd.DataFrame], *,
                            params: Mapping[str, float] | None = None,
-                           setpoints: Mapping[str, float] | None = None) -> HeaterRules:
-    """Fill ``rules.heldout`` with the cumulative-energy comparison of each held-out drive."""
+                           setpoints: Mapping[str, float] | None = None,
+                           series: dict[str, dict[str, np.ndarray]] | None = None) -> HeaterRules:
+    """Fill ``rules.heldout`` with the cumulative-energy comparison of each held-out drive.
+
+    Parameters
+    ----------
+    rules : recovered rules
+    days : day_id -> fused drive table
+    params : further model parameters [their units], e.g. the vehicle's coolant fit
+    setpoints : day_id -> cabin set-point [degC] (default 22)
+    series : if given, filled with day_id -> ``{time_s, measured, predicted}`` heater
+        power (T,) [s, W, W]
+    """
     for d, df in days.items():
         sp = (setpoints or {}).get(d, 22.0)
         r = predict_heater_energy(df, rules, params=params, setpoint_degC=sp)
         rules.heldout[d] = {"measured_J": r["measured_J"], "predicted_J": r["predicted_J"],
                             "error_percent": r["error_percent"]}
+        if series is not None:
+            series[d] = {"time_s": r["time_s"], "measured": r["measured_W"], "predicted": r["predicted_W"]}
     return rules
 
 

@@ -739,6 +739,9 @@ DAYS: Mapping[str, tuple[str, Mapping[str, Any]]] = MappingProxyType({
     "cold_mtudc_m10": ("cold_mtudc", {"ambient_degC": -10.0}),
     "catalyst_m5_idle": ("catalyst", {"ambient_degC": -5.0, "speed_kmh": 0.0}),
     "catalyst_20_50kmh": ("catalyst", {"ambient_degC": 20.0, "speed_kmh": 50.0}),
+    "catalyst_m10_80kmh": ("catalyst", {"ambient_degC": -10.0, "speed_kmh": 80.0}),
+    "catalyst_5_30kmh": ("catalyst", {"ambient_degC": 5.0, "speed_kmh": 30.0, "date": "2026-04-23"}),
+    "catalyst_12_idle": ("catalyst", {"ambient_degC": 12.0, "speed_kmh": 0.0, "date": "2026-04-24"}),
     "hot_ac_25": ("hot_ac", {"ambient_degC": 25.0}),
     "hot_ac_35": ("hot_ac", {"ambient_degC": 35.0}),
     "hot_ac_41": ("hot_ac", {"ambient_degC": 41.0}),
@@ -758,12 +761,20 @@ SAMPLE_DAYS: Mapping[str, tuple[str, ...]] = MappingProxyType({
     "thermal_mass": ("thermal_mass",), "flow_bench": ("flow_bench",), "solar_soak": ("solar_soak",),
     "coolant_cruise": ("coolant_cruise_20mph", "coolant_cruise_55mph"),
     "cold_mtudc": ("cold_mtudc_m4", "cold_mtudc_m10"),
-    "catalyst": ("catalyst_m5_idle", "catalyst_20_50kmh"),
+    "catalyst": ("catalyst_m5_idle", "catalyst_20_50kmh", "catalyst_m10_80kmh",
+                 "catalyst_5_30kmh", "catalyst_12_idle"),
     "hot_ac": ("hot_ac_35",), "anl_dyno": ("anl_dyno_m7",),
 })
-"""The days of each scenario in the demo fleet (:func:`thermid.testbench.fleet.make_sample`):
-the thesis's two cruise speeds (§4.4), two cold drives (§4.4, §4.6) and two catalyst
-conditions (§4.5), so the coolant lookup and the catalyst h(ambient, speed) see both."""
+"""The days of each scenario in the demo fleet (:func:`thermid.testbench.fleet.make_sample`).
+
+Every vehicle gets what its own fits need (the fits run per vehicle, on that vehicle's
+parameters): the thesis's two cruise speeds (§4.4) and two cold drives (§4.4, §4.6) --
+the coolant fit on both cruises and the -10 degC drive, validated on the held-out
+-4 degC drive (Fig. 4.8) -- and five catalyst conditions (§4.5): h(ambient, speed) of
+Eq. (3.21) has three parameters, so three conditions spanning ambient -10..20 degC and
+speed 0..80 km/h are fitted, and two conditions inside that range (5 degC at 30 km/h,
+12 degC idling; dated last, so the fits' default rule holds them out) are held out for
+cool-down and heat-up validation (Figs. 4.9, 4.10)."""
 
 
 def build_day(name: str, seed: int = 0, vehicle: str = "V01", effects: Sequence[str] = (),
