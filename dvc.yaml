@@ -30,6 +30,20 @@ stages:
       outs:
         - results/fits/${key}.json:
             cache: false
+  fit-heater:
+    # the heater energy check predicts each vehicle's held-out drives with that vehicle's
+    # coolant fit, so this fit follows fit@coolant
+    cmd: thermid fit heater --lake lake --coolant-fit results/fits/coolant.json --out results/fits/heater.json ${fit_heater}
+    deps:
+      - lake
+      - results/fits/coolant.json
+      - thermid/ident
+      - thermid/sim
+    params:
+      - fit_heater
+    outs:
+      - results/fits/heater.json:
+          cache: false
   validate:
     foreach: ${validate}
     do:

@@ -557,9 +557,7 @@ def synthetic_catalyst_day(
     through a first-order thermocouple lag ``sensor_tau_s`` [s] plus white noise of std
     ``noise_K`` [K].
     """
-    from thermid.ident.coolant import sensor_lag
-
-    from thermid.ident.coolant import day_from_sim
+    from thermid.ident.coolant import day_from_sim, sensor_lag
     from thermid.sim.model import VehicleModel
 
     rng = np.random.default_rng(seed)

@@ -18,7 +18,13 @@ from typing import Any
 
 from thermid.reports import cabin, powertrain
 from thermid.reports.figures import ReportFigure, overlay_figure
-from thermid.reports.inputs import MODEL_CHANNEL, ReportInputs, load_inputs
+from thermid.reports.inputs import (
+    MODEL_CHANNEL,
+    ReportInputs,
+    fit_core,
+    load_inputs,
+    vehicle_results,
+)
 from thermid.reports.provenance import Provenance, collect_provenance
 from thermid.reports.tables import (
     baseline_metrics,
@@ -192,11 +198,40 @@ def heldout_figures(inp: ReportInputs, settings: ReportSettings
     return figs, skipped
 
 
+def _vehicle_models(model: str, d: dict[str, Any]) -> list[dict[str, Any]]:
+    """One model entry per vehicle of a ``thermid.vehicle_fits`` file."""
+    out = []
+    split = (d.get("split") or {}).get("vehicles") or {}
+    held_all = (d.get("metrics") or {}).get("heldout") or {}
+    for veh, res in vehicle_results(d).items():
+        core = fit_core(res)
+        held_ids = set((split.get(veh) or {}).get("heldout") or [])
+        held = {k: v for k, v in held_all.items() if k.split("#", 1)[0] in held_ids}
+        chan_held = {k: v for k, v in held.items() if all(isinstance(m, dict) for m in v.values())}
+        rule = (d.get("split") or {}).get("rule", "")
+        out.append({
+            "name": f"{model} ({veh})", "kind": f"{d.get('kind', '')}: {res.get('kind', '')}",
+            "parameters": parameter_rows(core or res),
+            "correlation": correlation_table(core),
+            "statistics": fit_statistics(core),
+            "metrics": metric_rows(core, chan_held),
+            "warnings": list(res.get("warnings") or []),
+            "days": [x.get("id", "") for x in res.get("days") or []],
+            "extra": [] if core else _generic_tables(
+                {"split": {"rule": rule, "heldout": sorted(held_ids)},
+                 **{k: v for k, v in res.items() if k not in ("parameters", "days", "warnings")}}),
+        })
+    return out
+
+
 def _models(inp: ReportInputs) -> list[dict[str, Any]]:
     out = []
     for model in sorted(set(inp.fits) | set(inp.validations)):
-        core = inp.core(model)
         d = inp.fits.get(model) or {}
+        if vehicle_results(d):
+            out += _vehicle_models(model, d)
+            continue
+        core = inp.core(model)
         notes = list(d.get("notes") or [])
         out.append({
             "name": model, "kind": d.get("kind", "") or (inp.validations.get(model) or {})

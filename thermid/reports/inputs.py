@@ -3,7 +3,9 @@
 The report layer only reads results. Every loader tolerates a missing file (the report
 then says what is not there yet) and every result kind the project writes:
 ``thermid.fit_result`` (grey-box fits), results that nest one under ``"fit"`` (heater core,
-validation), ``thermid.blower_fit`` and ``thermid.compressor_fit``.
+validation), ``thermid.blower_fit``, ``thermid.compressor_fit`` and
+``thermid.vehicle_fits`` (coolant, catalyst and heater: one result per vehicle with merged
+metrics and series, :mod:`thermid.ident.vehicle_fits`).
 
 Day ids are ``"<vehicle>/<test_day>"`` throughout.
 """
@@ -62,6 +64,13 @@ def fit_core(d: dict[str, Any] | None) -> dict[str, Any] | None:
     if isinstance(inner, dict):
         return fit_core(inner)
     return None
+
+
+def vehicle_results(d: dict[str, Any] | None) -> dict[str, dict[str, Any]]:
+    """Vehicle -> result dict of a ``thermid.vehicle_fits`` file (empty for other kinds)."""
+    if not d or d.get("kind") != "thermid.vehicle_fits":
+        return {}
+    return {k: v for k, v in sorted((d.get("vehicles") or {}).items()) if isinstance(v, dict)}
 
 
 def _matrix(x: Any) -> np.ndarray:
@@ -174,6 +183,7 @@ class ReportInputs:
         core = fit_core(self.fits.get(model))
         raw = self.fits.get(model) or {}
         held_days = set(((core or {}).get("metrics") or {}).get("heldout") or {})
+        held_days |= set((raw.get("metrics") or {}).get("heldout") or {})
         for src in (raw, core or {}):
             for day, s in sorted((src.get("series") or {}).items()):
                 n = normalise_series(s)
@@ -193,13 +203,16 @@ class ReportInputs:
         got = val.get("heldout_metrics") or (val.get("metrics") or {}).get("heldout")
         if got:
             return got
-        core = self.core(model) or {}
+        core = self.core(model) or self.fits.get(model) or {}
         return (core.get("metrics") or {}).get("heldout") or {}
 
     def overall_heldout(self, model: str) -> dict[str, dict[str, float]]:
         """Channel -> pooled held-out metric dict of ``model`` (empty if not given)."""
         val = self.validations.get(model) or {}
-        return val.get("overall_metrics") or (val.get("metrics") or {}).get("overall") or {}
+        got = val.get("overall_metrics") or (val.get("metrics") or {}).get("overall")
+        if got:
+            return got
+        return ((self.fits.get(model) or {}).get("metrics") or {}).get("heldout_pooled") or {}
 
     def heldout_days(self, model: str) -> list[str]:
         """Days with a held-out prediction of ``model``."""

@@ -108,17 +108,53 @@ def fig_4_8(inp: ReportInputs) -> ReportFigure | None:
         "and vehicle speed.", "thesis", fig)
 
 
-def _catalyst_pairs(inp: ReportInputs, want: str) -> list[str]:
-    days = _days(inp, "catalyst", CATALYST)
-    out = []
-    for d, s in days.items():
-        _, meas, _ = day_channel(s, CATALYST)
-        m = meas[np.isfinite(meas)]
-        if m.size < 3:
+def _catalyst_parts(inp: ReportInputs, day: str, t: np.ndarray, meas: np.ndarray
+                    ) -> dict[str, np.ndarray]:
+    """Masks of the heat-up (engine on) and cool-down (engine off) samples of a day.
+
+    The engine state comes from the lake's ``engine_speed_rpm`` (> 400 rpm) when the lake
+    has the day on the same grid; otherwise the samples up to the measured peak count as
+    heat-up and the rest as cool-down. A part is kept when it has >= 10 samples and a
+    rise (heat-up) of >= 50 K or a fall (cool-down) of >= 20 K.
+    """
+    on = None
+    f = inp.lake_frame(day, ["engine_speed_rpm"])
+    if f is not None and "engine_speed_rpm" in f and len(f) == t.size:
+        on = np.nan_to_num(f["engine_speed_rpm"].to_numpy(float)) > 400.0
+    if on is None or "#" in day:
+        ok = np.isfinite(meas)
+        k = int(np.nanargmax(np.where(ok, meas, -np.inf))) if ok.any() else 0
+        on = np.arange(t.size) <= k
+    out = {}
+    for part, mask in (("heat", on), ("cool", ~on)):
+        m = meas[mask & np.isfinite(meas)]
+        if m.size < 10:
             continue
-        rising = m[-1] > m[0] or m.max() > m[0] + 50.0
-        if (want == "heat") == bool(rising):
-            out.append(d)
+        if part == "heat" and m.max() - m[0] >= 50.0:
+            out[part] = mask
+        if part == "cool" and m[0] - m.min() >= 20.0:
+            out[part] = mask
+    return out
+
+
+def _catalyst_pairs(inp: ReportInputs, want: str) -> list[tuple[str, np.ndarray]]:
+    """Up to two (day, sample mask) of the wanted part, held-out days first, one per
+    operating condition (the lake's ambient and speed ranges), sorted by day."""
+    days = _days(inp, "catalyst", CATALYST)
+    out, seen = [], set()
+    for d, s in sorted(days.items()):
+        t, meas, _ = day_channel(s, CATALYST)
+        mask = _catalyst_parts(inp, d, t, meas).get(want)
+        if mask is None:
+            continue
+        info = inp.day(d)
+        cond = (d.split("#", 1)[0] if info is None else
+                (tuple(info.ranges.get("ambient_temp_degC", ())), tuple(info.ranges.get(
+                    "vehicle_speed_m_s", ()))))
+        if cond in seen:
+            continue
+        seen.add(cond)
+        out.append((d, mask))
     return out[:2]
 
 
@@ -127,9 +163,12 @@ def _catalyst_fig(inp: ReportInputs, want: str) -> ReportFigure | None:
     if not picks:
         return None
     days = _days(inp, "catalyst", CATALYST)
+    held = all(days[d]["heldout"] for d, _ in picks)
     fig, ax = plt.subplots(1, len(picks), figsize=(5.0 * len(picks), 3.8), squeeze=False)
-    for j, d in enumerate(picks):
+    for j, (d, mask) in enumerate(picks):
         t, meas, model = day_channel(days[d], CATALYST)
+        idx = np.flatnonzero(mask)
+        t, meas, model = t[idx], meas[idx], model[idx]
         x, xlabel = time_axis(t)
         sl = decimate(t.size)
         a = ax[0, j]
@@ -138,19 +177,26 @@ def _catalyst_fig(inp: ReportInputs, want: str) -> ReportFigure | None:
         a.axhline(300.0, color="grey", ls=":", lw=0.8, label="light-off 300 degC")
         info = inp.day(d)
         amb = None if info is None else info.ranges.get("ambient_temp_degC")
+        spd = None if info is None else info.ranges.get("vehicle_speed_m_s")
         sub = "" if not amb else f", ambient {0.5 * (amb[0] + amb[1]):.0f} degC"
-        a.set_title(f"({'ab'[j]}) {d}{sub}", fontsize=8)
-        a.set_xlabel(xlabel)
+        sub += "" if not spd else f", up to {spd[1] * 3.6:.0f} km/h"
+        ok = np.isfinite(meas) & np.isfinite(model)
+        mae = float(np.mean(np.abs(model[ok] - meas[ok]))) if ok.any() else math.nan
+        a.set_title(f"({'ab'[j]}) {d}{sub}\nMAE {mae:.2f} degC", fontsize=8)
+        a.set_xlabel(xlabel.replace("time", "time since the part began"))
         a.set_ylabel(axis_label(CATALYST))
         a.legend(loc="best")
     fig.tight_layout()
-    num, what = ("10", "heat-up") if want == "heat" else ("9", "cool-down")
+    num, what, part = (("10", "heat-up", "engine-on part") if want == "heat"
+                       else ("9", "cool-down", "engine-off part"))
     return ReportFigure(
         f"fig-4-{num}", f"Fig. 4.{num}", f"Catalyst temperature, {what}",
         f"Regenerates thesis Fig. 4.{num} (validation of catalyst temperature during {what} "
-        f"in 2 different operating conditions): {len(picks)} day(s) "
-        + ", ".join(picks) + "; measured vs model, with the 300 degC light-off line.",
-        "thesis", fig)
+        f"in 2 different operating conditions): the {part} of {len(picks)} "
+        + ("held-out day(s), predicted by the vehicle's own fit that did not see them: "
+           if held else "fit day(s): ")
+        + ", ".join(d for d, _ in picks) + "; measured (thermocouple) vs model reading, "
+        "with the 300 degC light-off line.", "thesis", fig)
 
 
 def fig_4_9(inp: ReportInputs) -> ReportFigure | None:

@@ -95,7 +95,7 @@ def model_mae(inp: ReportInputs, model: str) -> tuple[float | None, float | None
         held = float(overall["mae"])
     if held is None:
         held = _pooled_mae(inp.heldout_metrics(model), ch)
-    mets = (inp.core(model) or {}).get("metrics") or {}
+    mets = (inp.core(model) or inp.fits.get(model) or {}).get("metrics") or {}
     return held, _pooled_mae(mets.get("fit") or {}, ch)
 
 

@@ -1,0 +1,101 @@
+"""The issue-8 checks on testbench data: raw days written by :mod:`thermid.testbench`,
+ingested into a lake, fitted per vehicle through the ``thermid fit`` commands.
+
+One vehicle of the fleet (V02, whose parameters differ from the simulator defaults the
+fits start from), realistic sensors (1 degC ECM coolant quantum, 5 s catalyst
+thermocouple, noise) and the demo's hidden cabin effects:
+
+- coolant: both cruises and the -10 degC cold drive fitted, the -4 degC cold drive held
+  out: mean absolute error <= 0.9 degC (half the thesis's 1.8 degC, §6.1);
+- catalyst: three conditions fitted (-10 degC / 80 km/h, -5 degC idle, 20 degC / 50 km/h),
+  two held out (5 degC / 30 km/h, 12 degC idle): whole-day, heat-up and cool-down MAE
+  <= 1.1 degC at each held-out condition (half of 2.2 degC);
+- heater: rules from the -10 degC drive, cumulative energy of the held-out -4 degC drive
+  within 2 %, predicted with the vehicle's coolant fit.
+
+The catalyst days are shortened (10 min heat-up, 15 min cool-down) to keep the CPU cost
+small; the fixture is built once per module.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from thermid.cli import app
+from thermid.pipelines.ingest import ingest_all
+from thermid.testbench.fleet import DEMO_EFFECTS, make_day
+
+VEHICLE = "V02"
+COOLANT_DAYS = ("coolant_cruise_20mph", "coolant_cruise_55mph", "cold_mtudc_m10", "cold_mtudc_m4")
+CATALYST_DAYS = ("catalyst_m10_80kmh", "catalyst_m5_idle", "catalyst_20_50kmh",
+                 "catalyst_5_30kmh", "catalyst_12_idle")
+SHORT_CATALYST = {"heat_s": 600.0, "cool_s": 900.0}
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pt_testbench")
+    raw, lake, res = root / "raw", root / "lake", root / "results"
+    paths = [make_day(raw, d, DEMO_EFFECTS, seed=3, vehicle=VEHICLE) for d in COOLANT_DAYS]
+    paths += [make_day(raw, d, DEMO_EFFECTS, seed=3, vehicle=VEHICLE, **SHORT_CATALYST)
+              for d in CATALYST_DAYS]
+    summary = ingest_all(paths, lake, progress=False)
+    assert all(r.status == "ingested" for r in summary.reports), [r.status for r in summary.reports]
+    runner = CliRunner()
+    out = {}
+    for model, extra in (("coolant", []), ("catalyst", []),
+                         ("heater", ["--coolant-fit", str(res / "coolant.json")])):
+        r = runner.invoke(app, ["fit", model, "--lake", str(lake), "--out", str(res / f"{model}.json"),
+                                *extra])
+        assert r.exit_code == 0, r.output
+        out[model] = (json.loads((res / f"{model}.json").read_text()), r.output)
+    return out
+
+
+def test_coolant_heldout_mae_on_testbench(fitted):
+    d, text = fitted["coolant"]
+    assert d["kind"] == "thermid.vehicle_fits" and list(d["vehicles"]) == [VEHICLE]
+    split = d["split"]["vehicles"][VEHICLE]
+    assert split["heldout"] == [f"{VEHICLE}/2026-01-16_cold_mtudc_m4"]
+    assert len(split["fit"]) == 3
+    mae = d["metrics"]["heldout_pooled"]["coolant_temp_degC"]["mae"]
+    assert mae <= 0.9, mae
+    assert d["metrics"]["heldout_by_vehicle"][VEHICLE]["coolant_temp_degC"]["mae"] == mae
+    assert f"{VEHICLE}: MAE = {mae:.3f} degC over 1 day(s)" in text
+    assert "pooled: MAE" in text
+    # the held-out day's prediction is stored for the report (Fig. 4.8)
+    assert split["heldout"][0] in d["series"]
+
+
+def test_catalyst_heldout_mae_on_testbench(fitted):
+    d, text = fitted["catalyst"]
+    held = d["split"]["vehicles"][VEHICLE]["heldout"]
+    assert [h.split("_catalyst_")[1] for h in held] == ["5_30kmh", "12_idle"]
+    per_day = d["metrics"]["heldout"]
+    for day in held:  # two held-out conditions, each part within the target
+        for part in ("catalyst_temp_degC", "catalyst_temp_degC_heatup", "catalyst_temp_degC_cooldown"):
+            assert per_day[day][part]["mae"] <= 1.1, (day, part, per_day[day][part]["mae"])
+    pooled = d["metrics"]["heldout_pooled"]["catalyst_temp_degC"]
+    assert pooled["mae"] <= 1.1 and pooled["days"] == 2
+    assert "MAE (engine on)" in text and "MAE (engine off)" in text
+    params = {p["name"]: p for p in d["vehicles"][VEHICLE]["parameters"]}
+    assert {"hA_cat_0", "hA_cat_v", "k_cat_T", "C1", "C8"} <= set(params)
+    assert d["vehicles"][VEHICLE]["settings"]["sensor_tau_s"] == 5.0
+
+
+def test_heater_energy_on_testbench(fitted):
+    d, text = fitted["heater"]
+    res = d["vehicles"][VEHICLE]
+    assert res["coolant_parameters"]["source"].endswith("coolant.json")
+    assert "C_cool" in res["coolant_parameters"]["values"]
+    held = d["metrics"]["heldout"]
+    assert list(held) == [f"{VEHICLE}/2026-01-16_cold_mtudc_m4"]
+    err = held[f"{VEHICLE}/2026-01-16_cold_mtudc_m4"]["error_percent"]
+    assert abs(err) <= 2.0, err
+    rules = {p["name"]: p["value"] for p in res["parameters"]}
+    assert rules["P1_degC"] == pytest.approx(65.0, abs=0.6)
+    assert rules["P3_degC"] == pytest.approx(49.0, abs=0.6)
+    assert f"{VEHICLE}: worst {err:+.2f} %" in text
