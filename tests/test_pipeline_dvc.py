@@ -95,7 +95,7 @@ def test_dvc_pipeline_on_a_fresh_clone(tmp_path):
     # 1. everything builds
     out = _run([str(DVC), "repro"], clone)
     assert sorted(set(RUN.findall(out))) == stages, out[-3000:]
-    for model in params["fit"]:
+    for model in [*params["fit"], "heater"]:  # heater: its own stage after fit@coolant
         assert (clone / "results" / "fits" / f"{model}.json").is_file(), model
     for sub, key in (("validation", "validate"), ("diagnosis", "diagnose")):
         for model in params[key]:

@@ -97,8 +97,8 @@ def test_heater_rules_and_energy(cd_drives):
     ids = list(cd_drives)
     rules = recover_heater_rules({d: cd_drives[d] for d in ids[:4]})
     v = rules.values()
-    for k in ("P1_degC", "P2_degC", "P3_degC", "T_heater_alone_off_degC"):
-        assert abs(v[k] - HEATER_TRUTH[k]) < 0.5, k
+    for k, tol in (("P1_degC", 0.1), ("P2_degC", 0.1), ("P3_degC", 0.1), ("T_heater_alone_off_degC", 0.5)):
+        assert abs(v[k] - HEATER_TRUTH[k]) < tol, (k, v[k])
         lo, hi = rules.estimates[k].ci95
         assert lo <= v[k] <= hi
     assert abs(v["P_heater_reduced_W"] - 1800.0) < 50.0
@@ -106,12 +106,11 @@ def test_heater_rules_and_energy(cd_drives):
     validate_heater_energy(rules, {d: cd_drives[d] for d in ids[4:]})
     assert len(rules.heldout) == 2
     errors = [abs(m["error_percent"]) for m in rules.heldout.values()]
-    # The target is 2 %; with the exact rules the integrated model predicts these
-    # drives within 0.2 %, but a 0.06 K error in the recovered P3 can drop or add one
-    # supplement cycle near the end of a drive (a discrete event), which moves the energy
-    # by ~4 %. Met on one of the two held-out drives; asserted at the thesis's 5 % (§4.6).
-    assert min(errors) <= 2.0, errors
-    assert max(errors) <= 5.0, errors
+    # the target on every held-out drive: the switch temperatures come from a line
+    # fitted to the 20 s before each switch, so 0.2 K sensor noise moves a threshold by
+    # only a few hundredths of a kelvin (a 0.06 K error in P3 used to drop a whole
+    # supplement cycle from one drive: -4.2 %)
+    assert max(errors) <= 2.0, errors
     assert "P1_degC" in rules.report()
 
 
@@ -157,3 +156,37 @@ def test_compressor_network(hot_days, tmp_path):
     assert np.allclose(p, ident.lm.network.power_W(day["ambient_temp_degC"], day["supply_air_temp_degC"],
                                                    day["cabin_air_temp_degC"], day["blower_pct"]))
     assert "Cross-validation" in ident.report()
+
+
+def test_switch_temperature_line_before_the_switch():
+    from thermid.ident.heater_rules import switch_temperature
+
+    t = np.arange(60.0)
+    tc = 55.0 - 0.02 * t  # supplement: coolant falling 0.02 K/s
+    state = np.where(t < 40, 1, 2)  # the engine starts at sample 40
+    tc[40:] = tc[39] + 0.5 * (t[40:] - 39.0)  # then the coolant turns
+    assert switch_temperature(tc, 40, state) == pytest.approx(55.0 - 0.02 * 39.5, abs=1e-9)
+    assert switch_temperature(tc, 2, state) == pytest.approx(0.5 * (tc[1] + tc[2]))  # short run
+
+
+def test_split_days_per_vehicle_rules_and_errors():
+    from thermid.errors import ConfigError
+    from thermid.ident.vehicle_fits import split_days
+
+    days = ["V01/2026-01-15_cold_m10", "V01/2026-01-16_cold_m4", "V01/2026-03-25_cruise20",
+            "V02/2026-01-15_cold_m10", "V02/2026-01-16_cold_m4", "V02/2026-03-25_cruise20"]
+    scen = {d: "cold_mtudc" if "cold" in d else "coolant_cruise" for d in days}
+    g = split_days(days, scen, holdout=1, holdout_scenarios=("cold_mtudc",))
+    assert [x.group for x in g] == ["V01", "V02"]
+    assert g[0].heldout == ["V01/2026-01-16_cold_m4"]
+    assert g[0].fit == ["V01/2026-01-15_cold_m10", "V01/2026-03-25_cruise20"]
+    g = split_days(days, scen, holdout_days=["2026-01-15_cold_m10"], vehicles=["V02"])
+    assert [(x.group, x.heldout) for x in g] == [("V02", ["V02/2026-01-15_cold_m10"])]
+    g = split_days(days, scen, holdout=1, holdout_scenarios=("cold_mtudc",), pooled=True)
+    assert g[0].group == "fleet" and g[0].heldout == ["V02/2026-01-16_cold_m4"]
+    with pytest.raises(ConfigError, match=r"vehicle\(s\) \['V03'\] have no day"):
+        split_days(days, scen, vehicles=["V03"])
+    with pytest.raises(ConfigError, match="not among the selected days"):
+        split_days(days, scen, holdout_days=["2026-09-09_nope"])
+    with pytest.raises(ConfigError, match="V01: every selected day is held out"):
+        split_days(days[:1], scen, holdout_days=[days[0]])

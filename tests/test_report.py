@@ -163,3 +163,43 @@ def test_demo_stage_commands_match_dvc_yaml():
         "thermid fit cabin --lake lake --out results/fits/cabin.json")
     assert "--step-s" in cmds["fit@cabin"]
     assert cmds["report"].startswith("thermid report")
+
+
+def test_per_vehicle_fits_in_the_report(tmp_path):
+    """A ``thermid.vehicle_fits`` catalyst result: one model section per vehicle, the
+    pooled held-out MAE in the metrics, Figs. 4.9/4.10 from the held-out days' parts."""
+    import numpy as np
+
+    from thermid.ident.vehicle_fits import VehicleSplit, series_entry, vehicle_fits_dict
+
+    results, lake = make_project(tmp_path)
+    inp0 = load_inputs(results, lake)
+    held = ["V01/2026-02-03_cold_m4", "V01/2026-02-01_cruise20"]
+    series, metrics = {}, {}
+    for i, d in enumerate(held):
+        f = inp0.lake_frame(d, ["time_s", "catalyst_temp_degC"])
+        y = f["catalyst_temp_degC"].to_numpy(float)
+        yh = y + (0.5 if i == 0 else -1.0)
+        series[d] = series_entry(f["time_s"].to_numpy(float), y, yh, "catalyst_temp_degC")
+        metrics[d] = {"catalyst_temp_degC": {"n": int(y.size), "mae": float(np.mean(np.abs(yh - y))),
+                                             "rmse": float(np.sqrt(np.mean((yh - y) ** 2)))}}
+    vres = json.loads((results / "fits" / "catalyst.json").read_text())
+    vres.pop("series")
+    groups = [VehicleSplit("V01", ["V01/2026-02-02_cruise55"], held)]
+    d = vehicle_fits_dict("catalyst", "Eqs. (3.21)-(3.22)", groups, {"V01": vres},
+                          rule="each vehicle fitted on its own days", heldout_metrics=metrics,
+                          series=series)
+    (results / "fits" / "catalyst.json").write_text(json.dumps(d))
+    inp = load_inputs(results, lake)
+    n = {h: metrics[h]["catalyst_temp_degC"]["n"] for h in held}
+    want = (0.5 * n[held[0]] + 1.0 * n[held[1]]) / (n[held[0]] + n[held[1]])
+    assert compute_metrics(inp)["catalyst_mae_heldout_degC"] == pytest.approx(want)
+    figs = {f.thesis: f for f in thesis_figures(inp)[0]}
+    assert "held-out day(s)" in figs["Fig. 4.10"].caption and held[0] in figs["Fig. 4.10"].caption
+    assert "held-out day(s)" in figs["Fig. 4.9"].caption and held[1] in figs["Fig. 4.9"].caption
+    for f in figs.values():
+        f.svg()
+    out = tmp_path / "report.html"
+    write_report(out, results, lake, root=tmp_path)
+    html = out.read_text(encoding="utf-8")
+    assert "catalyst (V01)" in html

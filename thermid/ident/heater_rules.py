@@ -17,8 +17,15 @@ alone.
 * heater off -> on with the engine off: ``P2``
 * engine off -> on after the heater supplemented the coolant: ``P3``
 
-Each event gives the midpoint of the coolant temperatures of the two samples around the
-switch (the controller acts on the first sample past the threshold). The threshold is
+Each event gives the coolant temperature at the switch (the controller acts on the first
+sample past the threshold, so the threshold lies between the two samples around it):
+a straight line is fitted by least squares to up to ``window_s`` samples before the
+switch, within the run where the engine and heater states stay as they are, and
+evaluated half-way between the two samples (:func:`switch_temperature`). Averaging over the window keeps the sensor noise
+(~0.2 K) from moving the estimate by more than a few hundredths of a kelvin, which
+matters: the end-of-drive heater energy can hinge on whether one more supplement cycle
+fits into the drive. With a coarse sensor quantum (the ECM's 1 degC) the line follows
+the staircase, so the estimate is no finer than the quantum. The threshold is
 the median over events with a seeded bootstrap 95 % interval. Heater power levels are the
 median power while heating alone with the engine on at saturation (maximum) and while
 supplementing with the engine off (reduced). The ambient threshold is bracketed by the
@@ -153,10 +160,40 @@ def _estimate(name: str, ev: list[float], brackets: list[tuple[float, float]], u
     return RuleEstimate(name, float(np.median(x)), ci, int(x.size), unit, method, tuple(map(float, x)))
 
 
-def day_events(day: pd.DataFrame, *, soc_cs: float | None = None) -> dict[str, list[tuple[float, float, float]]]:
-    """Switching events of one drive, as (midpoint, before, after) coolant temperatures [degC].
+def switch_temperature(tc: np.ndarray, k: int, state: np.ndarray, window_s: int = 20) -> float:
+    """Coolant temperature at a switch between samples ``k - 1`` and ``k`` [degC].
+
+    A straight line is fitted by least squares to up to ``window_s`` samples before the
+    switch (the run where ``state`` -- the engine and heater state code -- keeps its value
+    at ``k - 1``: one smooth mode of the controller) and evaluated at ``k - 1/2``. Only the
+    side before the switch is used: after it the coolant turns (engine start or stop),
+    which a line does not follow. With fewer than 3 samples in the run it is the midpoint
+    of samples ``k - 1`` and ``k``.
+
+    Parameters
+    ----------
+    tc : coolant temperature (T,) [degC], no NaN
+    k : first sample after the switch
+    state : state code per sample (T,)
+    window_s : samples used at most [samples of the 1 Hz grid]
+    """
+    lo = k - 1
+    while lo - 1 >= max(k - 1 - window_s, 0) and state[lo - 1] == state[k - 1]:
+        lo -= 1
+    if k - lo < 3:
+        return 0.5 * float(tc[k - 1] + tc[k])
+    j = np.arange(lo, k, dtype=float) - (k - 0.5)
+    slope, icpt = np.polyfit(j, tc[lo:k], 1)
+    return float(icpt)
+
+
+def day_events(day: pd.DataFrame, *, soc_cs: float | None = None,
+               window_s: int = 20) -> dict[str, list[tuple[float, float, float]]]:
+    """Switching events of one drive, as (estimate, before, after) coolant temperatures
+    [degC]: the :func:`switch_temperature` estimate and the samples around the switch.
 
     Keys ``alone_off``, ``P1``, ``P2``, ``P3``; only charge-depleting samples count.
+    ``window_s`` is the regression window per side [samples].
     """
     soc_cs = float(ALL_PARAMETERS["soc_cs"].value) if soc_cs is None else soc_cs
     tc = pd.to_numeric(day["coolant_temp_degC"], errors="coerce").interpolate(limit_direction="both").to_numpy(float)
@@ -165,12 +202,13 @@ def day_events(day: pd.DataFrame, *, soc_cs: float | None = None) -> dict[str, l
     soc = (pd.to_numeric(day["soc_frac"], errors="coerce").interpolate(limit_direction="both").to_numpy(float)
            if "soc_frac" in day.columns else np.ones(len(day)))
     cd = soc > soc_cs + SOC_CD_MARGIN
+    state = eng.astype(int) * 2 + heat.astype(int)
     out: dict[str, list[tuple[float, float, float]]] = {"alone_off": [], "P1": [], "P2": [], "P3": []}
     started_cold = bool(eng[0] and heat[0] and cd[0])  # the drive begins with a cold start
     for k in range(1, len(day)):
-        if not cd[k]:
+        if not cd[k] or state[k] == state[k - 1]:
             continue
-        ev = (0.5 * (tc[k - 1] + tc[k]), tc[k - 1], tc[k])
+        ev = (switch_temperature(tc, k, state, window_s), tc[k - 1], tc[k])
         if eng[k] and not eng[k - 1]:
             supplemented = heat[max(k - 10, 0):k].any() and not eng[max(k - 10, 0):k].any()
             if supplemented and k > 30:
