@@ -167,6 +167,8 @@ def test_switch_temperature_line_before_the_switch():
     tc[40:] = tc[39] + 0.5 * (t[40:] - 39.0)  # then the coolant turns
     assert switch_temperature(tc, 40, state) == pytest.approx(55.0 - 0.02 * 39.5, abs=1e-9)
     assert switch_temperature(tc, 2, state) == pytest.approx(0.5 * (tc[1] + tc[2]))  # short run
+    q = np.round(tc)  # a 1 degC quantum (ECM): the readings repeat, the midpoint is kept
+    assert switch_temperature(q, 40, state) == pytest.approx(0.5 * (q[39] + q[40]))
 
 
 def test_split_days_per_vehicle_rules_and_errors():

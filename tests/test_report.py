@@ -190,6 +190,10 @@ def test_per_vehicle_fits_in_the_report(tmp_path):
                           rule="each vehicle fitted on its own days", heldout_metrics=metrics,
                           series=series)
     (results / "fits" / "catalyst.json").write_text(json.dumps(d))
+    comp = json.loads((results / "fits" / "compressor.json").read_text())
+    comp["metrics"] = {"heldout": {held[0]: {"measured_J": 1.0e6, "predicted_J": 1.01e6,
+                                             "error_percent": 1.0}}}  # energy, not channels
+    (results / "fits" / "compressor.json").write_text(json.dumps(comp))
     inp = load_inputs(results, lake)
     n = {h: metrics[h]["catalyst_temp_degC"]["n"] for h in held}
     want = (0.5 * n[held[0]] + 1.0 * n[held[1]]) / (n[held[0]] + n[held[1]])

@@ -24,8 +24,9 @@ switch, within the run where the engine and heater states stay as they are, and
 evaluated half-way between the two samples (:func:`switch_temperature`). Averaging over the window keeps the sensor noise
 (~0.2 K) from moving the estimate by more than a few hundredths of a kelvin, which
 matters: the end-of-drive heater energy can hinge on whether one more supplement cycle
-fits into the drive. With a coarse sensor quantum (the ECM's 1 degC) the line follows
-the staircase, so the estimate is no finer than the quantum. The threshold is
+fits into the drive. On a coarse sensor quantum (the ECM's 1 degC: readings repeat) the
+midpoint of the two samples around the switch is used instead; the estimate is then no
+finer than the quantum. The threshold is
 the median over events with a seeded bootstrap 95 % interval. Heater power levels are the
 median power while heating alone with the engine on at saturation (maximum) and while
 supplementing with the engine off (reduced). The ambient threshold is bracketed by the
@@ -167,8 +168,10 @@ def switch_temperature(tc: np.ndarray, k: int, state: np.ndarray, window_s: int 
     switch (the run where ``state`` -- the engine and heater state code -- keeps its value
     at ``k - 1``: one smooth mode of the controller) and evaluated at ``k - 1/2``. Only the
     side before the switch is used: after it the coolant turns (engine start or stop),
-    which a line does not follow. With fewer than 3 samples in the run it is the midpoint
-    of samples ``k - 1`` and ``k``.
+    which a line does not follow. With fewer than 3 samples in the run, or when the
+    readings in the window repeat exactly (fewer than 3/4 distinct values: a coarse
+    quantum such as the ECM's 1 degC, where a line follows the staircase, not the
+    temperature), it is the midpoint of samples ``k - 1`` and ``k``.
 
     Parameters
     ----------
@@ -181,6 +184,10 @@ def switch_temperature(tc: np.ndarray, k: int, state: np.ndarray, window_s: int 
     while lo - 1 >= max(k - 1 - window_s, 0) and state[lo - 1] == state[k - 1]:
         lo -= 1
     if k - lo < 3:
+        return 0.5 * float(tc[k - 1] + tc[k])
+    if np.unique(tc[lo:k]).size < 0.75 * (k - lo):
+        # readings repeat exactly: a coarse quantum (the ECM's 1 degC), the line would
+        # follow the staircase; the two samples around the switch bracket the threshold
         return 0.5 * float(tc[k - 1] + tc[k])
     j = np.arange(lo, k, dtype=float) - (k - 0.5)
     slope, icpt = np.polyfit(j, tc[lo:k], 1)

@@ -203,8 +203,12 @@ class ReportInputs:
         got = val.get("heldout_metrics") or (val.get("metrics") or {}).get("heldout")
         if got:
             return got
-        core = self.core(model) or self.fits.get(model) or {}
-        return (core.get("metrics") or {}).get("heldout") or {}
+        core = self.core(model) or {}
+        if not core and vehicle_results(self.fits.get(model)):
+            core = self.fits[model]  # per-vehicle fits: metrics merged over the vehicles
+        held = (core.get("metrics") or {}).get("heldout") or {}
+        return {d: {ch: m for ch, m in chans.items() if isinstance(m, dict)}
+                for d, chans in held.items() if isinstance(chans, dict)}
 
     def overall_heldout(self, model: str) -> dict[str, dict[str, float]]:
         """Channel -> pooled held-out metric dict of ``model`` (empty if not given)."""

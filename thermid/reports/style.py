@@ -19,6 +19,9 @@ RC = {
     "axes.grid": True,
     "grid.alpha": 0.3,
     "path.simplify": False,
+    # a report draws every thesis and held-out figure before encoding them (and closing
+    # each as it is encoded): ~30 open at once by design, not a leak
+    "figure.max_open_warning": 100,
 }
 plt.rcParams.update(RC)
 
