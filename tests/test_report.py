@@ -198,6 +198,12 @@ def test_per_vehicle_fits_in_the_report(tmp_path):
     n = {h: metrics[h]["catalyst_temp_degC"]["n"] for h in held}
     want = (0.5 * n[held[0]] + 1.0 * n[held[1]]) / (n[held[0]] + n[held[1]])
     assert compute_metrics(inp)["catalyst_mae_heldout_degC"] == pytest.approx(want)
+    from thermid.reports.tables import vehicle_heldout_rows
+
+    rows = vehicle_heldout_rows(inp)
+    assert [(r["model"], r["vehicle"], r["days"]) for r in rows] == [
+        ("catalyst", "V01", "2"), ("catalyst", "pooled", "2")]
+    assert rows[1]["value"] == f"{want:.4g} degC"
     figs = {f.thesis: f for f in thesis_figures(inp)[0]}
     assert "held-out day(s)" in figs["Fig. 4.10"].caption and held[0] in figs["Fig. 4.10"].caption
     assert "held-out day(s)" in figs["Fig. 4.9"].caption and held[1] in figs["Fig. 4.9"].caption

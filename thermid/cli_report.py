@@ -52,7 +52,12 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Write metrics.json (held-out MAEs, heater energy error, compressor R)."""
         from thermid.reports.inputs import load_inputs
-        from thermid.reports.tables import LAST_METRICS, compute_metrics, write_metrics
+        from thermid.reports.tables import (
+            LAST_METRICS,
+            compute_metrics,
+            vehicle_heldout_rows,
+            write_metrics,
+        )
 
         inp = load_inputs(results, lake)
         path, kept = write_metrics(inp, out)
@@ -60,3 +65,9 @@ def register(app: typer.Typer) -> None:
         body = ", ".join(f"{k} = {v:.4g}" for k, v in vals.items()) or "no metrics yet"
         extra = f"; previous kept as {results / LAST_METRICS}" if kept else ""
         typer.echo(f"thermid metrics: {body}; wrote {path}{extra}")
+        rows = vehicle_heldout_rows(inp)
+        if rows:
+            typer.echo("held-out, per vehicle and pooled (metrics.json holds the pooled values):")
+            for r in rows:
+                typer.echo(f"    {r['model']:9s} {r['vehicle']:7s} {r['what']}: {r['value']} "
+                           f"({r['days']} day(s))")

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from thermid.reports.figures import unit_of
 from thermid.reports.inputs import MODEL_CHANNEL, ReportInputs, fit_core, measured_of
 
 LAST_METRICS = "last_metrics.json"
@@ -165,6 +166,40 @@ def compute_metrics(inp: ReportInputs) -> dict[str, float]:
     if r is not None:
         out["compressor_r"] = round(r, 6)
     return dict(sorted(out.items()))
+
+
+def vehicle_heldout_rows(inp: ReportInputs) -> list[dict[str, str]]:
+    """Held-out errors of the per-vehicle fits, one row per model and vehicle plus a
+    ``pooled`` row: MAE of the main channel [degC] (coolant, catalyst) or the worst
+    cumulative energy error [%] (heater), with the number of held-out days."""
+    rows = []
+    for model in sorted(inp.fits):
+        d = inp.fits[model]
+        if d.get("kind") != "thermid.vehicle_fits":
+            continue
+        m = d.get("metrics") or {}
+        ch = MODEL_CHANNEL.get(model)
+        if model == "heater":
+            split = (d.get("split") or {}).get("vehicles") or {}
+            held = m.get("heldout") or {}
+            groups = [(g, [held[x]["error_percent"] for x in (v.get("heldout") or []) if x in held])
+                      for g, v in sorted(split.items())]
+            groups.append(("pooled", [v["error_percent"] for v in held.values()]))
+            for g, errs in groups:
+                if errs:
+                    rows.append({"model": model, "vehicle": g, "what": "worst energy error",
+                                 "value": f"{fmt(max(errs, key=abs), '+.3g')} %",
+                                 "days": str(len(errs))})
+            continue
+        per = dict(sorted((m.get("heldout_by_vehicle") or {}).items()))
+        per["pooled"] = m.get("heldout_pooled") or {}
+        for g, chans in per.items():
+            x = chans.get(ch) if ch else None
+            if x:
+                rows.append({"model": model, "vehicle": g, "what": f"MAE {ch}",
+                             "value": f"{fmt(x.get('mae'), '.4g')} {unit_of(ch)}",
+                             "days": str(x.get("days", ""))})
+    return rows
 
 
 def write_metrics(inp: ReportInputs, out: str | Path = "metrics.json") -> tuple[Path, bool]:
@@ -388,4 +423,4 @@ def coverage(inp: ReportInputs) -> dict[str, Any]:
 __all__ = ["THESIS_TARGETS", "ThesisTarget", "baseline_metrics", "compute_metrics",
            "correlation_table", "coverage", "energy_errors", "fit_core", "fit_statistics",
            "fmt", "metric_rows", "model_mae", "parameter_rows", "summary_rows", "table_4_1",
-           "write_metrics"]
+           "vehicle_heldout_rows", "write_metrics"]
