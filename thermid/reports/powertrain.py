@@ -179,7 +179,8 @@ def _catalyst_fig(inp: ReportInputs, want: str) -> ReportFigure | None:
         amb = None if info is None else info.ranges.get("ambient_temp_degC")
         spd = None if info is None else info.ranges.get("vehicle_speed_m_s")
         sub = "" if not amb else f", ambient {0.5 * (amb[0] + amb[1]):.0f} degC"
-        sub += "" if not spd else f", up to {spd[1] * 3.6:.0f} km/h"
+        if spd:
+            sub += ", idle" if spd[1] * 3.6 < 1.0 else f", up to {spd[1] * 3.6:.0f} km/h"
         ok = np.isfinite(meas) & np.isfinite(model)
         mae = float(np.mean(np.abs(model[ok] - meas[ok]))) if ok.any() else math.nan
         a.set_title(f"({'ab'[j]}) {d}{sub}\nMAE {mae:.2f} degC", fontsize=8)
