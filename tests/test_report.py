@@ -213,3 +213,4 @@ def test_per_vehicle_fits_in_the_report(tmp_path):
     write_report(out, results, lake, root=tmp_path)
     html = out.read_text(encoding="utf-8")
     assert "catalyst (V01)" in html
+    assert "<td>catalyst</td><td>pooled</td><td class=\"mono small\">MAE catalyst_temp_degC</td>" in html

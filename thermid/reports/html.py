@@ -37,6 +37,7 @@ from thermid.reports.tables import (
     parameter_rows,
     summary_rows,
     table_4_1,
+    vehicle_heldout_rows,
 )
 
 THESIS_FIGURES: tuple[tuple[str, str], ...] = (
@@ -307,7 +308,8 @@ def build_report(results: str | Path = "results", lake: str | Path = "lake", *,
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
     html = env.get_template(tpath.name).render(
         title=settings.title, prov=prov, summary=summary_rows(metrics, last),
-        last_source=last_source, metrics=metrics, table41=table_4_1(inp),
+        last_source=last_source, metrics=metrics, per_vehicle=vehicle_heldout_rows(inp),
+        table41=table_4_1(inp),
         coverage=coverage(inp), models=_models(inp),
         thesis_figs=[f for f in figures if f["section"] == "thesis"],
         heldout_figs=[f for f in figures if f["section"] == "heldout"],
