@@ -69,7 +69,6 @@ def solve_ivp_trip(pt: PreparedTrip) -> float:
     D = np.zeros((1, len(DERIVED_NAMES)))
     QX = np.zeros((1, 7))
     Y = np.zeros((1, len(SUMMARY_NAMES)))
-    prev = np.zeros(1)
     T = pt.U.shape[0]
 
     def rhs(t, x):
@@ -78,7 +77,7 @@ def solve_ivp_trip(pt: PreparedTrip) -> float:
         K.controller_step(k, 1.0, True, S, M, pt.P[:1], pt.U, D, pt.fg, pt.fo, pt.fn, pt.pw, pt.ef)
         S1 = S.copy()
         M1 = M.copy()
-        K.integrate_step(k, 1.0, True, S1, M1, pt.P[:1], pt.U, D, pt.F, QX, 900.0, Y, prev.copy())
+        K.integrate_step(k, 1.0, True, S1, M1, pt.P[:1], pt.U, D, pt.F, QX, 900.0, Y)
         return S1[0] - x
 
     t0 = time.perf_counter()

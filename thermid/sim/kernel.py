@@ -21,6 +21,8 @@ import math
 import numba
 import numpy as np
 from numba import prange
+from numba.core import types
+from numba.extending import intrinsic
 
 from thermid.sim.builtin_effects import A_MASS, A_SHELL, COOLANT_SPEED_BINS_M_S
 from thermid.sim.controls import (
@@ -39,6 +41,18 @@ from thermid.sim.geometry import (
     STEFAN_BOLTZMANN_W_M2_K4,
 )
 from thermid.sim.layout import DIDX, IIDX, MIDX, PIDX
+
+
+
+@intrinsic
+def _borrowed(typingctx, arr):
+    """A view of ``arr`` that is not reference counted (valid while the caller holds ``arr``)."""
+    def codegen(context, builder, sig, args):
+        a = context.make_array(sig.args[0])(context, builder, value=args[0])
+        a.meminfo = context.get_constant_null(types.MemInfoPointer(sig.args[0].dtype))
+        return a._getvalue()
+    return arr(arr), codegen
+
 
 SIGMA = STEFAN_BOLTZMANN_W_M2_K4
 CPA = CP_AIR_J_KG_K
@@ -141,26 +155,25 @@ def _eps_counterflow(ntu, cr):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
-    """Phase 1: derived signals of step k for batch member b (see module docstring)."""
+def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
+    """Phase 1 for one member: derived signals ``d`` of the step and the updated memory.
+
+    ``x`` states, ``m`` memory (tuples in layout order), ``p`` the member's parameter row,
+    ``u`` the step's input row; returns ``(d, m)``, ``d`` in ``DERIVED_NAMES`` order.
+    """
+    ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
+    mode0, eng_prev, tstart, catstart, lit, cs, bhon, tauoff = m
     if not integrated:
-        for j in range(N_PRESCRIBED):
-            D[b, j] = U[k, u_first_prescribed + j]
-        D[b, d_Peng] = 0.0
-        D[b, d_Pbatt] = 0.0
-        D[b, d_mode] = -1.0
-        D[b, d_fan] = 0.0
-        D[b, d_Thc] = S[b, s_Thl]
-        D[b, d_pen] = 1.0
-        D[b, d_lit] = M[b, m_lit]
-        return
+        d = (U[k, u_first_prescribed + 0], U[k, u_first_prescribed + 1], U[k, u_first_prescribed + 2],
+             U[k, u_first_prescribed + 3], U[k, u_first_prescribed + 4], U[k, u_first_prescribed + 5],
+             U[k, u_first_prescribed + 6], U[k, u_first_prescribed + 7], U[k, u_first_prescribed + 8],
+             U[k, u_first_prescribed + 9], U[k, u_first_prescribed + 10], U[k, u_first_prescribed + 11],
+             U[k, u_first_prescribed + 12], 0.0, 0.0, -1.0, 0.0, thl, 1.0, lit)
+        return d, m
     tamb = U[k, u_Tamb]
-    ti = S[b, s_Ti]
-    tc = S[b, s_Tc]
     von = U[k, u_von]
     # heating mode (§3.4)
-    mode = heat_mode_next(int(M[b, m_mode]), tc, tamb, P[b, p_P1], P[b, p_P2], P[b, p_P3], P[b, p_Talone], P[b, p_Tassist])
-    M[b, m_mode] = mode
+    mode = heat_mode_next(int(mode0), tc, tamb, P[b, p_P1], P[b, p_P2], P[b, p_P3], P[b, p_Talone], P[b, p_Tassist])
     # automatic blower and supply-temperature demand
     err = U[k, u_Tset] - ti
     fan = P[b, p_fanmin] + P[b, p_kfan] * abs(err)
@@ -168,7 +181,6 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
         fan = P[b, p_fanmax]
     if von < 0.5:
         fan = 0.0
-    eng_prev = M[b, m_engprev]
     if eng_prev > 0.5:
         vflow = _interp_uniform(fan, fan_grid, flow_on)
     else:
@@ -184,7 +196,7 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
     q_need = mdot * CPA * (t_des - t_in)
     # heater core, eps-NTU (§3.6)
     valve_open = mode == MODE_ENGINE_HEAT or mode == MODE_COAST or mode == MODE_SUPPLEMENT
-    t_hc = tc if valve_open else S[b, s_Thl]
+    t_hc = tc if valve_open else thl
     c_air = mdot * CPA
     c_cool = P[b, p_mcore] * CPC
     q_core = 0.0
@@ -212,7 +224,7 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
     # electric heater power (§3.4)
     if von > 0.5:
         if (mode == MODE_COLD_START or mode == MODE_ELECTRIC) and q_need > 0.0:
-            p_heat = q_core + P[b, p_C_hl] * (P[b, p_Thlset] - S[b, s_Thl]) / P[b, p_tauhl]
+            p_heat = q_core + P[b, p_C_hl] * (P[b, p_Thlset] - thl) / P[b, p_tauhl]
             if p_heat < 0.0:
                 p_heat = 0.0
             if p_heat > P[b, p_Phmax]:
@@ -223,11 +235,10 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
     draw = q_core if valve_open else 0.0
     # engine on for heat or traction (§5.1)
     p_trac = U[k, u_Ptrac]
-    soc = S[b, s_soc]
     if soc <= P[b, p_soccs]:
-        M[b, m_cs] = 1.0
+        cs = 1.0
     heat_req = (mode == MODE_COLD_START or mode == MODE_ENGINE_HEAT) and von > 0.5
-    trac_req = p_trac > P[b, p_Pevmax] or (M[b, m_cs] > 0.5 and (p_trac > 3000.0 or soc < P[b, p_soccs] - 0.005))
+    trac_req = p_trac > P[b, p_Pevmax] or (cs > 0.5 and (p_trac > 3000.0 or soc < P[b, p_soccs] - 0.005))
     eng = 1.0 if (heat_req or trac_req) and von > 0.5 else 0.0
     p_eng = 0.0
     rpm = 0.0
@@ -235,7 +246,7 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
     pen = 1.0
     if eng > 0.5:
         p_eng = p_trac if p_trac > 0.0 else 0.0
-        if M[b, m_cs] > 0.5:
+        if cs > 0.5:
             p_eng += p_heat + p_comp + P[b, p_Paux12]
         if p_eng < P[b, p_Pemin]:
             p_eng = P[b, p_Pemin]
@@ -246,57 +257,37 @@ def _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on,
         mf = P[b, p_mfidle] + p_eng / (max(eff, 0.05) * LHV)
         if tc < P[b, p_Tcs]:
             pen += P[b, p_kcs]
-        if S[b, s_Tcat] < P[b, p_Tlo]:
+        if tcat < P[b, p_Tlo]:
             pen += P[b, p_kcs] * P[b, p_kcat]
         mf *= pen
     # battery heater with hysteresis (§3.5)
-    if S[b, s_Tb] < P[b, p_Tbh]:
-        M[b, m_bhon] = 1.0
-    elif S[b, s_Tb] >= P[b, p_Tbh] + P[b, p_bhband]:
-        M[b, m_bhon] = 0.0
-    p_bh = P[b, p_Pbh] if (M[b, m_bhon] > 0.5 and von > 0.5) else 0.0
+    if tb < P[b, p_Tbh]:
+        bhon = 1.0
+    elif tb >= P[b, p_Tbh] + P[b, p_bhband]:
+        bhon = 0.0
+    p_bh = P[b, p_Pbh] if (bhon > 0.5 and von > 0.5) else 0.0
     p_batt = p_trac + p_heat + p_bh + p_comp + P[b, p_Paux12] * von - p_eng * P[b, p_etagen]
-    D[b, d_msup] = mdot
-    D[b, d_Tsup] = t_sup
-    D[b, d_mf] = mf
-    D[b, d_eng] = eng
-    D[b, d_rpm] = rpm
-    D[b, d_draw] = draw
-    D[b, d_h2c] = h2c
-    D[b, d_hon] = 1.0 if p_heat > 0.0 else 0.0
-    D[b, d_Vbl] = vflow
-    D[b, d_Pbh] = p_bh
-    D[b, d_Ibatt] = p_batt / P[b, p_Vbatt]
-    D[b, d_Ph] = p_heat
-    D[b, d_Pcomp] = p_comp
-    D[b, d_Peng] = p_eng
-    D[b, d_Pbatt] = p_batt
-    D[b, d_mode] = mode
-    D[b, d_fan] = fan
-    D[b, d_Thc] = t_hc
-    D[b, d_pen] = pen
-    D[b, d_lit] = M[b, m_lit]
+    d = (mdot, t_sup, mf, eng, rpm, draw, h2c, 1.0 if p_heat > 0.0 else 0.0, vflow, p_bh,
+         p_batt / P[b, p_Vbatt], p_heat, p_comp, p_eng, p_batt, float(mode), fan, t_hc, pen, lit)
+    return d, (float(mode), eng_prev, tstart, catstart, lit, cs, bhon, tauoff)
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
-    """Phase 2: heat flows of the switched-on effects, plus QX, then a forward-Euler step."""
-    ti = S[b, s_Ti]
-    tm = S[b, s_Tm]
-    tw = S[b, s_Tw]
-    tc = S[b, s_Tc]
-    tcat = S[b, s_Tcat]
-    tb = S[b, s_Tb]
+def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
+    """Phase 2 for one member: heat flows of the switched-on effects plus the external
+    heat flows ``qx`` (per node), then a forward-Euler step; returns ``(x, m)``."""
+    ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
+    eng_prev, tstart, catstart, lit, tauoff = m[1], m[2], m[3], m[4], m[7]
     tamb = U[k, u_Tamb]
     v = U[k, u_v]
-    qa = QX[b, 0]
-    qm = QX[b, 1]
-    qw = QX[b, 2]
-    qc = QX[b, 3]
-    qcat = QX[b, 5]
-    qb = QX[b, 6]
+    qa = qx[0]
+    qm = qx[1]
+    qw = qx[2]
+    qc = qx[3]
+    qcat = qx[5]
+    qb = qx[6]
     if F[E_SUPPLY]:
-        qa += D[b, d_msup] * CPA * (D[b, d_Tsup] - ti)
+        qa += d[d_msup] * CPA * (d[d_Tsup] - ti)
     if F[E_IM]:
         q = P[b, p_UA_im] * (ti - tm)
         qa -= q
@@ -332,7 +323,7 @@ def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
     if F[E_TH]:
         qa += P[b, p_eta_th] * U[k, u_Pth]
     if F[E_FUEL]:
-        qc += P[b, p_alpha_fuel] * D[b, d_mf] * LHV
+        qc += P[b, p_alpha_fuel] * d[d_mf] * LHV
     if F[E_CLOSS]:
         vv = min(max(v, V0), V3)
         if vv < V1:
@@ -341,96 +332,164 @@ def _integrate(b, k, h, integrated, S, M, P, U, D, F, QX):
             ha = P[b, p_hA1] + (vv - V1) / (V2 - V1) * (P[b, p_hA2] - P[b, p_hA1])
         else:
             ha = P[b, p_hA2] + (vv - V2) / (V3 - V2) * (P[b, p_hA3] - P[b, p_hA2])
-        ha = ha * (1.0 - P[b, p_k_hl] * D[b, d_hon])
+        ha = ha * (1.0 - P[b, p_k_hl] * d[d_hon])
         qc += ha * (tamb - tc)
     if F[E_CLBLOW]:
-        qc += P[b, p_k_blower] * D[b, d_Vbl] * (tamb - tc)
+        qc += P[b, p_k_blower] * d[d_Vbl] * (tamb - tc)
     if F[E_DRAW]:
-        qc -= D[b, d_draw]
+        qc -= d[d_draw]
     if F[E_H2C]:
-        qc += D[b, d_h2c]
-    eng = D[b, d_eng]
+        qc += d[d_h2c]
+    eng = d[d_eng]
     if F[E_CATCOOL]:
         qcat += (1.0 - eng) * (P[b, p_hAc0] + P[b, p_hAcv] * v) * (1.0 + P[b, p_kcT] * (tamb - 20.0)) * (tamb - tcat)
     if F[E_CATV2]:
         qcat += (1.0 - eng) * P[b, p_hAcv2] * v * v * (tamb - tcat)
     if F[E_BH]:
-        qb += D[b, d_Pbh]
+        qb += d[d_Pbh]
     if F[E_BAMB]:
         qb += P[b, p_UA_b] * (tamb - tb)
     if F[E_BJ]:
-        qb += P[b, p_R_b] * D[b, d_Ibatt] * D[b, d_Ibatt]
+        qb += P[b, p_R_b] * d[d_Ibatt] * d[d_Ibatt]
     # Euler step
-    S[b, s_Ti] = ti + h * qa / P[b, p_C_i]
-    S[b, s_Tm] = tm + h * qm / P[b, p_C_m]
-    S[b, s_Tw] = tw + h * qw / P[b, p_C_w]
-    S[b, s_Tc] = tc + h * qc / P[b, p_C_cool]
-    S[b, s_Tb] = tb + h * qb / P[b, p_C_batt]
+    ti1 = ti + h * qa / P[b, p_C_i]
+    tm1 = tm + h * qm / P[b, p_C_m]
+    tw1 = tw + h * qw / P[b, p_C_w]
+    tc1 = tc + h * qc / P[b, p_C_cool]
+    tb1 = tb + h * qb / P[b, p_C_batt]
     if F[E_LAG]:
-        S[b, s_Ts] = S[b, s_Ts] + h * (ti - S[b, s_Ts]) / P[b, p_tau_s]
+        ts1 = ts + h * (ti - ts) / P[b, p_tau_s]
     else:
-        S[b, s_Ts] = S[b, s_Ti]
+        ts1 = ti1
+    thl1 = thl
+    soc1 = soc
     # heater loop: isolated (heater heats it, core draws) or mixed with the engine coolant
     if integrated:
-        mode = int(D[b, d_mode])
+        mode = int(d[d_mode])
         if mode == MODE_COLD_START or mode == MODE_ELECTRIC:
             # the isolated loop loses only the heat the core gives to the air (none when cooling)
-            q_core = D[b, d_msup] * CPA * (D[b, d_Tsup] - (P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb))
+            q_core = d[d_msup] * CPA * (d[d_Tsup] - (P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb))
             if q_core < 0.0:
                 q_core = 0.0
-            S[b, s_Thl] = S[b, s_Thl] + h * (D[b, d_Ph] - q_core) / P[b, p_C_hl]
+            thl1 = thl + h * (d[d_Ph] - q_core) / P[b, p_C_hl]
         else:
-            S[b, s_Thl] = S[b, s_Thl] + h * (tc - S[b, s_Thl]) / P[b, p_taumix]
-        S[b, s_soc] = S[b, s_soc] - h * D[b, d_Pbatt] / P[b, p_Ebatt]
+            thl1 = thl + h * (tc - thl) / P[b, p_taumix]
+        soc1 = soc - h * d[d_Pbatt] / P[b, p_Ebatt]
     # catalyst: two-stage heat-up while the engine runs (Eq. (3.22)), else cool-down (3.21)
     if eng > 0.5:
-        if M[b, m_engprev] < 0.5:
-            M[b, m_tstart] = 0.0
-            M[b, m_catstart] = tcat
-            M[b, m_lit] = 1.0 if tcat > P[b, p_Tlo] else 0.0
-            M[b, m_tauoff] = 0.0
-            if M[b, m_lit] > 0.5:
+        if eng_prev < 0.5:
+            tstart = 0.0
+            catstart = tcat
+            lit = 1.0 if tcat > P[b, p_Tlo] else 0.0
+            tauoff = 0.0
+            if lit > 0.5:
                 base = (tcat - P[b, p_C8] - P[b, p_C7] * U[k, u_lam]) / P[b, p_C3]
                 if base > 0.0 and P[b, p_C4] > 0.0:
-                    M[b, m_tauoff] = base ** (1.0 / P[b, p_C4])
-        M[b, m_tstart] += h
-        tau = M[b, m_tstart]
-        if M[b, m_lit] < 0.5:
-            tnew = P[b, p_C1] * tau ** P[b, p_C2] + M[b, m_catstart]
-            if tnew > P[b, p_Tlo]:
-                M[b, m_lit] = 1.0
-            S[b, s_Tcat] = tnew
+                    tauoff = base ** (1.0 / P[b, p_C4])
+        tstart += h
+        tau = tstart
+        if lit < 0.5:
+            tcat1 = P[b, p_C1] * tau ** P[b, p_C2] + catstart
+            if tcat1 > P[b, p_Tlo]:
+                lit = 1.0
         else:
-            te = tau + M[b, m_tauoff]
+            te = tau + tauoff
             tr = 0.0
-            if M[b, m_catstart] <= P[b, p_Tlo]:
+            if catstart <= P[b, p_Tlo]:
                 # light-off transient only after a cold activation stage (Eq. (3.22))
-                tr = P[b, p_C5] * math.exp(-P[b, p_C6] * te) * D[b, d_rpm]
-            S[b, s_Tcat] = P[b, p_C3] * te ** P[b, p_C4] + tr + P[b, p_C7] * U[k, u_lam] + P[b, p_C8]
+                tr = P[b, p_C5] * math.exp(-P[b, p_C6] * te) * d[d_rpm]
+            tcat1 = P[b, p_C3] * te ** P[b, p_C4] + tr + P[b, p_C7] * U[k, u_lam] + P[b, p_C8]
     else:
-        S[b, s_Tcat] = tcat + h * qcat / P[b, p_C_cat]
-    M[b, m_engprev] = eng
+        tcat1 = tcat + h * qcat / P[b, p_C_cat]
+    return ((ti1, tm1, tw1, tc1, thl1, tcat1, tb1, soc1, ts1),
+            (m[0], eng, tstart, catstart, lit, m[5], m[6], tauoff))
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _summarise(b, k, h, t_warm, S, P, D, Y):
-    Y[b, y_Eh] += h * D[b, d_Ph]
-    Y[b, y_Ef] += h * D[b, d_mf] * LHV
-    Y[b, y_Eb] += h * D[b, d_Pbatt]
-    Y[b, y_Ec] += h * D[b, d_Pcomp]
-    Y[b, y_Ebh] += h * D[b, d_Pbh]
-    if D[b, d_eng] > 0.5:
-        Y[b, y_ton] += h
-        if S[b, s_Tc] < P[b, p_Tcs]:
-            Y[b, y_pcs] += h
-        if S[b, s_Tcat] < P[b, p_Tlo]:
-            Y[b, y_pcat] += h
+def _summarise(y, k, h, t_warm, x, m, P, b, d):
+    """Trip summaries after step k (``x`` the states the step started from, ``m`` the
+    memory before the step's integration: an engine start counts one event)."""
+    eh, ef, eb, ec, ebh, nev, ton, cmin, cmax, soc_end, tc_end, pcs, pcat = y
+    eh += h * d[d_Ph]
+    ef += h * d[d_mf] * LHV
+    eb += h * d[d_Pbatt]
+    ec += h * d[d_Pcomp]
+    ebh += h * d[d_Pbh]
+    if d[d_eng] > 0.5:
+        if m[m_engprev] < 0.5:
+            nev += 1.0
+        ton += h
+        if x[s_Tc] < P[b, p_Tcs]:
+            pcs += h
+        if x[s_Tcat] < P[b, p_Tlo]:
+            pcat += h
     if k * h >= t_warm:
-        ti = S[b, s_Ti]
-        if ti < Y[b, y_cmin]:
-            Y[b, y_cmin] = ti
-        if ti > Y[b, y_cmax]:
-            Y[b, y_cmax] = ti
+        ti = x[s_Ti]
+        if ti < cmin:
+            cmin = ti
+        if ti > cmax:
+            cmax = ti
+    return (eh, ef, eb, ec, ebh, nev, ton, cmin, cmax, soc_end, tc_end, pcs, pcat)
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _row9(A, b):
+    return (A[b, 0], A[b, 1], A[b, 2], A[b, 3], A[b, 4], A[b, 5], A[b, 6], A[b, 7], A[b, 8])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _row8(A, b):
+    return (A[b, 0], A[b, 1], A[b, 2], A[b, 3], A[b, 4], A[b, 5], A[b, 6], A[b, 7])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _row13(A, b):
+    return (A[b, 0], A[b, 1], A[b, 2], A[b, 3], A[b, 4], A[b, 5], A[b, 6], A[b, 7], A[b, 8], A[b, 9],
+            A[b, 10], A[b, 11], A[b, 12])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _put(A, b, t):
+    for i in range(len(t)):
+        A[b, i] = t[i]
+
+
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
+def _run_member(b, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+                record, OUT, Y, t_warm):
+    """All steps of batch member b. Its states, memory and summaries stay in local
+    variables for the whole trip and are written back at the end."""
+    T = U.shape[0]
+    NS = S.shape[1]
+    qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    P = _borrowed(P)
+    U = _borrowed(U)
+    F = _borrowed(F)
+    fan_grid = _borrowed(fan_grid)
+    flow_off = _borrowed(flow_off)
+    flow_on = _borrowed(flow_on)
+    eng_pw = _borrowed(eng_pw)
+    eng_eff = _borrowed(eng_eff)
+    x = _row9(S, b)
+    m = _row8(M, b)
+    Y[b, y_cmin] = 1e9
+    Y[b, y_cmax] = -1e9
+    y = _row13(Y, b)
+    for k in range(T):
+        for j in range(n_sub):
+            d, m = _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
+            if j == 0 and record:
+                for i in range(NS):
+                    OUT[b, k, i] = x[i]
+                for i in range(N_DERIVED):
+                    OUT[b, k, NS + i] = d[i]
+            y = _summarise(y, k, h, t_warm, x, m, P, b, d)
+            x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx0)
+    _put(S, b, x)
+    _put(M, b, m)
+    _put(Y, b, y)
+    Y[b, y_soc] = x[s_soc]
+    Y[b, y_Tc] = x[s_Tc]
 
 
 def _run_batch_py(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
@@ -440,36 +499,10 @@ def _run_batch_py(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow
     S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, U (T, NI) inputs,
     F (NE,) effect flags; OUT (B, T, NS + ND) filled when ``record``; Y (B, NY) summaries.
     """
-    B = S.shape[0]
-    T = U.shape[0]
-    NS = S.shape[1]
-    ND = OUT.shape[2] - NS if record else 0
     h = dt / n_sub
-    for b in prange(B):
-        D = np.zeros((1, N_DERIVED))
-        QX = np.zeros((1, 7))
-        Sb = S[b:b + 1]
-        Mb = M[b:b + 1]
-        Pb = P[b:b + 1]
-        Y[b, y_cmin] = 1e9
-        Y[b, y_cmax] = -1e9
-        Yb = Y[b:b + 1]
-        prev_eng = M[b, m_engprev]
-        for k in range(T):
-            for j in range(n_sub):
-                _controller(0, k, h, integrated, Sb, Mb, Pb, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
-                if j == 0 and record:
-                    for i in range(NS):
-                        OUT[b, k, i] = Sb[0, i]
-                    for i in range(ND):
-                        OUT[b, k, NS + i] = D[0, i]
-                if D[0, d_eng] > 0.5 and prev_eng < 0.5:
-                    Yb[0, y_nev] += 1.0
-                prev_eng = D[0, d_eng]
-                _summarise(0, k, h, t_warm, Sb, Pb, D, Yb)
-                _integrate(0, k, h, integrated, Sb, Mb, Pb, U, D, F, QX)
-        Yb[0, y_soc] = Sb[0, s_soc]
-        Yb[0, y_Tc] = Sb[0, s_Tc]
+    for b in prange(S.shape[0]):
+        _run_member(b, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+                    record, OUT, Y, t_warm)
 
 
 # One compiled variant only: numba's cache keys on the function, so a serial and a
@@ -482,17 +515,26 @@ run_batch = numba.njit(cache=True, parallel=True, fastmath=True, error_model="nu
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
 def controller_step(k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Stepping path, phase 1, for the whole batch (serial: one step is too little work
-    to share between threads)."""
+    to share between threads): the same :func:`_controller` as the fast path."""
     for b in range(S.shape[0]):
-        _controller(b, k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
+        d, m = _controller(integrated, _row9(S, b), _row8(M, b), P, b, U, k, fan_grid, flow_off, flow_on,
+                           eng_pw, eng_eff)
+        _put(D, b, d)
+        _put(M, b, m)
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y, prev_eng):
-    """Stepping path, phase 2 (plus summaries), for the whole batch (serial)."""
+def integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y):
+    """Stepping path, phase 2 (plus summaries), for the whole batch (serial): the same
+    :func:`_summarise` and :func:`_integrate` as the fast path, with the external heat
+    flows ``QX`` (B, 7) of the numpy effects."""
     for b in range(S.shape[0]):
-        if D[b, d_eng] > 0.5 and prev_eng[b] < 0.5:
-            Y[b, y_nev] += 1.0
-        prev_eng[b] = D[b, d_eng]
-        _summarise(b, k, h, t_warm, S, P, D, Y)
-        _integrate(b, k, h, integrated, S, M, P, U, D, F, QX)
+        x = _row9(S, b)
+        m = _row8(M, b)
+        d = (D[b, 0], D[b, 1], D[b, 2], D[b, 3], D[b, 4], D[b, 5], D[b, 6], D[b, 7], D[b, 8], D[b, 9],
+             D[b, 10], D[b, 11], D[b, 12], D[b, 13], D[b, 14], D[b, 15], D[b, 16], D[b, 17], D[b, 18], D[b, 19])
+        qx = (QX[b, 0], QX[b, 1], QX[b, 2], QX[b, 3], QX[b, 4], QX[b, 5], QX[b, 6])
+        _put(Y, b, _summarise(_row13(Y, b), k, h, t_warm, x, m, P, b, d))
+        x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx)
+        _put(S, b, x)
+        _put(M, b, m)

@@ -324,7 +324,6 @@ class VehicleModel:
         QX = np.zeros((B, len(NODES)))
         Y[:, SUMMARY_NAMES.index("cabin_min_after_warmup_degC")] = 1e9
         Y[:, SUMMARY_NAMES.index("cabin_max_after_warmup_degC")] = -1e9
-        prev_eng = M[:, MIDX["engine_on_prev"]].copy()
         h = dt / n_sub
         pnames = {p.name for e in py_heat for p in e.parameters}
         extra_cols = {k: v for k, v in cols.items() if k not in IIDX}
@@ -355,7 +354,7 @@ class VehicleModel:
                 for e in py_heat:
                     for node, q in e.evaluate(pvals, temps, u).items():
                         QX[:, NODES.index(node)] += np.broadcast_to(q, (B,))
-                K.integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y, prev_eng)
+                K.integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y)
         Y[:, SUMMARY_NAMES.index("final_soc_frac")] = S[:, SIDX["soc_frac"]]
         Y[:, SUMMARY_NAMES.index("final_coolant_degC")] = S[:, SIDX["coolant_temp_degC"]]
 
