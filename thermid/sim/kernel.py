@@ -81,6 +81,9 @@ p_P1, p_P2, p_P3, p_Talone, p_Tassist = (
 p_Phmax, p_Phred, p_Thlset, p_tauhl, p_taumix = (
     PIDX[n] for n in ("P_heater_max_W", "P_heater_reduced_W", "T_heater_loop_set_degC", "tau_heater_loop_s", "tau_loop_mix_s")
 )
+MODE_RULE_SLOTS = (p_P1, p_P2, p_P3, p_Talone, p_Tassist)
+"""Parameter slots read only by the §3.4 mode rules (:func:`_mode_next`): members that differ
+only in these follow the same trajectory for as long as the rules give them the same mode."""
 p_UAcore, p_mcore, p_kpsup, p_Tsupmax, p_Tsupmin, p_recirc = (
     PIDX[n] for n in ("UA_core_W_K", "m_coolant_core_kg_s", "kp_supply", "T_supply_max_degC", "T_supply_min_degC", "recirc_frac")
 )
@@ -155,6 +158,12 @@ def _eps_counterflow(ntu, cr):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _mode_next(mode0, tc, tamb, P, b):
+    """Heating mode of member b for this step (§3.4); the only reader of MODE_RULE_SLOTS."""
+    return heat_mode_next(int(mode0), tc, tamb, P[b, p_P1], P[b, p_P2], P[b, p_P3], P[b, p_Talone], P[b, p_Tassist])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Phase 1 for one member: derived signals ``d`` of the step and the updated memory.
 
@@ -173,7 +182,7 @@ def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_p
     tamb = U[k, u_Tamb]
     von = U[k, u_von]
     # heating mode (§3.4)
-    mode = heat_mode_next(int(mode0), tc, tamb, P[b, p_P1], P[b, p_P2], P[b, p_P3], P[b, p_Talone], P[b, p_Tassist])
+    mode = _mode_next(mode0, tc, tamb, P, b)
     # automatic blower and supply-temperature demand
     err = U[k, u_Tset] - ti
     fan = P[b, p_fanmin] + P[b, p_kfan] * abs(err)
@@ -454,14 +463,97 @@ def _put(A, b, t):
         A[b, i] = t[i]
 
 
+@numba.njit(cache=True, error_model="numpy")
+def _sharing_units(S, M, P, Y, n_threads):
+    """Members that can share a trajectory, as work units.
+
+    Members whose states, memory, summaries and parameters are bit-identical except in
+    ``MODE_RULE_SLOTS`` form a group; a group is cut into at most ``n_threads`` units of
+    consecutive members (so one big group still uses every thread). Returns ``order``
+    (members, unit by unit) and ``bounds`` (unit u is ``order[bounds[u]:bounds[u + 1]]``).
+    """
+    B = S.shape[0]
+    NP = P.shape[1]
+    Pi = np.ascontiguousarray(P).view(np.int64)
+    Si = np.ascontiguousarray(S).view(np.int64)
+    Mi = np.ascontiguousarray(M).view(np.int64)
+    Yi = np.ascontiguousarray(Y).view(np.int64)
+    skip = np.zeros(NP, dtype=np.bool_)
+    for q in MODE_RULE_SLOTS:
+        skip[q] = True
+    key = np.empty(B, dtype=np.int64)
+    for b in range(B):
+        hh = np.int64(1469598103934665603)
+        for q in range(NP):
+            if not skip[q]:
+                hh = (hh ^ Pi[b, q]) * np.int64(1099511628211)
+        for q in range(Si.shape[1]):
+            hh = (hh ^ Si[b, q]) * np.int64(1099511628211)
+        for q in range(Mi.shape[1]):
+            hh = (hh ^ Mi[b, q]) * np.int64(1099511628211)
+        for q in range(Yi.shape[1]):
+            hh = (hh ^ Yi[b, q]) * np.int64(1099511628211)
+        key[b] = hh
+    srt = np.argsort(key, kind="mergesort")
+    order = np.empty(B, dtype=np.int64)
+    bounds = np.empty(B + 1, dtype=np.int64)
+    cap = max(1, (B + n_threads - 1) // n_threads)
+    nu = 0
+    pos = 0
+    i = 0
+    used = np.zeros(B, dtype=np.bool_)
+    while i < B:
+        r = srt[i]
+        if used[r]:
+            i += 1
+            continue
+        # the group of r: later members with the same key and bit-identical rows
+        start = pos
+        for t in range(i, B):
+            c = srt[t]
+            if key[c] != key[r]:
+                break
+            if used[c]:
+                continue
+            same = True
+            for q in range(NP):
+                if not skip[q] and Pi[c, q] != Pi[r, q]:
+                    same = False
+            for q in range(Si.shape[1]):
+                if Si[c, q] != Si[r, q]:
+                    same = False
+            for q in range(Mi.shape[1]):
+                if Mi[c, q] != Mi[r, q]:
+                    same = False
+            for q in range(Yi.shape[1]):
+                if Yi[c, q] != Yi[r, q]:
+                    same = False
+            if same:
+                used[c] = True
+                order[pos] = c
+                pos += 1
+        g = pos - start
+        n_cut = (g + cap - 1) // cap
+        for u in range(n_cut):
+            bounds[nu] = start + (u * g) // n_cut
+            nu += 1
+        i += 1
+    bounds[nu] = B
+    return order, bounds[:nu + 1]
+
+
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def _run_member(b, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-                record, OUT, Y, t_warm):
-    """All steps of batch member b. Its states, memory and summaries stay in local
-    variables for the whole trip and are written back at the end."""
-    T = U.shape[0]
-    NS = S.shape[1]
-    qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+              record, OUT, Y, t_warm):
+    """All steps of a unit of members that start identical (see :func:`_sharing_units`).
+
+    The unit is simulated as one trajectory, held in local variables; at a step where the
+    §3.4 mode rules give its members different modes, it forks into one branch per mode
+    (the others wait on a stack with a copy of the current state and resume from this
+    step). Every branch is computed with the parameters of its first member, which equal
+    those of the others outside ``MODE_RULE_SLOTS``, so each member gets exactly the
+    numbers of a run of its own.
+    """
     P = _borrowed(P)
     U = _borrowed(U)
     F = _borrowed(F)
@@ -470,39 +562,107 @@ def _run_member(b, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow
     flow_on = _borrowed(flow_on)
     eng_pw = _borrowed(eng_pw)
     eng_eff = _borrowed(eng_eff)
-    x = _row9(S, b)
-    m = _row8(M, b)
-    Y[b, y_cmin] = 1e9
-    Y[b, y_cmax] = -1e9
-    y = _row13(Y, b)
-    for k in range(T):
-        for j in range(n_sub):
+    n = members.shape[0]
+    T = U.shape[0]
+    NS = S.shape[1]
+    qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    perm = members.copy()
+    tmp = np.empty(n, dtype=np.int64)
+    modes = np.empty(n, dtype=np.int64)
+    # branch stack: member segment [lo, hi) of perm, first step, states, memory, summaries
+    st_lo = np.empty(n, dtype=np.int64)
+    st_hi = np.empty(n, dtype=np.int64)
+    st_s = np.empty(n, dtype=np.int64)
+    st_x = np.empty((n, NS))
+    st_m = np.empty((n, M.shape[1]))
+    st_y = np.empty((n, Y.shape[1]))
+    r = perm[0]
+    Y[r, y_cmin] = 1e9
+    Y[r, y_cmax] = -1e9
+    st_lo[0] = 0
+    st_hi[0] = n
+    st_s[0] = 0
+    _put(st_x, 0, _row9(S, r))
+    _put(st_m, 0, _row8(M, r))
+    _put(st_y, 0, _row13(Y, r))
+    top = 1
+    while top > 0:
+        top -= 1
+        lo = st_lo[top]
+        hi = st_hi[top]
+        x = _row9(st_x, top)
+        m = _row8(st_m, top)
+        y = _row13(st_y, top)
+        for s in range(st_s[top], T * n_sub):
+            k = s // n_sub
+            j = s - k * n_sub
+            b = perm[lo]
+            if hi - lo > 1 and integrated:
+                mode_b = _mode_next(m[m_mode], x[s_Tc], U[k, u_Tamb], P, b)
+                split = False
+                for q in range(lo + 1, hi):
+                    modes[q] = _mode_next(m[m_mode], x[s_Tc], U[k, u_Tamb], P, perm[q])
+                    if modes[q] != mode_b:
+                        split = True
+                if split:
+                    # keep the members in b's mode here; one waiting branch per other mode
+                    modes[lo] = mode_b
+                    pos = lo
+                    for q in range(lo, hi):
+                        if modes[q] == mode_b:
+                            tmp[pos] = perm[q]
+                            pos += 1
+                    mid = pos
+                    for mv in range(-1, MODE_ELECTRIC + 1):
+                        if mv == mode_b:
+                            continue
+                        start = pos
+                        for q in range(lo, hi):
+                            if modes[q] == mv:
+                                tmp[pos] = perm[q]
+                                pos += 1
+                        if pos > start:
+                            st_lo[top] = start
+                            st_hi[top] = pos
+                            st_s[top] = s
+                            _put(st_x, top, x)
+                            _put(st_m, top, m)
+                            _put(st_y, top, y)
+                            top += 1
+                    for q in range(lo, hi):
+                        perm[q] = tmp[q]
+                    hi = mid
             d, m = _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
-                for i in range(NS):
-                    OUT[b, k, i] = x[i]
-                for i in range(N_DERIVED):
-                    OUT[b, k, NS + i] = d[i]
+                for q in range(lo, hi):
+                    c = perm[q]
+                    for i in range(NS):
+                        OUT[c, k, i] = x[i]
+                    for i in range(N_DERIVED):
+                        OUT[c, k, NS + i] = d[i]
             y = _summarise(y, k, h, t_warm, x, m, P, b, d)
             x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx0)
-    _put(S, b, x)
-    _put(M, b, m)
-    _put(Y, b, y)
-    Y[b, y_soc] = x[s_soc]
-    Y[b, y_Tc] = x[s_Tc]
+        for q in range(lo, hi):
+            c = perm[q]
+            _put(S, c, x)
+            _put(M, c, m)
+            _put(Y, c, y)
+            Y[c, y_soc] = x[s_soc]
+            Y[c, y_Tc] = x[s_Tc]
 
 
 def _run_batch_py(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
                   record, OUT, Y, t_warm):
-    """Fast path: all steps of all members (parallel over the batch).
+    """Fast path: all steps of all members (parallel over work units, :func:`_sharing_units`).
 
     S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, U (T, NI) inputs,
     F (NE,) effect flags; OUT (B, T, NS + ND) filled when ``record``; Y (B, NY) summaries.
     """
     h = dt / n_sub
-    for b in prange(S.shape[0]):
-        _run_member(b, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-                    record, OUT, Y, t_warm)
+    order, bounds = _sharing_units(S, M, P, Y, numba.get_num_threads())
+    for u in prange(bounds.shape[0] - 1):
+        _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off,
+                  flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm)
 
 
 # One compiled variant only: numba's cache keys on the function, so a serial and a
