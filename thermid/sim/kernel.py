@@ -43,7 +43,6 @@ from thermid.sim.geometry import (
 from thermid.sim.layout import DIDX, IIDX, MIDX, PIDX
 
 
-
 @intrinsic
 def _borrowed(typingctx, arr):
     """A view of ``arr`` that is not reference counted (valid while the caller holds ``arr``)."""
@@ -651,15 +650,9 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
             Y[c, y_Tc] = x[s_Tc]
 
 
-def _run_batch_py(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-                  record, OUT, Y, t_warm):
-    """Fast path: all steps of all members (parallel over work units, :func:`_sharing_units`).
-
-    S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, U (T, NI) inputs,
-    F (NE,) effect flags; OUT (B, T, NS + ND) filled when ``record``; Y (B, NY) summaries.
-    """
-    h = dt / n_sub
-    order, bounds = _sharing_units(S, M, P, Y, numba.get_num_threads())
+def _run_units_py(order, bounds, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw,
+                  eng_eff, record, OUT, Y, t_warm):
+    """All work units of :func:`_sharing_units`, in parallel."""
     for u in prange(bounds.shape[0] - 1):
         _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off,
                   flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm)
@@ -667,9 +660,28 @@ def _run_batch_py(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow
 
 # One compiled variant only: numba's cache keys on the function, so a serial and a
 # parallel dispatcher of the same Python function would overwrite each other's cache
-# entries. The parallel variant is also the faster one even for a single member (its
-# gufunc arguments are known not to alias, so states stay in registers).
-run_batch = numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")(_run_batch_py)
+# entries (a single unit calls the serial _run_unit directly instead).
+_run_units = numba.njit(cache=True, parallel=True, fastmath=True, error_model="numpy")(_run_units_py)
+
+
+def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+              record, OUT, Y, t_warm):
+    """Fast path: all steps of all members, in place.
+
+    S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, U (T, NI) inputs,
+    F (NE,) effect flags, dt step [s] split into n_sub Euler sub-steps; OUT (B, T, NS + ND)
+    filled when ``record``; Y (B, NY) summaries, comfort extremes from ``t_warm`` [s] on.
+    Members that can share a trajectory are simulated once (:func:`_sharing_units`); the
+    work units run in parallel, a lone unit in this thread (no thread start-up to wait for).
+    """
+    order, bounds = _sharing_units(S, M, P, Y, numba.get_num_threads())
+    h = float(dt) / int(n_sub)
+    args = (S, M, P, U, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+            bool(record), OUT, Y, float(t_warm))
+    if bounds.shape[0] == 2:
+        _run_unit(order, *args)
+    else:
+        _run_units(order, bounds, *args)
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
