@@ -7,11 +7,22 @@ evaluated in between without changing the arithmetic:
    engine, fuel, ...) from the states and the inputs (or copies them from the inputs
    in prescribed mode);
 2. :func:`_integrate` sums the switched-on effects' heat flows, adds the externally
-   computed heat flows ``q_extra`` and advances the states by forward Euler.
+   computed heat flows ``qx`` and advances the states by forward Euler.
 
-The fast path (:func:`run_batch`) runs both phases for every step inside numba, in
-parallel over the batch; :func:`controller_step` and :func:`integrate_step` run one phase
-for the whole batch and are used by the stepping path of :mod:`thermid.sim.model`.
+Both work on one member: states, memory and derived signals are tuples in layout order
+(local variables, no arrays written inside a step), parameters and inputs are read from
+the member's row of ``P`` and the step's row of ``U``. The fast path (:func:`run_batch`)
+keeps a member's tuples in locals for the whole trip; :func:`controller_step` and
+:func:`integrate_step` run one phase for the whole batch (the stepping path of
+:mod:`thermid.sim.model`) by calling the same two functions per member.
+
+Trajectory sharing (exact): members whose parameters, initial states and memory are
+bit-identical except in the parameters read only by the §3.4 mode rules
+(``MODE_RULE_SLOTS``: P1, P2, P3 of Table 5.1 and the two mode temperatures) are
+simulated as one trajectory for as long as the rules give them the same mode, and fork
+where they do not. A §5.1 calibration grid thus shares the cold start and, above the
+engine-assist ambient, the whole trip, while each member gets exactly the numbers of a
+run of its own.
 """
 
 from __future__ import annotations
@@ -40,18 +51,38 @@ from thermid.sim.geometry import (
     KELVIN,
     STEFAN_BOLTZMANN_W_M2_K4,
 )
-from thermid.sim.layout import DIDX, IIDX, MIDX, PIDX
+from thermid.sim.layout import (
+    DIDX,
+    IIDX,
+    MEMORY_NAMES,
+    MIDX,
+    NODE_STATE,
+    PIDX,
+    STATE_NAMES,
+    SUMMARY_NAMES,
+)
 
 
 @intrinsic
 def _borrowed(typingctx, arr):
-    """A view of ``arr`` that is not reference counted (valid while the caller holds ``arr``)."""
+    """A view of ``arr`` that is not reference counted (valid while the caller holds ``arr``).
+
+    Arrays handed to an inlined function are reference counted at every call (two atomic
+    operations on a counter the threads share); inside the step loop the kernel uses
+    borrowed views instead."""
     def codegen(context, builder, sig, args):
         a = context.make_array(sig.args[0])(context, builder, value=args[0])
         a.meminfo = context.get_constant_null(types.MemInfoPointer(sig.args[0].dtype))
         return a._getvalue()
     return arr(arr), codegen
 
+
+if (len(STATE_NAMES), len(MEMORY_NAMES), len(SUMMARY_NAMES), len(DIDX), len(NODE_STATE)) != (9, 8, 13, 20, 7):
+    raise ImportError(
+        "thermid/sim/kernel.py: the tuple helpers (_row9, _row8, _row13, integrate_step) assume 9 states, "
+        "8 memory slots, 13 summaries, 20 derived signals and 7 nodes; thermid/sim/layout.py has "
+        f"{len(STATE_NAMES)}, {len(MEMORY_NAMES)}, {len(SUMMARY_NAMES)}, {len(DIDX)}, {len(NODE_STATE)}"
+    )
 
 SIGMA = STEFAN_BOLTZMANN_W_M2_K4
 CPA = CP_AIR_J_KG_K
@@ -541,6 +572,52 @@ def _sharing_units(S, M, P, Y, n_threads):
     return order, bounds[:nu + 1]
 
 
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _diverges(perm, lo, hi, mode0, tc, tamb, P):
+    """Whether the §3.4 rules give the members perm[lo:hi] different modes at this step."""
+    mode_b = _mode_next(mode0, tc, tamb, P, perm[lo])
+    for q in range(lo + 1, hi):
+        if _mode_next(mode0, tc, tamb, P, perm[q]) != mode_b:
+            return True
+    return False
+
+
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
+def _fork(perm, tmp, modes, lo, hi, s, x, m, y, mode0, tc, tamb, P, st_lo, st_hi, st_s, st_x, st_m, st_y, top):
+    """Split the branch perm[lo:hi] by the mode each member gets at step s: the members in
+    the mode of perm[lo] stay (returned new ``hi``), every other mode's members are pushed
+    on the branch stack with a copy of the step's states ``x``, memory ``m`` and summaries
+    ``y``; returns ``(top, hi)``."""
+    for q in range(lo, hi):
+        modes[q] = _mode_next(mode0, tc, tamb, P, perm[q])
+    mode_b = modes[lo]
+    pos = lo
+    for q in range(lo, hi):
+        if modes[q] == mode_b:
+            tmp[pos] = perm[q]
+            pos += 1
+    mid = pos
+    for mv in range(-1, MODE_ELECTRIC + 1):
+        if mv == mode_b:
+            continue
+        start = pos
+        for q in range(lo, hi):
+            if modes[q] == mv:
+                tmp[pos] = perm[q]
+                pos += 1
+        if pos > start:
+            st_lo[top] = start
+            st_hi[top] = pos
+            st_s[top] = s
+            _put(st_x, top, x)
+            _put(st_m, top, m)
+            _put(st_y, top, y)
+            top += 1
+    for q in range(lo, hi):
+        perm[q] = tmp[q]
+    return top, mid
+
+
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
 def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
               record, OUT, Y, t_warm):
@@ -596,41 +673,9 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
             k = s // n_sub
             j = s - k * n_sub
             b = perm[lo]
-            if hi - lo > 1 and integrated:
-                mode_b = _mode_next(m[m_mode], x[s_Tc], U[k, u_Tamb], P, b)
-                split = False
-                for q in range(lo + 1, hi):
-                    modes[q] = _mode_next(m[m_mode], x[s_Tc], U[k, u_Tamb], P, perm[q])
-                    if modes[q] != mode_b:
-                        split = True
-                if split:
-                    # keep the members in b's mode here; one waiting branch per other mode
-                    modes[lo] = mode_b
-                    pos = lo
-                    for q in range(lo, hi):
-                        if modes[q] == mode_b:
-                            tmp[pos] = perm[q]
-                            pos += 1
-                    mid = pos
-                    for mv in range(-1, MODE_ELECTRIC + 1):
-                        if mv == mode_b:
-                            continue
-                        start = pos
-                        for q in range(lo, hi):
-                            if modes[q] == mv:
-                                tmp[pos] = perm[q]
-                                pos += 1
-                        if pos > start:
-                            st_lo[top] = start
-                            st_hi[top] = pos
-                            st_s[top] = s
-                            _put(st_x, top, x)
-                            _put(st_m, top, m)
-                            _put(st_y, top, y)
-                            top += 1
-                    for q in range(lo, hi):
-                        perm[q] = tmp[q]
-                    hi = mid
+            if hi - lo > 1 and integrated and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], U[k, u_Tamb], P):
+                top, hi = _fork(perm, tmp, modes, lo, hi, s, x, m, y, m[m_mode], x[s_Tc], U[k, u_Tamb], P,
+                                st_lo, st_hi, st_s, st_x, st_m, st_y, top)
             d, m = _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
                 for q in range(lo, hi):
