@@ -618,6 +618,42 @@ def _fork(perm, tmp, modes, lo, hi, s, x, m, y, mode0, tc, tamb, P, st_lo, st_hi
     return top, mid
 
 
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _record(OUT, c, k, x, d):
+    """Store step k's states ``x`` and derived signals ``d`` of member c."""
+    NS = len(x)
+    for i in range(NS):
+        OUT[c, k, i] = x[i]
+    for i in range(N_DERIVED):
+        OUT[c, k, NS + i] = d[i]
+
+
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
+def _run_alone(b, k0, j0, x, m, y, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+               record, OUT, t_warm):
+    """Member b from sub-step j0 of step k0 to the end of the trip (states ``x``, memory
+    ``m`` and summaries ``y`` in local variables); returns the final ``(x, m, y)``."""
+    P = _borrowed(P)
+    U = _borrowed(U)
+    F = _borrowed(F)
+    fan_grid = _borrowed(fan_grid)
+    flow_off = _borrowed(flow_off)
+    flow_on = _borrowed(flow_on)
+    eng_pw = _borrowed(eng_pw)
+    eng_eff = _borrowed(eng_eff)
+    OUT = _borrowed(OUT)
+    qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(k0, U.shape[0]):
+        for j in range(j0, n_sub):
+            d, m = _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
+            if j == 0 and record:
+                _record(OUT, b, k, x, d)
+            y = _summarise(y, k, h, t_warm, x, m, P, b, d)
+            x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx0)
+        j0 = 0
+    return x, m, y
+
+
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
 def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
               record, OUT, Y, t_warm):
@@ -638,6 +674,7 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
     flow_on = _borrowed(flow_on)
     eng_pw = _borrowed(eng_pw)
     eng_eff = _borrowed(eng_eff)
+    OUT = _borrowed(OUT)
     n = members.shape[0]
     T = U.shape[0]
     NS = S.shape[1]
@@ -662,6 +699,7 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
     _put(st_m, 0, _row8(M, r))
     _put(st_y, 0, _row13(Y, r))
     top = 1
+    n_steps = T * n_sub
     while top > 0:
         top -= 1
         lo = st_lo[top]
@@ -669,23 +707,31 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
         x = _row9(st_x, top)
         m = _row8(st_m, top)
         y = _row13(st_y, top)
-        for s in range(st_s[top], T * n_sub):
-            k = s // n_sub
-            j = s - k * n_sub
-            b = perm[lo]
-            if hi - lo > 1 and integrated and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], U[k, u_Tamb], P):
+        s = st_s[top]
+        k = s // n_sub
+        j = s - k * n_sub
+        # shared steps: one trajectory for perm[lo:hi], computed with perm[lo]'s parameters
+        while s < n_steps and hi - lo > 1:
+            if integrated and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], U[k, u_Tamb], P):
                 top, hi = _fork(perm, tmp, modes, lo, hi, s, x, m, y, m[m_mode], x[s_Tc], U[k, u_Tamb], P,
                                 st_lo, st_hi, st_s, st_x, st_m, st_y, top)
+                if hi - lo == 1:
+                    break
+            b = perm[lo]
             d, m = _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
                 for q in range(lo, hi):
-                    c = perm[q]
-                    for i in range(NS):
-                        OUT[c, k, i] = x[i]
-                    for i in range(N_DERIVED):
-                        OUT[c, k, NS + i] = d[i]
+                    _record(OUT, perm[q], k, x, d)
             y = _summarise(y, k, h, t_warm, x, m, P, b, d)
             x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx0)
+            s += 1
+            j += 1
+            if j == n_sub:
+                j = 0
+                k += 1
+        if s < n_steps:  # a lone member: the rest of its trip without checks
+            x, m, y = _run_alone(perm[lo], k, j, x, m, y, P, U, F, h, n_sub, integrated, fan_grid, flow_off,
+                                 flow_on, eng_pw, eng_eff, record, OUT, t_warm)
         for q in range(lo, hi):
             c = perm[q]
             _put(S, c, x)
