@@ -85,6 +85,10 @@ def solve_ivp_trip(pt: PreparedTrip) -> float:
         K.integrate_step(k, 1.0, True, S1, M1, pt.P[:1], pt.U, D, pt.F, QX, 900.0, Y)
         return S1[0] - x
 
+    rhs(0.0, pt.S0[0].copy())  # compile / load the stepping path outside the timing
+    M[:] = 0.0
+    M[:, MIDX["heat_mode"]] = -1.0
+    Y[:] = 0.0
     t0 = time.perf_counter()
     solve_ivp(rhs, (0.0, float(T - 1)), pt.S0[0].copy(), method="RK45", max_step=10.0)
     return time.perf_counter() - t0
