@@ -55,14 +55,9 @@ def test_hidden_cabin_effect_found_and_fixed(hidden, tmp_path):
     ext = extend(days, fit, tmpl, hidden, heldout=held, start_value=row["score_beta_hat"],
                  lineage=lin, why="; ".join(dg.statements))
     pred = row["score_predicted_drop"]
-    if hidden == "solar_shell":
-        # Known limitation (see the closing note of the diagnosis work): without shell solar
-        # the base fit settles where the shell is nearly cut off from the cabin (UA_iw small),
-        # so the first-order score prediction sees only part of the drop that the refit
-        # reaches by moving UA_iw and C_w far. The prediction stays conservative.
-        assert 0.5 * ext.realised_drop <= pred <= 1.0 * ext.realised_drop, (pred, ext.realised_drop)
-    else:
-        assert abs(pred - ext.realised_drop) <= 0.25 * ext.realised_drop, (pred, ext.realised_drop)
+    # the predicted drop before a full refit (Gauss-Newton steps from the fit, score.py)
+    assert row["score_predicted_drop_method"].startswith("gauss_newton_")
+    assert abs(pred - ext.realised_drop) <= 0.25 * ext.realised_drop, (pred, ext.realised_drop)
     assert ext.after["heldout_rmse"] <= 0.5 * ext.before["heldout_rmse"]
     assert ext.accepted and ext.delta_aic < 0 and ext.lr_p_value < 0.05
     rec = read_lineage(lin)

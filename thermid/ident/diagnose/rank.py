@@ -1,6 +1,7 @@
 """The three views side by side, agreement statements and confounding.
 
-(a) score test with the predicted drop of the squared error (:mod:`.score`), (b) the
+(a) score test with the predicted drop of the squared error before a full refit
+(:mod:`.score`: one step, refined by a few Gauss-Newton steps when significant), (b) the
 unknown heat flow from the Kalman smoother regressed on the candidates
 (:mod:`.disturbance`), (c) prewhitened cross-correlation of the residual with each
 candidate's signature (:mod:`.localise`). Two candidates whose projected sensitivities
@@ -25,8 +26,10 @@ from thermid.ident.diagnose.disturbance import (
 )
 from thermid.ident.diagnose.localise import fit_ar, prewhitened_ccf
 from thermid.ident.diagnose.score import (
+    REFIT_STEPS,
     compute_sensitivities,
     projected_sensitivities,
+    refine_predictions,
     score_tests,
 )
 
@@ -70,7 +73,8 @@ def _order(values: dict[str, float]) -> list[str]:
 
 
 def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidate] | None = None,
-             *, views: Sequence[str] = ("a", "b", "c"), max_lag: int = 30) -> Diagnosis:
+             *, views: Sequence[str] = ("a", "b", "c"), max_lag: int = 30,
+             refit_steps: int = REFIT_STEPS) -> Diagnosis:
     """Rank candidate effects three ways for a fitted model.
 
     Parameters
@@ -83,6 +87,9 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
         signals the days have and that the model lacks
     views : which views to compute (``"a"`` is always computed)
     max_lag : cross-correlation lags [samples]
+    refit_steps : Gauss-Newton steps of the predicted drop before a full refit of the
+        candidates significant at 5 % (:func:`~.score.refine_predictions`; 0: the
+        one-step prediction only)
     """
     p0 = problems[0]
     fams = sorted({family_of_node(MEASURED_NODE[o]) for o in p0.output_names if o in MEASURED_NODE})
@@ -96,6 +103,8 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
     candidates = list(candidates)
     sens = compute_sensitivities(problems, values, template, candidates)
     score = score_tests(sens, candidates)
+    score = refine_predictions(problems, values, template, candidates, score,
+                               float(sens.r @ sens.r), n_steps=refit_steps)
     names = [c.name for c in candidates if c.name in score]
     by = {c.name: c for c in candidates}
     # ---- views (b) and (c)

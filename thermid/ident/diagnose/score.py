@@ -13,12 +13,27 @@ batched simulation per day). With the existing parameters' directions projected 
   channel, Prais-Winsten), so that coloured residuals do not inflate it:
   ``LM = (r_w . s_w_perp)^2 / (sigma_w^2 s_w_perp . s_w_perp)`` ~ chi2(1) under the null.
   ``p_holm`` adjusts the p-values for testing several candidates (Holm).
+
+Predicted drop before a full refit (:func:`refit_prediction`). The one-step prediction
+above is exact only if the outputs are linear in the parameters. When the new term
+interacts with existing parameters that must move far (e.g. shell solar on a base fit
+that has cut the shell off from the cabin, ``UA_iw`` or ``C_w`` at a bound), it is low.
+For every candidate significant at 5 % (Holm) the prediction is therefore refined by a
+few (at most :data:`REFIT_STEPS`) bounded Levenberg-Marquardt (damped Gauss-Newton)
+steps on the new parameter and all existing free parameters, warm-started at the fit:
+each step is one batched finite-difference Jacobian per day and one batched evaluation
+of trial steps (four damping values and a half step); they stop when a step gains less
+than 0.01 % of the SSE. The result is labelled ``predicted_drop_method = "gauss_newton_<k>"``;
+the one-step value stays in ``linear_drop``. The steps start at the fit (candidate
+absent), so the first one is the one-step prediction evaluated on the model. It is a prediction *before* the full refit
+of :func:`~thermid.ident.diagnose.extend.extend` (which runs the engine to convergence
+and may go further).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import stats
@@ -30,6 +45,10 @@ from thermid.sim.parameters import ParameterSet
 
 RHO_MAX = 0.98
 """Cap of the lag-1 autocorrelation used to prewhiten [-]."""
+REFIT_STEPS = 8
+"""Most Gauss-Newton steps of the predicted drop before a full refit [-]."""
+REFIT_ALPHA = 0.05
+"""Candidates with ``p_holm`` below this get the Gauss-Newton prediction [-]."""
 
 
 @dataclass
@@ -217,6 +236,11 @@ class ScoreResult:
     sign_ok : ``beta_hat`` has the expected sign
     unexplained_fraction : |s_perp| / |s|, share of the sensitivity the existing
         parameters cannot mimic [-]
+    linear_drop : one-step (linearised) predicted drop [channel unit^2]
+    predicted_drop_method : ``"linear"`` or ``"gauss_newton_<k>"`` (k steps of
+        :func:`refit_prediction`)
+    refit_value : the candidate parameter after those steps [candidate unit] (NaN if
+        linear)
     """
 
     candidate: str
@@ -228,6 +252,9 @@ class ScoreResult:
     beta_hat: float
     sign_ok: bool
     unexplained_fraction: float
+    linear_drop: float = float("nan")
+    predicted_drop_method: str = "linear"
+    refit_value: float = float("nan")
 
     @property
     def significant(self) -> bool:
@@ -302,7 +329,8 @@ def score_tests(sens: Sensitivities, candidates: Sequence[Candidate]) -> dict[st
     out = {}
     for (n, stat, pv, drop, beta, frac), pa in zip(raw, adj, strict=True):
         out[n] = ScoreResult(n, stat, pv, float(pa), drop, drop / sse if sse > 0 else 0.0,
-                             beta, bool(np.sign(beta) == signs[n] or beta == 0.0), frac)
+                             beta, bool(np.sign(beta) == signs[n] or beta == 0.0), frac,
+                             linear_drop=drop)
     return out
 
 
@@ -310,3 +338,188 @@ def projected_sensitivities(sens: Sensitivities) -> dict[str, np.ndarray]:
     """Candidate sensitivities with the existing parameters' directions removed (OLS)."""
     Qo = _orth_basis(sens.J)
     return {n: project_out(Qo, v) for n, v in sens.s.items()}
+
+
+# ------------------------------------------------------------ prediction before a full refit
+@dataclass(frozen=True)
+class RefitPrediction:
+    """Outcome of :func:`refit_prediction`.
+
+    Attributes
+    ----------
+    candidate : candidate name
+    sse_before : SSE of the fit without the candidate [channel unit^2]
+    sse_after : SSE after the Gauss-Newton steps [channel unit^2]
+    value : the candidate parameter there [candidate unit]
+    steps : accepted steps [-]
+    values : every free parameter there, by result name (per-day as ``"name@day"``)
+    """
+
+    candidate: str
+    sse_before: float
+    sse_after: float
+    value: float
+    steps: int
+    values: dict[str, float]
+
+    @property
+    def drop(self) -> float:
+        """Predicted drop of the SSE before a full refit [channel unit^2]."""
+        return self.sse_before - self.sse_after
+
+
+def candidate_bounds(candidate: Candidate, problem) -> tuple[float, float]:
+    """Bounds of the candidate parameter when it is added [candidate unit]: its own
+    bounds; a sensor lag is at least one Euler sub-step (as :func:`~.extend.extend`)."""
+    p = candidate.parameter_object()
+    lo = float(p.min)
+    if candidate.kind == "sensor":
+        lo = max(lo, problem.dt_s / problem.n_sub)
+    return lo, float(p.max)
+
+
+def refit_prediction(problems: Sequence, values: Mapping[str, float], template: ParameterSet,
+                     candidate: Candidate, start: float | None = None, *,
+                     n_steps: int = REFIT_STEPS,
+                     rel_step: float = 1e-3, sse_before: float | None = None,
+                     damping: Sequence[float] = (1e-8, 1e-5, 1e-2, 1.0), rtol: float = 1e-4
+                     ) -> RefitPrediction:
+    """Predicted drop before a full refit: ``n_steps`` bounded, damped Gauss-Newton steps on
+    the candidate parameter and every existing free parameter (see the module docstring).
+
+    Parameters
+    ----------
+    problems : the days (fitted structure, without the candidate)
+    values : fitted values (``FitResult.values()``) [their units]
+    template : the fitter's parameter set
+    candidate : the candidate added
+    start : start of its parameter [candidate unit]; default the fit point (absent: 0,
+        a sensor lag at its lower bound), where the first step is the one-step
+        prediction of :func:`score_tests` evaluated on the model
+    n_steps : Gauss-Newton steps [-]
+    rel_step : relative finite-difference step [-]
+    sse_before : SSE of the fit without the candidate (computed if ``None``)
+    damping : Levenberg damping values tried in each step, on the column-scaled
+        problem (the best of them and of half the least-damped step is taken) [-]
+    rtol : stop when a step lowers the SSE by less than this fraction [-]
+    """
+    from scipy.optimize import lsq_linear
+
+    day_ids = [p.day_id for p in problems]
+    cols = _free_columns(template, day_ids)
+    by_name = {p.name: p for p in template.items_}
+    keys = [n if d is None else f"{n}@{d}" for n, d in cols]
+    x = np.array([float(values.get(k, values.get(n, by_name[n].value)))
+                  for k, (n, _) in zip(keys, cols, strict=True)])
+    lo = np.array([float(by_name[n].min) for n, _ in cols])
+    hi = np.array([float(by_name[n].max) for n, _ in cols])
+    clo, chi = candidate_bounds(candidate, problems[0])
+    absent = 0.0 if candidate.kind != "sensor" else clo
+    x = np.append(np.clip(x, lo, hi), float(np.clip(absent if start is None else start, clo, chi)))
+    lo, hi = np.append(lo, clo), np.append(hi, chi)
+    cols = [*cols, (candidate.parameter, None)]
+    models = [p if candidate.effect in p.model.effects else p.with_model(p.model.with_effects(candidate.effect))
+              for p in problems]
+    probe = probe_value(candidate, problems[0])
+
+    def residuals(X: np.ndarray) -> np.ndarray:
+        """(B, N) measured - predicted at every valid sample for the rows of X."""
+        out = []
+        for prob in models:
+            params = param_arrays(values, template, prob.day_id, batch=X.shape[0])
+            for j, (n, d) in enumerate(cols):
+                if d is None or d == prob.day_id:
+                    params[n] = X[:, j].copy()
+            sim = np.asarray(prob.simulate(params))
+            ok = np.isfinite(prob.measured)
+            out.append((prob.measured[None] - sim)[:, ok])
+        return np.concatenate(out, axis=1)
+
+    if sse_before is None:
+        base = x.copy()
+        base[-1] = absent
+        r_b = residuals(base[None])[0]
+        sse_before = float(r_b @ r_b)
+    steps = 0
+    sse_x = None
+    for _ in range(int(n_steps)):
+        h = rel_step * np.maximum(np.abs(x), 1e-6)
+        h[-1] = max(h[-1], 0.01 * abs(probe))
+        h = np.where(x + h > hi, -h, h)
+        X = np.repeat(x[None], 1 + x.size, axis=0)
+        X[1:] += np.diag(h)
+        with np.errstate(all="ignore"):
+            R = residuals(X)
+        ok_rows = np.isfinite(R).all(axis=1)
+        if not ok_rows[0]:
+            break
+        r0 = R[0]
+        sse_x = float(r0 @ r0)
+        with np.errstate(all="ignore"):
+            Jp = -(R[1:] - r0).T / h  # d prediction / d x, (N, p + 1)
+        Jp[:, ~ok_rows[1:]] = 0.0  # a perturbation the simulator cannot run: no direction
+        D = np.linalg.norm(Jp, axis=0)
+        D = np.where(D > 0, D, 1.0)
+        A = Jp / D
+        k = A.shape[1]
+        box = ((lo - x) * D, (hi - x) * D)
+        # one batch of trial points: Levenberg damping over four decades, and a half step
+        trials = []
+        for mu in damping:
+            sol = lsq_linear(np.vstack([A, np.sqrt(mu) * np.eye(k)]), np.r_[r0, np.zeros(k)],
+                             bounds=box, method="trf")
+            trials.append(sol.x / D)
+        trials.append(0.5 * trials[0])
+        T = np.clip(x[None] + np.array(trials), lo, hi)
+        with np.errstate(all="ignore"):
+            Rt = residuals(T)
+            sse_t = np.einsum("bn,bn->b", Rt, Rt)
+        sse_t = np.where(np.isfinite(sse_t), sse_t, np.inf)
+        b = int(np.argmin(sse_t))
+        if not sse_t[b] < sse_x:
+            break
+        gain = sse_x - float(sse_t[b])
+        x, sse_x = T[b], float(sse_t[b])
+        steps += 1
+        if gain < rtol * sse_x:
+            break
+    if sse_x is None:
+        r0 = residuals(x[None])[0]
+        sse_x = float(r0 @ r0)
+    names = [n if d is None else f"{n}@{d}" for n, d in cols]
+    return RefitPrediction(candidate.name, float(sse_before), sse_x, float(x[-1]), steps,
+                           dict(zip(names, map(float, x), strict=True)))
+
+
+def refine_predictions(problems: Sequence, values: Mapping[str, float], template: ParameterSet,
+                       candidates: Sequence[Candidate], scores: Mapping[str, ScoreResult],
+                       sse: float, *, n_steps: int = REFIT_STEPS, alpha: float = REFIT_ALPHA
+                       ) -> dict[str, ScoreResult]:
+    """Score results with the predicted drop of every candidate significant at ``alpha``
+    (Holm) replaced by :func:`refit_prediction` (when the steps lower the SSE below the
+    fit's); the others keep the one-step prediction (``predicted_drop_method="linear"``).
+
+    Parameters
+    ----------
+    problems, values, template : the fit (see :func:`compute_sensitivities`)
+    candidates : the candidates tested
+    scores : :func:`score_tests` of them
+    sse : SSE of the fit [channel unit^2]
+    n_steps : Gauss-Newton steps [-] (0: keep the one-step predictions)
+    alpha : significance level that selects the candidates [-]
+    """
+    out = dict(scores)
+    if n_steps <= 0:
+        return out
+    for c in candidates:
+        s = scores.get(c.name)
+        if s is None or not s.p_holm < alpha:
+            continue
+        pr = refit_prediction(problems, values, template, c, n_steps=n_steps, sse_before=sse)
+        if not pr.drop > 0:
+            continue
+        out[c.name] = replace(s, predicted_drop=pr.drop,
+                              predicted_share=pr.drop / sse if sse > 0 else 0.0,
+                              predicted_drop_method=f"gauss_newton_{pr.steps}",
+                              refit_value=pr.value)
+    return out
