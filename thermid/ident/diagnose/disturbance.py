@@ -8,7 +8,7 @@ interior mass, shell; coolant; catalyst) deviate by ``dT`` with linearised dynam
 where ``A(t)`` is the Jacobian of the node energy balances (every switched-on effect's
 numpy heat flow, finite-differenced along the trajectory) and ``d`` an unknown heat flow
 on node ``j``. The residual ``y - yhat`` of the measured node is the measurement. The
-state is discretised exactly (matrix exponential per sample); filterpy's
+state is discretised exactly (matrix exponential per sample, :func:`expm_batch`); filterpy's
 ``KalmanFilter.batch_filter`` and ``rts_smoother`` give the smoothed ``d_hat(t)``. The
 random-walk intensity is chosen by maximum likelihood over a short grid.
 
@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
-from scipy.linalg import expm
 
 from thermid.errors import ConfigError
 from thermid.ident.diagnose.candidates import FAMILIES, Candidate
@@ -74,6 +73,32 @@ class Linearisation:
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
 
+def expm_batch(M: np.ndarray, order: int = 14) -> np.ndarray:
+    """Matrix exponentials of a stack of small matrices (T, n, n), vectorised.
+
+    Scaling and squaring: every matrix is scaled by ``2^-s`` to a 1-norm <= 0.5, the
+    Taylor series is summed to ``order`` terms (truncation error below
+    ``0.5^15 / 15! ~ 2e-17`` relative) and the result squared ``s`` times. The per-sample
+    loop over :func:`scipy.linalg.expm` cost ~1 ms a matrix; this is a few matmuls over
+    the whole stack.
+    """
+    M = np.asarray(M, dtype=float)
+    nrm = np.abs(M).sum(axis=-2).max(axis=-1)
+    s = np.maximum(0, np.ceil(np.log2(np.maximum(nrm, 1e-300) / 0.5))).astype(int)
+    X = M / np.exp2(s)[:, None, None]
+    n = M.shape[-1]
+    eye = np.broadcast_to(np.eye(n), M.shape)
+    E = eye.copy()
+    term = eye.copy()
+    for k in range(1, order + 1):
+        term = term @ X / k
+        E = E + term
+    for j in range(int(s.max()) if s.size else 0):
+        sq = s > j
+        E[sq] = E[sq] @ E[sq]
+    return E
+
+
 def _unmeasured_transitions(lin: Linearisation, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample exact (zero-order hold) discretisation of the unmeasured nodes driven by
     the measured node, ``dx_u/dt = A_uu x_u + A_u0 x_0``: (Phi_u, Gamma_u) (cached)."""
@@ -81,16 +106,11 @@ def _unmeasured_transitions(lin: Linearisation, dt: float) -> tuple[np.ndarray, 
     if key not in lin._cache:
         T, n, _ = lin.A.shape
         u = n - 1
-        Phi = np.empty((T, u, u))
-        Gam = np.empty((T, u))
-        M = np.zeros((n, n))
-        for k in range(T):
-            M[:u, :u] = lin.A[k, 1:, 1:] * dt
-            M[:u, u] = lin.A[k, 1:, 0] * dt
-            E = expm(M)
-            Phi[k] = E[:u, :u]
-            Gam[k] = E[:u, u]
-        lin._cache[key] = (Phi, Gam)
+        M = np.zeros((T, n, n))
+        M[:, :u, :u] = lin.A[:, 1:, 1:] * dt
+        M[:, :u, u] = lin.A[:, 1:, 0] * dt
+        E = expm_batch(M)
+        lin._cache[key] = (E[:, :u, :u].copy(), E[:, :u, u].copy())
     return lin._cache[key]
 
 
@@ -202,16 +222,11 @@ class DisturbanceEstimate:
 def _transitions(lin: Linearisation, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Per-sample (Phi, Gamma): exact discretisation of dT/dt = A T + w over ``dt``."""
     T, n, _ = lin.A.shape
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, n:] = np.eye(n) * dt
-    Phi = np.empty((T, n, n))
-    Gam = np.empty((T, n, n))
-    for k in range(T):
-        M[:n, :n] = lin.A[k] * dt
-        E = expm(M)
-        Phi[k] = E[:n, :n]
-        Gam[k] = E[:n, n:]
-    return Phi, Gam
+    M = np.zeros((T, 2 * n, 2 * n))
+    M[:, :n, n:] = np.eye(n) * dt
+    M[:, :n, :n] = lin.A * dt
+    E = expm_batch(M)
+    return E[:, :n, :n].copy(), E[:, :n, n:].copy()
 
 
 def _kf_day(lin: Linearisation, trans, node: str, r: np.ndarray, extra: np.ndarray, dt: float,

@@ -29,7 +29,12 @@ from thermid.sim.effects import load_effect_file, registered_effects
 
 
 def day_metrics(problems: Sequence, values: Mapping[str, float], template) -> dict:
-    """day -> channel -> metrics of the free-run prediction."""
+    """day -> channel -> metrics of the free-run prediction. A per-day parameter the
+    values lack (a held-out day's initial state) starts from the day's first measurement
+    (:func:`~thermid.ident.diagnose.lakefit.values_for`), not from the template's value."""
+    from thermid.ident.diagnose.lakefit import values_for
+
+    values = values_for(values, template, problems)
     out = {}
     for p in problems:
         pred = np.asarray(p.simulate(param_arrays(values, template, p.day_id)))[0]

@@ -1,13 +1,28 @@
-"""A fitted cabin model back on its lake days, as the problems the diagnosis works on.
+"""A fitted model back on its lake days, as the problems the diagnosis works on.
 
-:func:`fit_days` reads a fit result (``thermid fit cabin``), rebuilds the
-:class:`~thermid.ident.sim_problem.SimDayProblem` of every lake day it names (or of the
-days asked for) with the fit's settings - step, sub-steps, effects switched on, sky
-model - and converts each to a
-:class:`~thermid.ident.diagnose.vehicle_problem.VehicleDayProblem` (:func:`from_sim_problem`)
-that can switch candidate effects on. Values and template are the fit's: shared
-parameters with their ``vary`` flags, per-day initial states (``T_i0@<day>``); a day the
-fit did not use starts from its first measurement.
+:func:`fit_days` reads a fit result and rebuilds every lake day it names (or the days
+asked for) with the fit's settings, as a
+:class:`~thermid.ident.diagnose.vehicle_problem.VehicleDayProblem` that can switch
+candidate effects on. Three kinds of fit (:func:`fit_kind`):
+
+``cabin`` (``thermid fit cabin``, ``thermid extend``)
+    the :class:`~thermid.ident.sim_problem.SimDayProblem` of each day with the fit's
+    step, sub-steps, effects and sky model, converted by :func:`from_sim_problem`;
+``coolant`` (``thermid fit coolant``, Eq. (3.13))
+    the :class:`~thermid.ident.coolant.PowertrainDayProblem` of
+    :func:`~thermid.ident.coolant.coolant_problem` (1 Hz, prescribed inputs of
+    :func:`~thermid.ident.coolant.prescribed_inputs`), converted by
+    :func:`from_powertrain_problem`;
+``catalyst`` (``thermid fit catalyst``, cool-down of Eq. (3.21))
+    the engine-off segments of :func:`~thermid.ident.catalyst.cooldown_problems`; a fit
+    lists them as ``"<vehicle>/<test_day>#off<k>"``, a day without ``#`` gives all its
+    segments.
+
+The structure is the fit's ``model_structure["effects"]`` (so a fit extended by
+``thermid extend`` comes back with the added effect). Values and template are the
+fit's: shared parameters with their ``vary`` flags, per-day initial states
+(``T_i0@<day>``, ``T_cool0@<day>``, ``T_cat0@<day>#off<k>``); a day the fit did not use
+starts from its first measurement.
 """
 
 from __future__ import annotations
@@ -66,6 +81,56 @@ def from_sim_problem(sp: SimDayProblem, *, timezone: str | None = None) -> Vehic
         base_parameters=sp.base_parameters, data_hash=sp.data_hash)
 
 
+def from_powertrain_problem(pp, effects: Sequence[str] | None = None, *,
+                            start_hour: float | None = None) -> VehicleDayProblem:
+    """A coolant or catalyst lake day (:class:`~thermid.ident.coolant.PowertrainDayProblem`)
+    as a :class:`VehicleDayProblem`: same inputs, measurement, step and sub-steps; the
+    per-day initial state (``T_cool0`` / ``T_cat0`` [degC]) sets the output node, the
+    other states start at the model default (ambient), as in the powertrain problem.
+
+    Parameters
+    ----------
+    pp : the powertrain day problem
+    effects : effects of the model (default the problem's)
+    start_hour : local clock time of the first sample [h], for segment labels
+    """
+    from thermid.sim.model import VehicleModel
+
+    out = pp.output_names[0]
+    initial = {k: float(v) for k, v in pp.initial.items()}
+    g = pp.initial_guess(pp.state_parameter)
+    if g is not None:
+        initial[out] = float(g)
+    inputs = pd.DataFrame(pp.inputs)
+    return VehicleDayProblem(
+        pp.day_id, inputs, pp.measured,
+        model=VehicleModel(effects=tuple(effects or pp.effects), control="prescribed"),
+        output_names=pp.output_names, dt_s=pp.dt_s, n_sub=pp.n_sub, initial=initial,
+        channels=inputs, start_hour=start_hour,
+        initial_parameters={pp.state_parameter: (out,)},
+        base_parameters=pp.base_parameters, data_hash=pp.data_hash)
+
+
+FIT_KINDS: tuple[str, ...] = ("cabin", "coolant", "catalyst")
+"""Fit results :func:`fit_days` can rebuild."""
+
+
+def fit_kind(fit: FitResult) -> str:
+    """``"cabin"``, ``"coolant"`` or ``"catalyst"``: the cabin settings or model name mark a
+    cabin fit; otherwise ``model_structure["nodes"]`` (``["coolant"]`` from ``thermid fit
+    coolant``, ``["catalyst"]`` from ``thermid fit catalyst``); a result with neither is
+    read as a cabin fit."""
+    ms = fit.model_structure or {}
+    if "cabin" in (fit.settings or {}) or ms.get("model") == "cabin_3node":
+        return "cabin"
+    nodes = list(ms.get("nodes") or [])
+    if nodes == ["coolant"]:
+        return "coolant"
+    if nodes == ["catalyst"]:
+        return "catalyst"
+    return "cabin"
+
+
 def fit_template(fit: FitResult) -> ParameterSet:
     """The fitter's parameter set of a fit result: the shared parameters (values, bounds,
     ``vary``) and one entry per per-day parameter (``per_day=True``)."""
@@ -78,9 +143,21 @@ def fit_template(fit: FitResult) -> ParameterSet:
 
 def fit_effects(fit: FitResult) -> tuple[str, ...]:
     """Effects switched on in a fit: ``model_structure["effects"]``, else the cabin
-    settings' ``effects``, else the cabin default."""
+    settings' ``effects``, else the default of the fit's kind (cabin: the thesis cabin;
+    coolant: Eq. (3.13); catalyst: Eq. (3.21))."""
     eff = fit.model_structure.get("effects") or fit.settings.get("cabin", {}).get("effects")
-    return tuple(eff) if eff else tuple(CABIN_EFFECTS_DEFAULT)
+    if eff:
+        return tuple(eff)
+    kind = fit_kind(fit)
+    if kind == "coolant":
+        from thermid.ident.coolant import COOLANT_EFFECTS
+
+        return tuple(COOLANT_EFFECTS)
+    if kind == "catalyst":
+        from thermid.ident.catalyst import CATALYST_EFFECTS
+
+        return tuple(CATALYST_EFFECTS)
+    return tuple(CABIN_EFFECTS_DEFAULT)
 
 
 def load_fit(path: str | Path) -> FitResult:
@@ -111,6 +188,7 @@ class FitDays:
     problems : one :class:`VehicleDayProblem` per day, in the order asked for
     effects : effects switched on
     scenarios : day_id -> manifest scenario
+    kind : :func:`fit_kind` of the fit
     """
 
     fit: FitResult
@@ -119,6 +197,7 @@ class FitDays:
     problems: list[VehicleDayProblem]
     effects: tuple[str, ...]
     scenarios: dict[str, str]
+    kind: str = "cabin"
 
 
 def _keys(days: str | Sequence[str] | None, fit: FitResult) -> list[tuple[str, str]]:
@@ -133,9 +212,54 @@ def _keys(days: str | Sequence[str] | None, fit: FitResult) -> list[tuple[str, s
     return list(keys or [])
 
 
+def _start_hour(frame: pd.DataFrame, rep: Mapping[str, Any]) -> float | None:
+    if "time_utc" not in frame.columns or not len(frame):
+        return None
+    t0 = pd.Timestamp(frame["time_utc"].iloc[0])
+    tz = (rep.get("manifest", rep) or {}).get("timezone")
+    if tz and t0.tzinfo is not None:
+        t0 = t0.tz_convert(tz)
+    return t0.hour + t0.minute / 60.0 + t0.second / 3600.0
+
+
+def _powertrain_days(lake: str | Path, res: FitResult, keys: Sequence[tuple[str, str]],
+                     kind: str, effects: tuple[str, ...]
+                     ) -> tuple[list[VehicleDayProblem], dict[str, str]]:
+    """Coolant days or catalyst cool-down segments of ``keys`` (test days may carry a
+    ``#off<k>`` segment suffix)."""
+    from thermid.ident.cabin import _scenario, day_hash, load_day
+    from thermid.ident.catalyst import cooldown_problems
+    from thermid.ident.coolant import coolant_problem
+
+    probs, scen = [], {}
+    for v, t in keys:
+        test_day, _, seg = t.partition("#")
+        frame, rep = load_day(lake, v, test_day)
+        frame = frame.reset_index(drop=True)
+        day_id = f"{v}/{test_day}"
+        if kind == "coolant":
+            pps = [coolant_problem(day_id, frame, data_hash=day_hash(rep))]
+        else:
+            min_len = float(res.settings.get("min_cooldown_s", 300.0))
+            pps = cooldown_problems(day_id, frame, min_len_s=min_len, data_hash=day_hash(rep))
+            if seg:
+                pps = [p for p in pps if p.day_id == f"{day_id}#{seg}"]
+            if not pps:
+                raise FitError(f"{day_id}: no engine-off catalyst cool-down segment"
+                               + (f" {seg!r}" if seg else "") + " in the lake day")
+        # clock labels for whole days; a segment's own clock is not kept by the problem
+        h0 = _start_hour(frame, rep) if kind == "coolant" else None
+        for pp in pps:
+            vp = from_powertrain_problem(pp, effects, start_hour=h0)
+            probs.append(vp)
+            scen[vp.day_id] = _scenario(rep)
+    return probs, scen
+
+
 def fit_days(lake: str | Path, fit: FitResult | str | Path,
              days: str | Sequence[str] | None = None) -> FitDays:
-    """Rebuild the lake days of a cabin fit with its structure and parameter values.
+    """Rebuild the lake days of a cabin, coolant or catalyst fit with its structure and
+    parameter values (see the module docstring).
 
     Parameters
     ----------
@@ -146,7 +270,8 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
 
     Raises
     ------
-    FitError : a day is not in the lake (every missing day is named)
+    FitError : a day is not in the lake (every missing day is named), or a catalyst day
+        has no cool-down segment
     """
     from thermid.ident.cabin import (
         ThermalMassFitter,
@@ -158,20 +283,25 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     from thermid.pipelines.lake import list_days
 
     res = fit if isinstance(fit, FitResult) else load_fit(fit)
+    kind = fit_kind(res)
     keys = _keys(days, res)
     have = {(k.vehicle, k.test_day) for k in list_days(lake)}
-    missing = [f"{v}/{t}" for v, t in keys if (v, t) not in have]
+    missing = [f"{v}/{t}" for v, t in keys if (v, t.partition("#")[0]) not in have]
     if missing:
         raise FitError(f"days not in the lake {lake}: {', '.join(missing)} "
                        "(ingest them, or pass --days)")
-    cab = dict(res.settings.get("cabin", {}))
     effects = fit_effects(res)
+    template = fit_template(res)
+    values = dict(res.values())
+    if kind in ("coolant", "catalyst"):
+        probs, scen = _powertrain_days(lake, res, keys, kind, effects)
+        return FitDays(res, template, values_for(values, template, probs), probs, effects,
+                       scen, kind)
+    cab = dict(res.settings.get("cabin", {}))
     fitter = ThermalMassFitter(
         step_s=float(cab.get("step_s", res.model_structure.get("step_s", 10.0))),
         n_sub=cab.get("n_sub"), effects=effects,
         vary_initial_states=bool(cab.get("vary_initial_states", False)))
-    template = fit_template(res)
-    values = dict(res.values())
     probs, scen = [], {}
     for v, t in keys:
         frame, rep = load_day(lake, v, t)
@@ -181,14 +311,10 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
                                  sky_temp=sky)
         tz = (rep.get("manifest", rep) or {}).get("timezone")
         vp = from_sim_problem(sp, timezone=tz)
-        for p in template.items_:
-            key = f"{p.name}@{vp.day_id}"
-            if p.per_day and key not in values:
-                g = vp.initial_guess(p.name)
-                values[key] = float(p.value if g is None else g)
         probs.append(vp)
         scen[vp.day_id] = sc
-    return FitDays(res, template, values, probs, effects, scen)
+    return FitDays(res, template, values_for(values, template, probs), probs, effects, scen,
+                   kind)
 
 
 def values_for(values: Mapping[str, float], template: ParameterSet,
