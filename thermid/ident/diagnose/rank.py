@@ -88,8 +88,8 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
     views : which views to compute (``"a"`` is always computed)
     max_lag : cross-correlation lags [samples]
     refit_steps : Gauss-Newton steps of the predicted drop before a full refit of the
-        candidates significant at 5 % (:func:`~.score.refine_predictions`; 0: the
-        one-step prediction only)
+        candidates significant at 5 % and the three leading ones
+        (:func:`~.score.refine_predictions`; 0: the one-step prediction only)
     """
     p0 = problems[0]
     fams = sorted({family_of_node(MEASURED_NODE[o]) for o in p0.output_names if o in MEASURED_NODE})

@@ -11,14 +11,19 @@ batched simulation per day). With the existing parameters' directions projected 
 * predicted parameter: ``beta_hat = (r . s_perp) / (s_perp . s_perp)`` [parameter unit];
 * LM statistic on AR(1)-prewhitened residuals and sensitivities (one AR(1) per day and
   channel, Prais-Winsten), so that coloured residuals do not inflate it:
-  ``LM = (r_w . s_w_perp)^2 / (sigma_w^2 s_w_perp . s_w_perp)`` ~ chi2(1) under the null.
+  ``LM = (r_w . s_w_perp)^2 / V`` ~ chi2(1) under the null, with ``V`` the larger of
+  ``sigma_w^2 s_w_perp . s_w_perp`` and the heteroscedasticity- and
+  autocorrelation-consistent (Newey-West) variance of the score
+  (:func:`score_hac_variance`): colour the AR(1) leaves does not make a candidate
+  significant.
   ``p_holm`` adjusts the p-values for testing several candidates (Holm).
 
 Predicted drop before a full refit (:func:`refit_prediction`). The one-step prediction
 above is exact only if the outputs are linear in the parameters. When the new term
 interacts with existing parameters that must move far (e.g. shell solar on a base fit
 that has cut the shell off from the cabin, ``UA_iw`` or ``C_w`` at a bound), it is low.
-For every candidate significant at 5 % (Holm) the prediction is therefore refined by a
+For every candidate significant at 5 % (Holm), and for the three largest one-step
+predictions, the prediction is therefore refined by a
 few (at most :data:`REFIT_STEPS`) bounded Levenberg-Marquardt (damped Gauss-Newton)
 steps on the new parameter and all existing free parameters, warm-started at the fit:
 each step is one batched finite-difference Jacobian per day and one batched evaluation
@@ -49,6 +54,8 @@ REFIT_STEPS = 8
 """Most Gauss-Newton steps of the predicted drop before a full refit [-]."""
 REFIT_ALPHA = 0.05
 """Candidates with ``p_holm`` below this get the Gauss-Newton prediction [-]."""
+REFIT_TOP = 3
+"""So do the candidates with the largest one-step predictions, this many [-]."""
 
 
 @dataclass
@@ -279,6 +286,39 @@ def holm(p: Sequence[float]) -> np.ndarray:
     return adj
 
 
+def hac_bandwidth(n: int) -> int:
+    """Bartlett-kernel bandwidth of :func:`score_hac_variance` for a block of ``n``
+    samples: ``floor(sqrt(n))`` lags [samples] (wide, as the residual of a slightly wrong
+    model is correlated over the plant's time constants, not over a few samples)."""
+    return int(np.sqrt(max(n, 0)))
+
+
+def score_hac_variance(u: np.ndarray, blocks: Sequence[tuple]) -> float:
+    """Long-run (Newey-West, Bartlett kernel) variance of the score ``sum u`` with
+    ``u = r_w s_w_perp`` (prewhitened residual times prewhitened projected sensitivity),
+    summed over independent blocks (day, channel).
+
+    ``V = sum_blocks [g_0 + 2 sum_{k=1..L} (1 - k / (L + 1)) g_k]``,
+    ``g_k = sum_t u_t u_{t-k}``, L = :func:`hac_bandwidth`. Under the null with white
+    prewhitened residuals it equals ``sigma^2 |s_w_perp|^2``; when a small structural
+    mismatch leaves residual colour that AR(1) does not remove (a non-uniform cabin, probe
+    lags, logger resolution on testbench days), the score's variance is larger and the
+    plain LM statistic would call almost any slow candidate significant.
+    """
+    total = 0.0
+    for _, _, _, sl in blocks:
+        ub = u[sl]
+        n = ub.size
+        if n == 0:
+            continue
+        L = min(hac_bandwidth(n), n - 1)
+        v = float(ub @ ub)
+        for k in range(1, L + 1):
+            v += 2.0 * (1.0 - k / (L + 1.0)) * float(ub[k:] @ ub[:-k])
+        total += max(v, 0.0)
+    return total
+
+
 def score_tests(sens: Sensitivities, candidates: Sequence[Candidate]) -> dict[str, ScoreResult]:
     """Score test of every candidate with a sensitivity (see module docstring).
 
@@ -319,7 +359,8 @@ def score_tests(sens: Sensitivities, candidates: Sequence[Candidate]) -> dict[st
         so = project_out(Qo, sens.s[n])
         ss_w = float(swp @ swp)
         ss_o = float(so @ so)
-        stat = (float(rwp @ swp) ** 2 / (sigma2 * ss_w)) if ss_w > 0 and sigma2 > 0 else 0.0
+        var = max(sigma2 * ss_w, score_hac_variance(rwp * swp, sens.blocks))
+        stat = (float(rwp @ swp) ** 2 / var) if ss_w > 0 and var > 0 else 0.0
         g = float(sens.r @ so)
         drop = g * g / ss_o if ss_o > 0 else 0.0
         beta = g / ss_o if ss_o > 0 else 0.0
@@ -493,11 +534,12 @@ def refit_prediction(problems: Sequence, values: Mapping[str, float], template: 
 
 def refine_predictions(problems: Sequence, values: Mapping[str, float], template: ParameterSet,
                        candidates: Sequence[Candidate], scores: Mapping[str, ScoreResult],
-                       sse: float, *, n_steps: int = REFIT_STEPS, alpha: float = REFIT_ALPHA
-                       ) -> dict[str, ScoreResult]:
+                       sse: float, *, n_steps: int = REFIT_STEPS, alpha: float = REFIT_ALPHA,
+                       top: int = REFIT_TOP) -> dict[str, ScoreResult]:
     """Score results with the predicted drop of every candidate significant at ``alpha``
-    (Holm) replaced by :func:`refit_prediction` (when the steps lower the SSE below the
-    fit's); the others keep the one-step prediction (``predicted_drop_method="linear"``).
+    (Holm) and of the ``top`` largest one-step predictions replaced by
+    :func:`refit_prediction` (when the steps lower the SSE below the fit's); the others
+    keep the one-step prediction (``predicted_drop_method="linear"``).
 
     Parameters
     ----------
@@ -507,13 +549,17 @@ def refine_predictions(problems: Sequence, values: Mapping[str, float], template
     sse : SSE of the fit [channel unit^2]
     n_steps : Gauss-Newton steps [-] (0: keep the one-step predictions)
     alpha : significance level that selects the candidates [-]
+    top : also refine this many of the largest one-step predictions [-] (the ranking of
+        view (a) is by predicted drop, so a candidate the one-step prediction underrates
+        still gets its chance)
     """
     out = dict(scores)
     if n_steps <= 0:
         return out
+    lead = set(sorted((n for n in scores), key=lambda n: (-scores[n].linear_drop, n))[:max(top, 0)])
     for c in candidates:
         s = scores.get(c.name)
-        if s is None or not s.p_holm < alpha:
+        if s is None or not (s.p_holm < alpha or c.name in lead):
             continue
         pr = refit_prediction(problems, values, template, c, n_steps=n_steps, sse_before=sse)
         if not pr.drop > 0:
