@@ -2,7 +2,10 @@
 
 Every command rebuilds the lake days of a fit result (:func:`~thermid.ident.diagnose.lakefit.fit_days`:
 the fit's days unless ``--days``, its effects and parameter values), prints a readable
-table and writes deterministic JSON (sorted keys, no timestamps).
+table and writes deterministic JSON (sorted keys, no timestamps). The fit may be a cabin
+fit (``thermid fit cabin``), a coolant fit (``thermid fit coolant``, Eq. (3.13)) or a
+catalyst cool-down fit (``thermid fit catalyst``, Eq. (3.21)); the candidates are those
+of the measured node's family.
 """
 
 from __future__ import annotations
@@ -136,7 +139,7 @@ def diagnose_cmd(
     doc = {"schema_version": 1, "kind": "thermid.diagnosis", "fit": str(fit),
            "days": [{"id": p.day_id, "hash": p.data_hash, "scenario": fd.scenarios.get(p.day_id, "")}
                     for p in fd.problems],
-           "effects": list(fd.effects), **dg.to_dict(),
+           "model_kind": fd.kind, "effects": list(fd.effects), **dg.to_dict(),
            "localise": {"worst_segments": [s.to_dict() for s in segs], "regimes": regimes,
                         "cross_correlations": xc, "whiteness": white.to_dict()}}
     write_json_atomic(out, to_jsonable(doc))
@@ -193,12 +196,14 @@ def extend_cmd(
         _fail(exc)
     effs = list(ext.problems[0].model.effects)
     old = fd.fit
-    cab = {**old.settings.get("cabin", {}), "effects": effs,
-           "sensor_lag": "sensor_lag" in effs}
-    res = replace(ext.result, model_structure={**old.model_structure, "effects": effs,
-                                               "sensor_lag": "sensor_lag" in effs},
-                  settings={**ext.result.settings, "cabin": cab,
-                            "extended_from": str(fit), "added_effect": ext.candidate.effect})
+    settings = {**old.settings, **ext.result.settings, "extended_from": str(fit),
+                "added_effect": ext.candidate.effect}
+    structure = {**old.model_structure, "effects": effs}
+    if fd.kind == "cabin":
+        settings["cabin"] = {**old.settings.get("cabin", {}), "effects": effs,
+                             "sensor_lag": "sensor_lag" in effs}
+        structure["sensor_lag"] = "sensor_lag" in effs
+    res = replace(ext.result, model_structure=structure, settings=settings)
     con = _console()
     b, a = ext.before, ext.after
     from rich.table import Table

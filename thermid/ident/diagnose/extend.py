@@ -1,5 +1,8 @@
 """Add a candidate effect, refit with a warm start, and compare before and after.
 
+The refit starts from the fit (and the new parameter's start value) and, by default,
+also from the existing parameters' prior values; the better of the two is kept.
+
 Before/after: fit % and RMSE per day and channel, held-out RMSE, residual whiteness,
 the segment waterfall (SSE of the worst segments before vs after), ΔAIC, ΔBIC and the
 likelihood-ratio test ``LR = n_eff ln(SSE_0 / SSE_1) ~ chi2(k)`` with the effective
@@ -18,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from thermid.errors import FitError
 from thermid.ident.diagnose.candidates import Candidate, candidate_from_effect
 from thermid.ident.diagnose.lineage import append_lineage
 from thermid.ident.diagnose.localise import acf_with_bounds, worst_segments
@@ -128,8 +132,9 @@ def resolve_candidate(effect: str | Candidate | None = None, effect_file: str | 
 def extend(problems: Sequence, result: FitResult, template, effect: str | Candidate | None = None,
            *, effect_file: str | Path | None = None, heldout: Sequence = (),
            start_value: float | None = None, fitter_kwargs: Mapping | None = None,
-           lineage: str | Path | None = None, why: str = "", model_name: str = "model"
-           ) -> Extension:
+           lineage: str | Path | None = None, why: str = "", model_name: str = "model",
+           warm_values: Mapping[str, float] | None = None,
+           restart_from_prior: bool = True) -> Extension:
     """Add ``effect`` to the model, refit warm-started from ``result``, compare.
 
     Parameters
@@ -146,6 +151,14 @@ def extend(problems: Sequence, result: FitResult, template, effect: str | Candid
     lineage : JSON Lines file to record the decision in (``None``: not recorded)
     why : the diagnosis behind the change, for the lineage
     model_name : model name in the lineage
+    warm_values : start values by result name that replace the fit's (e.g. the
+        parameter vector of the diagnosis's prediction before a full refit,
+        ``Diagnosis.extras["refit_predictions"][name].values``) [their units]; without
+        them the refit starts at the fit and ``start_value``
+    restart_from_prior : also refit from the existing shared parameters' values before
+        the base fit (their ``init_value``, the prior) and keep the fit with the lower
+        SSE: from a degenerate base fit (e.g. the shell cut off from the cabin when the
+        days carry sun the base model lacks) the warm start alone can stall
     """
     cand = resolve_candidate(effect, effect_file)
     p = cand.parameter_object()
@@ -160,8 +173,24 @@ def extend(problems: Sequence, result: FitResult, template, effect: str | Candid
     new_h = [d.with_model(d.model.with_effects(cand.effect)) for d in heldout]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res2 = GreyBoxFitter(tmpl2, **dict(fitter_kwargs or {})).fit(
-            new, warm_start=result, model_structure={"effects": list(new[0].model.effects)})
+        base_vals = {**result.values(), **dict(warm_values or {})}
+        starts = [result if not warm_values else _WarmValues(base_vals)]
+        prior = {q.name: float(q.init_value) for q in template.items_
+                 if q.vary and not q.per_day and q.init_value is not None}
+        if restart_from_prior and prior:
+            starts.append(_WarmValues({**base_vals, **prior}))
+        res2, err = None, None
+        for warm in starts:
+            try:
+                r = GreyBoxFitter(tmpl2, **dict(fitter_kwargs or {})).fit(
+                    new, warm_start=warm, model_structure={"effects": list(new[0].model.effects)})
+            except (FitError, ValueError) as exc:  # a start the simulator cannot run
+                err = exc
+                continue
+            if res2 is None or r.chi2 < res2.chi2:
+                res2 = r
+        if res2 is None:
+            raise FitError(f"refit with {cand.name} failed from every start: {err}") from err
     before = summary(result, problems, template, heldout)
     after = summary(res2, new, tmpl2, new_h)
     k = res2.n_free - result.n_free
@@ -185,6 +214,16 @@ def extend(problems: Sequence, result: FitResult, template, effect: str | Candid
                         "delta_aic": ext.delta_aic, "delta_bic": ext.delta_bic,
                         "lr_p_value": lr_p, "accepted": accepted, "reason": reason}, lineage)
     return ext
+
+
+@dataclass(frozen=True)
+class _WarmValues:
+    """Start values by result name, in the shape :meth:`GreyBoxFitter.fit` reads."""
+
+    data: Mapping[str, float]
+
+    def values(self) -> dict[str, float]:
+        return dict(self.data)
 
 
 def _lean(m: dict) -> dict:

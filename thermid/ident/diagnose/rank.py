@@ -103,8 +103,9 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
     candidates = list(candidates)
     sens = compute_sensitivities(problems, values, template, candidates)
     score = score_tests(sens, candidates)
+    refits: dict = {}
     score = refine_predictions(problems, values, template, candidates, score,
-                               float(sens.r @ sens.r), n_steps=refit_steps)
+                               float(sens.r @ sens.r), n_steps=refit_steps, store=refits)
     names = [c.name for c in candidates if c.name in score]
     by = {c.name: c for c in candidates}
     # ---- views (b) and (c)
@@ -192,4 +193,5 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
     if best is not None and not score[best].sign_ok:
         st.append(f"{best}: the predicted parameter {score[best].beta_hat:.3g} has the wrong sign")
     return Diagnosis(rows, ra, best, conf, st, float(sens.r @ sens.r),
-                     {**extras, "sensitivities": sens, "score": score, "disturbance_fits": dist})
+                     {**extras, "sensitivities": sens, "score": score, "disturbance_fits": dist,
+                      "refit_predictions": refits})

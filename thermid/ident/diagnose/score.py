@@ -30,7 +30,10 @@ each step is one batched finite-difference Jacobian per day and one batched eval
 of trial steps (four damping values and a half step); they stop when a step gains less
 than 0.01 % of the SSE. The result is labelled ``predicted_drop_method = "gauss_newton_<k>"``;
 the one-step value stays in ``linear_drop``. The steps start at the fit (candidate
-absent), so the first one is the one-step prediction evaluated on the model. It is a prediction *before* the full refit
+absent), so the first one is the one-step prediction evaluated on the model, and - as
+the refit of :func:`~thermid.ident.diagnose.extend.extend` - also at the existing
+parameters' prior values (the better end point is kept): from a degenerate base fit the
+path from the fit alone can stall at a bound. It is a prediction *before* the full refit
 of :func:`~thermid.ident.diagnose.extend.extend` (which runs the engine to convergence
 and may go further).
 """
@@ -535,7 +538,8 @@ def refit_prediction(problems: Sequence, values: Mapping[str, float], template: 
 def refine_predictions(problems: Sequence, values: Mapping[str, float], template: ParameterSet,
                        candidates: Sequence[Candidate], scores: Mapping[str, ScoreResult],
                        sse: float, *, n_steps: int = REFIT_STEPS, alpha: float = REFIT_ALPHA,
-                       top: int = REFIT_TOP) -> dict[str, ScoreResult]:
+                       top: int = REFIT_TOP, store: dict | None = None,
+                       restart_from_prior: bool = True) -> dict[str, ScoreResult]:
     """Score results with the predicted drop of every candidate significant at ``alpha``
     (Holm) and of the ``top`` largest one-step predictions replaced by
     :func:`refit_prediction` (when the steps lower the SSE below the fit's); the others
@@ -552,18 +556,30 @@ def refine_predictions(problems: Sequence, values: Mapping[str, float], template
     top : also refine this many of the largest one-step predictions [-] (the ranking of
         view (a) is by predicted drop, so a candidate the one-step prediction underrates
         still gets its chance)
+    store : if given, candidate name -> :class:`RefitPrediction` of the refined ones
+        (their parameter vectors can warm-start :func:`~.extend.extend`)
+    restart_from_prior : also step from the existing shared parameters' values before the
+        base fit (``init_value``), as :func:`~.extend.extend` does, and keep the lower SSE
     """
     out = dict(scores)
     if n_steps <= 0:
         return out
+    prior = {q.name: float(q.init_value) for q in template.items_
+             if q.vary and not q.per_day and q.init_value is not None} if restart_from_prior else {}
     lead = set(sorted((n for n in scores), key=lambda n: (-scores[n].linear_drop, n))[:max(top, 0)])
     for c in candidates:
         s = scores.get(c.name)
         if s is None or not (s.p_holm < alpha or c.name in lead):
             continue
         pr = refit_prediction(problems, values, template, c, n_steps=n_steps, sse_before=sse)
+        if prior:  # the second start of extend(): the existing parameters' prior values
+            pr2 = refit_prediction(problems, {**values, **prior}, template, c, n_steps=n_steps,
+                                   sse_before=sse)
+            pr = pr2 if pr2.sse_after < pr.sse_after else pr
         if not pr.drop > 0:
             continue
+        if store is not None:
+            store[c.name] = pr
         out[c.name] = replace(s, predicted_drop=pr.drop,
                               predicted_share=pr.drop / sse if sse > 0 else 0.0,
                               predicted_drop_method=f"gauss_newton_{pr.steps}",
