@@ -50,7 +50,6 @@ stages:
       deps:
         - lake
         - results/fits/${key}.json
-        - results/validation/${key}.json
         - thermid/ident
       params:
         - diagnose.${key}

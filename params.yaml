@@ -24,5 +24,6 @@ validate:
   cabin: {}
 diagnose:
   cabin: {}
+  coolant: {}
 report:
   max-heldout-days: 6
