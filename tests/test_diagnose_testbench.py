@@ -52,6 +52,7 @@ TM = {"lead_s": 60.0, "heat_s": 900.0, "cool_s": 600.0}
 SOAK = {"hours": 4.0, "start_hour": 8}
 CRUISE = {"duration_s": 1200.0, "fan_setting": 0.0, "ambient_degC": -5.0}
 COOL = {"duration_s": 900.0}
+CAT = {"heat_s": 300.0, "cool_s": 600.0}
 
 
 def _soak(heading, date):
@@ -109,6 +110,9 @@ def lake(tmp_path_factory):
     cool = [("coolant_cruise", {**COOL, "speed_mph": v, "fan_setting": f, "date": f"2026-04-{10 + i}"})
             for i, (v, f) in enumerate(COOLANT_FIT + COOLANT_HELD)]
     add(("coolant", "all"), "V09", ("coolant_loss_blower",), cool, 200)
+    cat = [("catalyst", {**CAT, "ambient_degC": -5.0, "speed_kmh": 0.0}),
+           ("catalyst", {**CAT, "ambient_degC": 20.0, "speed_kmh": 50.0})]
+    add(("catalyst", "all"), "V10", (), cat, 300)
     ingest_all(written, root / "lake")
     return root, keys
 
@@ -214,3 +218,35 @@ def test_coolant_blower_loss_through_the_lake(lake):
     # the extended coolant fit is read back as a coolant fit with the effect on
     fd = fit_days(root / "lake", out / "coolant_ext.json")
     assert fd.kind == "coolant" and "coolant_loss_blower" in fd.effects
+
+
+def test_catalyst_fit_through_the_lake(lake):
+    """``thermid fit catalyst`` -> ``thermid diagnose``: the cool-down segments come back as
+    the fit's problems (``#off<k>``), simulate as the fit's problems did, and the
+    speed-squared cool-down is the catalyst candidate tested."""
+    import numpy as np
+
+    from thermid.ident.cabin import load_day
+    from thermid.ident.catalyst import cooldown_problems
+    from thermid.ident.diagnose.vehicle_problem import param_arrays
+
+    root, keys = lake
+    ids = keys[("catalyst", "all")]
+    out = root / "catalyst_out"
+    fit = out / "catalyst.json"
+    _run("fit", "catalyst", "--lake", root / "lake", "--days", ",".join(ids), "--holdout", 0,
+         "--out", fit)
+    fd = fit_days(root / "lake", fit)
+    assert fd.kind == "catalyst" and fd.effects == ("catalyst_cooldown",)
+    assert [p.day_id for p in fd.problems] == [f"{d}#off0" for d in ids]
+    vehicle, test_day = ids[1].split("/")
+    frame, _ = load_day(root / "lake", vehicle, test_day)
+    (pp,) = cooldown_problems(ids[1], frame.reset_index(drop=True))
+    vp = fd.problems[1]
+    pa = param_arrays(fd.values, fd.template, vp.day_id)
+    np.testing.assert_allclose(vp.simulate(pa), pp.simulate(pa), rtol=0, atol=1e-9)
+    _run("diagnose", "--lake", root / "lake", "--fit", fit, "--out", out / "d.json")
+    dg = json.loads((out / "d.json").read_text())
+    assert dg["model_kind"] == "catalyst"
+    assert [r["candidate"] for r in dg["rows"]] == ["catalyst_cooldown_speed_sq"]
+    assert dg["rows"][0]["family"] == "catalyst" and "rank_b" in dg["rows"][0]

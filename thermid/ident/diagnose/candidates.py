@@ -195,7 +195,7 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
     _c("heater_loop_share", "coolant", "coolant", ["heater_power_W"], "k_share P_heater",
        "k_heater_share", "-", "electric heater power shared with the engine coolant (§3.4)"),
     _c("catalyst_cooldown_speed_sq", "catalyst", "catalyst",
-       ["vehicle_speed_m_s", "ambient_temp_degC", "engine_on"], "k_v2 v^2 (T_e - T_cat)",
+       ["vehicle_speed_m_s", "ambient_temp_degC"], "k_v2 v^2 (T_e - T_cat), engine off",
        "hA_cat_v2", "W s2/(K m2)", "catalyst cool-down in speed squared (ram air, Eq. 3.21)"),
     _c("catalyst_loss_engine_on", "catalyst", "catalyst", ["engine_on", "ambient_temp_degC"],
        "hA_on on (T_e - T_cat)", "hA_cat_on_W_K", "W/K", "catalyst loss while the engine runs"),
@@ -223,6 +223,11 @@ def candidate_from_effect(effect: Effect | str, parameter: str | None = None) ->
     unit = next(p.unit for p in eff.parameters if p.name == par)
     return Candidate(eff.name, eff.name, family_of_node(eff.node), eff.node, tuple(eff.inputs),
                      eff.form, par, unit, 1, eff.kind, eff.description)
+
+
+# ``signals`` are the driving channels; a gate such as ``engine_on`` in the engine-off
+# cool-down (zero on every cool-down segment) is not one, or the candidate would be
+# dropped as "not excited" on exactly the days it is tested on.
 
 
 def candidates_for(model, families: Iterable[str], available: Iterable[str],
