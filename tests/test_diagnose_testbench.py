@@ -5,9 +5,9 @@ EasyLog files, weather station), ingested into a lake, the base model
 the fit is diagnosed and extended through :func:`~thermid.ident.diagnose.lakefit.fit_days`.
 
 Days are short and excite the effect: sun on parked soaks for the solar loads, cruises
-in the cold for infiltration, different occupant counts for occupants, the heater step
-of the characterisation day for the thermocouple lag, fan settings at two speeds for the
-blower-dependent coolant loss. One lake holds every case (one vehicle per case).
+in the cold for infiltration, the heater step of the characterisation day for the
+thermocouple lag, fan settings at two speeds for the blower-dependent coolant loss. One
+lake holds every case (one vehicle per case).
 
 What the testbench days show (and the tests assert):
 
@@ -16,18 +16,21 @@ What the testbench days show (and the tests assert):
   (``solar_glass_W / solar_wall_W`` stays 0.53-0.58 over a day); the diagnosis names
   both and states that these days cannot separate them (the issue's confounder clause),
   and adding the true one meets the prediction and held-out checks.
-* ``occupants``: found first in views (a) and (b) with the predicted drop within 25 %, but
-  the held-out error does not halve: the cruise days start with the shell 5 K below the
-  cabin air while the cabin fit assumes a soaked car (``T_m0 = T_w0 = T_i0``,
-  :mod:`thermid.ident.cabin`), and the refit trades that against ``q_occupant_W``.
+* ``occupants`` is not checked here: the only testbench days with a chosen occupant count
+  and the HVAC off are the cruises, which start with the shell 5 K below the cabin air
+  while the cabin fit assumes a soaked car (``T_m0 = T_w0 = T_i0``,
+  :mod:`thermid.ident.cabin`); that start error is as large as the occupants' heat, so
+  view (b) and the held-out error follow it (``tests/test_diagnose.py`` checks
+  occupants on simulator days).
 * ``heater_core_fouling`` is not a cabin-side effect on lake days: the cabin model takes
   the *measured* supply-air temperature, which already carries the fouling (it is found
   by the heater-core fit, ``UA_core``).
-* Control: the base structure on days with nothing hidden; the score test's
-  Newey-West variance keeps the testbench's residual colour (non-uniform cabin, 20 s
-  probe lag, 0.1 K logger resolution) from making candidates significant. Three day
-  sets here; the 20-seed control runs on the cheap simulator days in
-  ``tests/test_diagnose.py``.
+* Control: the base structure on a characterisation day and a sunny soak with nothing
+  hidden; the score test's Newey-West variance keeps the testbench's residual colour
+  (non-uniform cabin, 20 s probe lag, 0.1 K logger resolution) from making candidates
+  significant. Three day sets here; the 20-seed control runs on the cheap simulator
+  days in ``tests/test_diagnose.py``.
+* Catalyst: the cool-down fit's segments come back from the lake and are diagnosed.
 """
 
 from __future__ import annotations
