@@ -34,5 +34,6 @@ validate:
   cabin: {}
 diagnose:
   cabin: {}
+  coolant: {}
 report:
   max-heldout-days: 6
