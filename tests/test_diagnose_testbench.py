@@ -198,8 +198,8 @@ def test_coolant_blower_loss_through_the_lake(lake):
     fit_ids, held_ids = ids[:len(COOLANT_FIT)], ids[len(COOLANT_FIT):]
     out = root / "coolant_out"
     fit = out / "coolant.json"
-    _run("fit", "coolant", "--lake", root / "lake", "--days", ",".join(ids), "--holdout",
-         len(held_ids), "--out", fit)
+    _run("fit", "coolant", "--lake", root / "lake", "--days", ",".join(ids), "--holdout-days",
+         ",".join(held_ids), "--out", fit)
     _run("diagnose", "--lake", root / "lake", "--fit", fit, "--out", out / "d.json")
     dg = json.loads((out / "d.json").read_text())
     assert dg["model_kind"] == "coolant" and [d["id"] for d in dg["days"]] == fit_ids

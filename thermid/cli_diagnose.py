@@ -39,6 +39,8 @@ def _load_effect_files(files: list[Path] | None) -> None:
 def compare_cmd(
     lake: Path = typer.Option(Path("lake"), help="lake root folder"),
     fit: Path = typer.Option(Path("results/fits/cabin.json"), help="fit result JSON"),
+    vehicle: str = typer.Option(None, help="vehicle of a per-vehicle fit file (`thermid fit "
+                                "coolant|catalyst`); default its first vehicle"),
     days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default the "
                              "fit's days"),
     k: int = typer.Option(6, help="k-step-ahead horizon [samples of the fit step]"),
@@ -56,7 +58,7 @@ def compare_cmd(
         _load_effect_files(effect_file)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            fd = fit_days(lake, fit, days)
+            fd = fit_days(lake, fit, days, vehicle)
             cmp = compare(fd.problems, fd.values, fd.template, k=k)
     except (ThermidError, FileNotFoundError) as exc:
         _fail(exc)
@@ -89,6 +91,8 @@ def _diagnosis_table(dg):
 def diagnose_cmd(
     lake: Path = typer.Option(Path("lake"), help="lake root folder"),
     fit: Path = typer.Option(Path("results/fits/cabin.json"), help="fit result JSON"),
+    vehicle: str = typer.Option(None, help="vehicle of a per-vehicle fit file (`thermid fit "
+                                "coolant|catalyst`); default its first vehicle"),
     days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default the "
                              "fit's days"),
     out: Path = typer.Option(Path("results/diagnosis/cabin.json"), help="diagnosis JSON"),
@@ -116,7 +120,7 @@ def diagnose_cmd(
         _load_effect_files(effect_file)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            fd = fit_days(lake, fit, days)
+            fd = fit_days(lake, fit, days, vehicle)
             dg = diagnose(fd.problems, fd.values, fd.template)
             resid = dg.extras["sensitivities"].residuals
             segs = worst_segments(fd.problems, resid, window_s=window_s, top=5)
@@ -136,7 +140,7 @@ def diagnose_cmd(
     con.print(_diagnosis_table(dg))
     for s in dg.statements:
         con.print(f"- {s}")
-    doc = {"schema_version": 1, "kind": "thermid.diagnosis", "fit": str(fit),
+    doc = {"schema_version": 1, "kind": "thermid.diagnosis", "fit": str(fit), "vehicle": vehicle,
            "days": [{"id": p.day_id, "hash": p.data_hash, "scenario": fd.scenarios.get(p.day_id, "")}
                     for p in fd.problems],
            "model_kind": fd.kind, "effects": list(fd.effects), **dg.to_dict(),
@@ -162,6 +166,8 @@ def diagnose_cmd(
 def extend_cmd(
     lake: Path = typer.Option(Path("lake"), help="lake root folder"),
     fit: Path = typer.Option(Path("results/fits/cabin.json"), help="fit result JSON"),
+    vehicle: str = typer.Option(None, help="vehicle of a per-vehicle fit file (`thermid fit "
+                                "coolant|catalyst`); default its first vehicle"),
     effect: str = typer.Option(None, help="candidate or registered effect to add"),
     effect_file: Path = typer.Option(None, help="user Python file registering the effect"),
     days: str = typer.Option(None, help="comma-separated fit days; default the fit's days"),
@@ -187,7 +193,7 @@ def extend_cmd(
                 from thermid.ident.diagnose.extend import resolve_candidate
 
                 resolve_candidate(effect, effect_file)
-            fd = fit_days(lake, fit, days)
+            fd = fit_days(lake, fit, days, vehicle)
             held = fit_days(lake, fd.fit, heldout).problems if heldout else []
             ext = extend(fd.problems, fd.fit, fd.template, effect, effect_file=effect_file,
                          heldout=held, start_value=start_value, lineage=lineage,

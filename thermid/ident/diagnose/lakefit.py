@@ -28,7 +28,7 @@ starts from its first measurement.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -108,7 +108,8 @@ def from_powertrain_problem(pp, effects: Sequence[str] | None = None, *,
         output_names=pp.output_names, dt_s=pp.dt_s, n_sub=pp.n_sub, initial=initial,
         channels=inputs, start_hour=start_hour,
         initial_parameters={pp.state_parameter: (out,)},
-        base_parameters=pp.base_parameters, data_hash=pp.data_hash)
+        base_parameters=pp.base_parameters, data_hash=pp.data_hash,
+        output_tau_s=float(getattr(pp, "sensor_tau_s", 0.0)))
 
 
 FIT_KINDS: tuple[str, ...] = ("cabin", "coolant", "catalyst")
@@ -160,18 +161,47 @@ def fit_effects(fit: FitResult) -> tuple[str, ...]:
     return tuple(CABIN_EFFECTS_DEFAULT)
 
 
-def load_fit(path: str | Path) -> FitResult:
+def load_fit(path: str | Path, vehicle: str | None = None) -> FitResult:
     """Read a fit result JSON, with an error that names the file.
 
     Parameters
     ----------
-    path : the JSON written by ``thermid fit cabin`` or ``thermid extend``
+    path : the JSON written by ``thermid fit cabin`` or ``thermid extend`` (one result),
+        or by ``thermid fit coolant|catalyst`` (one result per vehicle,
+        :mod:`thermid.ident.vehicle_fits`)
+    vehicle : for a per-vehicle file, the vehicle whose result is read; default the
+        first vehicle in sorted order (the pooled ``"fleet"`` result if the fit was pooled)
+
+    Raises
+    ------
+    ConfigError
+        The file is missing or unreadable, or ``vehicle`` is not in a per-vehicle file
+        (the vehicles it holds are named).
     """
+    import json
+
+    from thermid.ident.vehicle_fits import KIND as VEHICLE_FITS
+
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"{p}: no such fit result; run 'thermid fit cabin --out {p}' first")
     try:
-        return FitResult.from_json(p)
+        d = json.loads(p.read_text(encoding="utf-8"))
+        if d.get("kind") == VEHICLE_FITS:
+            results = d.get("vehicles") or {}
+            if not results:
+                raise ConfigError(f"{p}: a per-vehicle fit file with no vehicle in it")
+            name = vehicle if vehicle is not None else sorted(results)[0]
+            if name not in results:
+                raise ConfigError(f"{p}: no fit of vehicle {name!r}; the file holds "
+                                  f"{', '.join(sorted(results))}")
+            return FitResult.from_dict(results[name])
+        if vehicle is not None:
+            vs = sorted({str(day.get("id", "")).split("/", 1)[0] for day in d.get("days") or []})
+            if vehicle not in vs:
+                raise ConfigError(f"{p}: a single fit of vehicle(s) {', '.join(vs) or '?'}, "
+                                  f"not of {vehicle!r}")
+        return FitResult.from_dict(d)
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{p}: not a readable fit result ({exc})") from exc
 
@@ -228,7 +258,7 @@ def _powertrain_days(lake: str | Path, res: FitResult, keys: Sequence[tuple[str,
     """Coolant days or catalyst cool-down segments of ``keys`` (test days may carry a
     ``#off<k>`` segment suffix)."""
     from thermid.ident.cabin import _scenario, day_hash, load_day
-    from thermid.ident.catalyst import cooldown_problems
+    from thermid.ident.catalyst import CATALYST_SENSOR_TAU_S, cooldown_problems
     from thermid.ident.coolant import coolant_problem
 
     probs, scen = [], {}
@@ -241,7 +271,9 @@ def _powertrain_days(lake: str | Path, res: FitResult, keys: Sequence[tuple[str,
             pps = [coolant_problem(day_id, frame, data_hash=day_hash(rep))]
         else:
             min_len = float(res.settings.get("min_cooldown_s", 300.0))
-            pps = cooldown_problems(day_id, frame, min_len_s=min_len, data_hash=day_hash(rep))
+            tau = float(res.settings.get("sensor_tau_s", CATALYST_SENSOR_TAU_S))
+            pps = cooldown_problems(day_id, frame, min_len_s=min_len, data_hash=day_hash(rep),
+                                    sensor_tau_s=tau)
             if seg:
                 pps = [p for p in pps if p.day_id == f"{day_id}#{seg}"]
             if not pps:
@@ -256,8 +288,18 @@ def _powertrain_days(lake: str | Path, res: FitResult, keys: Sequence[tuple[str,
     return probs, scen
 
 
+def _simulated_residuals(problems: Sequence[VehicleDayProblem], values: Mapping[str, float],
+                         template: ParameterSet) -> dict[str, np.ndarray]:
+    """day_id -> (T, n_out) predicted - measured [channel units] of the fitted values, for
+    results stored without their series (the per-vehicle files of ``thermid fit coolant``)."""
+    from thermid.ident.diagnose.vehicle_problem import param_arrays
+
+    return {p.day_id: np.asarray(p.simulate(param_arrays(values, template, p.day_id)))[0] - p.measured
+            for p in problems}
+
+
 def fit_days(lake: str | Path, fit: FitResult | str | Path,
-             days: str | Sequence[str] | None = None) -> FitDays:
+             days: str | Sequence[str] | None = None, vehicle: str | None = None) -> FitDays:
     """Rebuild the lake days of a cabin, coolant or catalyst fit with its structure and
     parameter values (see the module docstring).
 
@@ -267,6 +309,7 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     fit : a :class:`FitResult` or the path of its JSON
     days : ``"<vehicle>/<test_day>"`` list or comma-separated string; default the days
         the fit result lists
+    vehicle : which vehicle's result of a per-vehicle fit file (see :func:`load_fit`)
 
     Raises
     ------
@@ -282,7 +325,7 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     )
     from thermid.pipelines.lake import list_days
 
-    res = fit if isinstance(fit, FitResult) else load_fit(fit)
+    res = fit if isinstance(fit, FitResult) else load_fit(fit, vehicle)
     kind = fit_kind(res)
     keys = _keys(days, res)
     have = {(k.vehicle, k.test_day) for k in list_days(lake)}
@@ -295,8 +338,10 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     values = dict(res.values())
     if kind in ("coolant", "catalyst"):
         probs, scen = _powertrain_days(lake, res, keys, kind, effects)
-        return FitDays(res, template, values_for(values, template, probs), probs, effects,
-                       scen, kind)
+        vals = values_for(values, template, probs)
+        if not res.residuals:
+            res = replace(res, residuals=_simulated_residuals(probs, vals, template))
+        return FitDays(res, template, vals, probs, effects, scen, kind)
     cab = dict(res.settings.get("cabin", {}))
     fitter = ThermalMassFitter(
         step_s=float(cab.get("step_s", res.model_structure.get("step_s", 10.0))),

@@ -73,6 +73,8 @@ class VehicleDayProblem:
         initial-state parameters of a lake fit (:mod:`thermid.ident.sim_problem`)
     base_parameters : values of parameters not passed to :meth:`simulate` [their units]
     data_hash : hash of the day's data, written to fit results
+    output_tau_s : time constant of a first-order lag of the output sensor [s]
+        (0 = none); :meth:`simulate` returns the lagged reading
     """
 
     def __init__(
@@ -91,8 +93,12 @@ class VehicleDayProblem:
         initial_parameters: Mapping[str, Sequence[str]] | None = None,
         base_parameters: Mapping[str, float] | None = None,
         data_hash: str | None = None,
+        output_tau_s: float = 0.0,
     ) -> None:
         self.day_id = day_id
+        if not (np.isfinite(output_tau_s) and output_tau_s >= 0.0):
+            raise ConfigError(f"{day_id}: output_tau_s must be >= 0 s, got {output_tau_s!r}")
+        self.output_tau_s = float(output_tau_s)
         self.inputs = pd.DataFrame({k: np.asarray(v, dtype=float) for k, v in dict(inputs).items()})
         m = np.asarray(measured, dtype=np.float64)
         self.measured = m.reshape(-1, 1) if m.ndim == 1 else m
@@ -172,9 +178,16 @@ class VehicleDayProblem:
                                    initial=ini or None)
 
     def simulate(self, params: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Free-run outputs (B, T, n_out) [channel units] for params name -> (B,)."""
+        """Free-run outputs (B, T, n_out) [channel units] for params name -> (B,); with
+        ``output_tau_s`` > 0 the outputs are the first-order lagged sensor readings
+        (:func:`thermid.ident.coolant.sensor_lag`, as the powertrain fits model them)."""
         res = self.simulate_full(params)
-        return np.stack([res.output(c) for c in self._cols], axis=-1)
+        y = np.stack([res.output(c) for c in self._cols], axis=-1)
+        if self.output_tau_s > 0.0:
+            from thermid.ident.coolant import sensor_lag
+
+            y = sensor_lag(y, self.dt_s, self.output_tau_s, axis=1)
+        return y
 
     def simulate_k_step(self, params: Mapping[str, np.ndarray], k: int) -> np.ndarray:
         """k-step-ahead prediction (B, T, n_out): every ``k`` samples the measured states
