@@ -108,7 +108,7 @@ def test_regulated_samples_are_left_out():
 
 
 def test_delag_inverts_a_first_order_lag():
-    from thermid.ident.heater_core_fit import delag
+    from thermid.ident.sensor_lag import delag
     from thermid.testbench.sensors import first_order_lag
 
     t = np.arange(900, dtype=float)

@@ -20,6 +20,7 @@ import typer
 
 from thermid.errors import FitError, ThermidError
 from thermid.ident.cabin import day_hash
+from thermid.ident.catalyst import CATALYST_SENSOR_TAU_S
 
 _VEHICLE_HELP = ("comma-separated vehicle ids to fit; default: each vehicle in the lake "
                  "separately")
@@ -135,7 +136,7 @@ def fit_catalyst_cmd(
     holdout: int = typer.Option(2, help="per vehicle: the last N catalyst days (test-day order) "
                                 "held out (two operating conditions, §4.5)"),
     holdout_days: str = typer.Option(None, help=_HOLD_DAYS_HELP),
-    sensor_tau_s: float = typer.Option(5.0, help="catalyst thermocouple time constant [s] "
+    sensor_tau_s: float = typer.Option(CATALYST_SENSOR_TAU_S, help="catalyst thermocouple time constant [s] "
                                        "(the model predicts the lagged reading; 0 = no lag)"),
 ) -> None:
     """Catalyst model: h(ambient, speed) of Eq. (3.21) and C1-C8 of Eq. (3.22) (§3.7, §4.5), per vehicle."""

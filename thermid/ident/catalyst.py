@@ -41,9 +41,9 @@ not fitted). In the first minute of a cold start the brick heats by 3-10 K s^-1 
 engine stop it cools by ~0.3 K s^-1, so a 5 s lag alone puts the reading 15-25 K and
 ~1.5 K behind the brick. Both models therefore compare the *sensor reading* with the
 data: the cool-down and the whole-day replays pass the model output through the
-first-order lag (:func:`~thermid.ident.coolant.sensor_lag`), and the algebraic heat-up
+first-order lag (:func:`~thermid.ident.sensor_lag.sensor_lag`), and the algebraic heat-up
 fit is done on the brick temperature recovered from the reading
-(:func:`~thermid.ident.coolant.sensor_unlag`). ``sensor_tau_s = 0`` switches this off.
+(:func:`~thermid.ident.sensor_lag.sensor_unlag`). ``sensor_tau_s = 0`` switches this off.
 
 Glossary
 --------
@@ -71,11 +71,11 @@ from thermid.ident.coolant import (
     heldout_metrics,
     pooled_mae,
     prescribed_inputs,
-    sensor_unlag,
 )
 from thermid.ident.engine import GreyBoxFitter
 from thermid.ident.metrics import channel_metrics
 from thermid.ident.results import FitResult
+from thermid.ident.sensor_lag import sensor_lag, sensor_unlag
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.parameters import Parameter, ParameterSet
 
@@ -198,7 +198,7 @@ def heatup_segments(day_id: str, day: pd.DataFrame, *, min_len_s: float = 60.0,
     """Engine-on segments of a day that start below light-off (cold catalyst).
 
     ``temp_degC`` is the brick temperature recovered from the thermocouple reading
-    (:func:`~thermid.ident.coolant.sensor_unlag` with ``sensor_tau_s`` [s]).
+    (:func:`~thermid.ident.sensor_lag.sensor_unlag` with ``sensor_tau_s`` [s]).
     """
     t = day_time_s(day)
     u = prescribed_inputs(day)
@@ -557,7 +557,7 @@ def synthetic_catalyst_day(
     through a first-order thermocouple lag ``sensor_tau_s`` [s] plus white noise of std
     ``noise_K`` [K].
     """
-    from thermid.ident.coolant import day_from_sim, sensor_lag
+    from thermid.ident.coolant import day_from_sim
     from thermid.sim.model import VehicleModel
 
     rng = np.random.default_rng(seed)

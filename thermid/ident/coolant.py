@@ -60,6 +60,7 @@ from thermid.errors import ConfigError, FitError
 from thermid.ident.engine import GreyBoxFitter, predict_day
 from thermid.ident.metrics import channel_metrics
 from thermid.ident.results import FitResult
+from thermid.ident.sensor_lag import sensor_lag
 from thermid.sim.blower import BlowerCurve, blower_pct_to_setting, default_blower_curve
 from thermid.sim.geometry import CP_AIR_J_KG_K
 from thermid.sim.layout import ALL_PARAMETERS, SIDX
@@ -184,51 +185,6 @@ def prescribed_inputs(
 
 
 # ----------------------------------------------------------------------------- sensor
-def sensor_lag(u: np.ndarray, dt_s: float, tau_s: float, *, axis: int = 0) -> np.ndarray:
-    """First-order sensor lag :math:`\\tau \\dot y = u - y` of a sampled signal.
-
-    Exact zero-order-hold discretisation, the sensor starting in equilibrium
-    (``y[0] = u[0]``): :math:`y_k = y_{k-1} + (1 - e^{-\\Delta t/\\tau})(u_k - y_{k-1})`.
-
-    Parameters
-    ----------
-    u : true quantity on a uniform grid [any unit], time along ``axis``
-    dt_s : grid step [s], > 0
-    tau_s : time constant [s]; 0 returns a copy of ``u``
-    axis : time axis of ``u``
-    """
-    u = np.asarray(u, dtype=float)
-    if tau_s < 0 or dt_s <= 0:
-        raise ConfigError(f"sensor_lag needs tau_s >= 0 and dt_s > 0 (got {tau_s}, {dt_s})")
-    if tau_s == 0 or u.shape[axis] == 0:
-        return u.copy()
-    from scipy.signal import lfilter
-
-    a = -math.expm1(-dt_s / tau_s)
-    x = np.moveaxis(u, axis, 0)
-    zi = ((1.0 - a) * x[0])[None, ...]  # y[-1] = u[0]: the sensor starts in equilibrium
-    out, _ = lfilter([a], [1.0, a - 1.0], x, axis=0, zi=zi)
-    return np.moveaxis(out, 0, axis)
-
-
-def sensor_unlag(y: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
-    """Inverse of :func:`sensor_lag` on a measured series: the quantity the sensor saw.
-
-    :math:`u_k = y_{k-1} + (y_k - y_{k-1}) / (1 - e^{-\\Delta t/\\tau})`, ``u[0] = y[0]``;
-    NaN stays NaN. The noise is amplified by about ``1 / (1 - e^{-dt/tau})`` (5.5 for
-    a 5 s sensor at 1 s), which a least-squares fit over many samples averages out.
-    """
-    y = np.asarray(y, dtype=float)
-    if tau_s < 0 or dt_s <= 0:
-        raise ConfigError(f"sensor_unlag needs tau_s >= 0 and dt_s > 0 (got {tau_s}, {dt_s})")
-    if tau_s == 0 or y.size < 2:
-        return y.copy()
-    a = -math.expm1(-dt_s / tau_s)
-    u = y.copy()
-    u[1:] = y[:-1] + (y[1:] - y[:-1]) / a
-    return u
-
-
 # ----------------------------------------------------------------------------- problem
 class PowertrainDayProblem:
     """One day replayed through :class:`VehicleModel` prescribed mode (a DayProblem).

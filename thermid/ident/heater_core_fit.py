@@ -41,6 +41,7 @@ import pandas as pd
 from thermid.errors import ConfigError
 from thermid.ident.engine import GreyBoxFitter
 from thermid.ident.results import FitResult, to_jsonable, write_json_atomic
+from thermid.ident.sensor_lag import delag
 from thermid.sim.blower import BlowerCurve, blower_pct_to_setting
 from thermid.sim.geometry import CP_AIR_J_KG_K, CP_COOLANT_J_KG_K
 from thermid.sim.heater_core import effectiveness_counterflow, heater_core
@@ -54,38 +55,6 @@ SENSOR_TAU_S: Mapping[str, float] = MappingProxyType({
 """First-order time constants of the probes behind the heater-core channels [s]: the
 project's CAN thermocouples (supply vent, core inlet) and the EasyLog cabin probes
 (the air-temperature loggers of Table 2.2)."""
-
-
-def delag(values: np.ndarray, tau_s: float, dt_s: float, *, half_window_s: float = 10.0
-          ) -> np.ndarray:
-    """Undo a first-order sensor lag: ``x = y + tau dy/dt`` [unit of ``values``].
-
-    The derivative is the centred difference of a centred moving mean over
-    ``2 half_window_s + dt`` (it smooths the noise the inversion would amplify). Missing
-    samples are bridged linearly inside the series; the first and last 2 ``half_window_s``
-    and the ends of a missing stretch come out NaN.
-
-    Parameters
-    ----------
-    values : readings y on a uniform grid
-    tau_s : sensor time constant [s]; 0 returns a copy
-    dt_s : grid step [s]
-    half_window_s : half-width of the smoothing window and of the difference [s]
-    """
-    y = np.asarray(values, dtype=float)
-    if tau_s < 0 or dt_s <= 0 or half_window_s < 0:
-        raise ConfigError(f"delag needs tau_s >= 0, dt_s > 0 and half_window_s >= 0 "
-                          f"(got {tau_s}, {dt_s}, {half_window_s})")
-    if tau_s == 0 or y.size == 0:
-        return y.copy()
-    h = max(1, int(round(half_window_s / dt_s)))
-    if y.size <= 2 * h:
-        return np.full(y.shape, np.nan)
-    yi = pd.Series(y).interpolate(limit_area="inside").to_numpy()
-    sm = pd.Series(yi).rolling(2 * h + 1, center=True).mean().to_numpy()
-    d = np.full(y.shape, np.nan)
-    d[h:-h] = (sm[2 * h:] - sm[:-2 * h]) / (2 * h * dt_s)
-    return np.where(np.isfinite(y), y + tau_s * d, np.nan)
 
 
 def _delag_segments(values: np.ndarray, time_s: np.ndarray, tau_s: float,

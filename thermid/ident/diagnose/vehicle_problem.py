@@ -180,11 +180,11 @@ class VehicleDayProblem:
     def simulate(self, params: Mapping[str, np.ndarray]) -> np.ndarray:
         """Free-run outputs (B, T, n_out) [channel units] for params name -> (B,); with
         ``output_tau_s`` > 0 the outputs are the first-order lagged sensor readings
-        (:func:`thermid.ident.coolant.sensor_lag`, as the powertrain fits model them)."""
+        (:func:`thermid.ident.sensor_lag.sensor_lag`, as the powertrain fits model them)."""
         res = self.simulate_full(params)
         y = np.stack([res.output(c) for c in self._cols], axis=-1)
         if self.output_tau_s > 0.0:
-            from thermid.ident.coolant import sensor_lag
+            from thermid.ident.sensor_lag import sensor_lag
 
             y = sensor_lag(y, self.dt_s, self.output_tau_s, axis=1)
         return y
