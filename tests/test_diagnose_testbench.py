@@ -16,12 +16,14 @@ What the testbench days show (and the tests assert):
   (``solar_glass_W / solar_wall_W`` stays 0.53-0.58 over a day); the diagnosis names
   both and states that these days cannot separate them (the issue's confounder clause),
   and adding the true one meets the prediction and held-out checks.
-* ``occupants`` is not checked here: the only testbench days with a chosen occupant count
-  and the HVAC off are the cruises, which start with the shell 5 K below the cabin air
-  while the cabin fit assumes a soaked car (``T_m0 = T_w0 = T_i0``,
-  :mod:`thermid.ident.cabin`); that start error is as large as the occupants' heat, so
-  view (b) and the held-out error follow it (``tests/test_diagnose.py`` checks
-  occupants on simulator days).
+* ``occupants``: cruises with the HVAC off in a car that stood outdoors
+  (``soaked_cabin``, so the fit's soaked start ``T_m0 = T_w0 = T_i0`` holds), four
+  people on board at 20 mph and none at 55 mph (the count must not follow the speed, or
+  occupants and the speed-dependent candidates are one signal), and a two-hour
+  characterisation day that pins ``UA_ew`` (on a short one the base fit, missing 420 W,
+  cuts the shell off at a bound instead). With the walls and mass 5 K off a soaked start
+  (the default cruise) the per-day initial states of ``vary_initial_states`` absorb a
+  constant heat flow over a 30-40 min day: the two cannot be told apart.
 * ``heater_core_fouling`` is not a cabin-side effect on lake days: the cabin model takes
   the *measured* supply-air temperature, which already carries the fouling (it is found
   by the heater-core fit, ``UA_core``).
@@ -52,6 +54,7 @@ from thermid.testbench.fleet import make_day
 from thermid.testbench.hidden_effects import BASE_FIT_EFFECTS
 
 TM = {"lead_s": 60.0, "heat_s": 900.0, "cool_s": 600.0}
+TM_LONG = {"lead_s": 60.0, "heat_s": 3600.0, "cool_s": 3600.0}
 SOAK = {"hours": 4.0, "start_hour": 8}
 CRUISE = {"duration_s": 1200.0, "fan_setting": 0.0, "ambient_degC": -5.0}
 COOL = {"duration_s": 900.0}
@@ -66,6 +69,10 @@ def _cruise(mph, date, **kw):
     return ("coolant_cruise", {**CRUISE, "speed_mph": mph, "date": date, **kw})
 
 
+def _occupied(mph, n, date):
+    return _cruise(mph, date, occupants=n, soaked_cabin=True, duration_s=1800.0)
+
+
 SOLAR_DAYS = ([("thermal_mass", TM), _soak(180.0, "2026-05-20"), _soak(90.0, "2026-05-21")],
               [_soak(0.0, "2026-05-22")])
 CASES = {
@@ -78,7 +85,19 @@ CASES = {
     "infiltration": ("V04", "infiltration",
                      [("thermal_mass", TM), _cruise(20.0, "2026-03-21"), _cruise(55.0, "2026-03-22")],
                      [_cruise(40.0, "2026-03-23")]),
+    "occupants": ("V05", "occupants",
+                  [("thermal_mass", TM_LONG), _occupied(20.0, 4, "2026-03-21"),
+                   _occupied(55.0, 0, "2026-03-22")],
+                  [_occupied(40.0, 2, "2026-03-23")]),
 }
+# The Newey-West score test is conservative when the base fit misses a large effect: its
+# long-run variance is estimated from the residual, which is then mostly the effect itself
+# (occupants: 99 % of the squared error). The refit's likelihood-ratio test decides.
+NOT_SIGNIFICANT_BEFORE_REFIT = {"occupants"}
+# The EasyLog probes' own 20 s lag (Table 2.2) is known and modelled where a case needs it:
+# with it missing, the two-hour characterisation day's heater steps give view (b) a
+# sensor-lag signature as strong as the occupants' heat.
+FITTER = {"occupants": {"sensor_lag": True, "fixed_values": {"tau_sensor_s": 20.0}}}
 CONTROL_SEEDS = (0, 1, 2)
 CONTROL_DAYS = [("thermal_mass", TM), _soak(180.0, "2026-05-20")]
 # coolant cruises, engine off: two fan settings at each speed; held out: the highest fan
@@ -110,6 +129,7 @@ def lake(tmp_path_factory):
         add((hidden, "held"), veh, (hidden,), held, 10 * n + 5)
     for s in CONTROL_SEEDS:
         add(("control", s), f"V{6 + s:02d}", (), CONTROL_DAYS, 100 + 10 * s)
+    add(("control", "held"), "V06", (), [_soak(0.0, "2026-05-22")], 150)
     cool = [("coolant_cruise", {**COOL, "speed_mph": v, "fan_setting": f, "date": f"2026-04-{10 + i}"})
             for i, (v, f) in enumerate(COOLANT_FIT + COOLANT_HELD)]
     add(("coolant", "all"), "V09", ("coolant_loss_blower",), cool, 200)
@@ -120,20 +140,21 @@ def lake(tmp_path_factory):
     return root, keys
 
 
-def _fit(lake_root, keys):
+def _fit(lake_root, keys, **fitter_kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return fit_cabin(lake_root / "lake", keys,
-                         fitter=ThermalMassFitter(effects=BASE_FIT_EFFECTS["cabin"]), validate=False)
+        return fit_cabin(lake_root / "lake", keys, validate=False,
+                         fitter=ThermalMassFitter(effects=BASE_FIT_EFFECTS["cabin"], **fitter_kw))
 
 
 @pytest.mark.parametrize("hidden", list(CASES))
 def test_hidden_effect_on_testbench_days(hidden, lake, tmp_path):
     root, keys = lake
     _, cand, _, _ = CASES[hidden]
-    res = _fit(root, keys[(hidden, "fit")])
+    res = _fit(root, keys[(hidden, "fit")], **FITTER.get(hidden, {}))
     fd = fit_days(root / "lake", res)
-    assert fd.kind == "cabin" and set(fd.effects) == set(BASE_FIT_EFFECTS["cabin"])
+    lag = ("sensor_lag",) if FITTER.get(hidden, {}).get("sensor_lag") else ()
+    assert fd.kind == "cabin" and set(fd.effects) == set(BASE_FIT_EFFECTS["cabin"] + lag)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         dg = diagnose(fd.problems, fd.values, fd.template)
@@ -161,12 +182,16 @@ def test_hidden_effect_on_testbench_days(hidden, lake, tmp_path):
     assert row["score_predicted_drop_method"].startswith("gauss_newton_")
     pred = row["score_predicted_drop"]
     assert abs(pred - ext.realised_drop) <= 0.25 * ext.realised_drop, (pred, ext.realised_drop)
-    assert row["score_significant"], row["score_p_holm"]
+    if hidden in NOT_SIGNIFICANT_BEFORE_REFIT:
+        assert not row["score_significant"], row["score_p_holm"]
+    else:
+        assert row["score_significant"], row["score_p_holm"]
     assert ext.after["heldout_rmse"] <= 0.5 * ext.before["heldout_rmse"], (
         ext.before["heldout_rmse"], ext.after["heldout_rmse"])
+    # the true effect is accepted: the AR(1)-error likelihood-ratio test and the held-out days
+    assert ext.accepted and ext.lr_p_value < 0.05, ext.reason
     rec = read_lineage(lin)
-    assert len(rec) == 1 and rec[0]["what"] == f"add {cand}"
-    assert rec[0]["accepted"] == ext.accepted
+    assert len(rec) == 1 and rec[0]["what"] == f"add {cand}" and rec[0]["accepted"]
 
 
 def test_control_days_no_false_alarm(lake):
@@ -253,3 +278,21 @@ def test_catalyst_fit_through_the_lake(lake):
     assert dg["model_kind"] == "catalyst"
     assert [r["candidate"] for r in dg["rows"]] == ["catalyst_cooldown_speed_sq"]
     assert dg["rows"][0]["family"] == "catalyst" and "rank_b" in dg["rows"][0]
+
+
+def test_extension_with_nothing_hidden_is_rejected(lake, tmp_path):
+    """Adding a candidate the truth lacks (shell solar on a sunny soak with nothing hidden)
+    is rejected and recorded as rejected: the AR(1)-error likelihood-ratio test or the
+    held-out day says no."""
+    root, keys = lake
+    res = _fit(root, keys[("control", 0)])
+    fd = fit_days(root / "lake", res)
+    held = fit_days(root / "lake", res, keys[("control", "held")]).problems
+    lin = tmp_path / "lineage.jsonl"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ext = extend(fd.problems, fd.fit, fd.template, "solar_shell", heldout=held, lineage=lin)
+    assert not ext.accepted, ext.reason
+    assert ext.lr_p_value >= 0.05 or ext.after["heldout_rmse"] >= ext.before["heldout_rmse"]
+    rec = read_lineage(lin)
+    assert rec[-1]["what"] == "add solar_shell" and rec[-1]["accepted"] is False

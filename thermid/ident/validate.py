@@ -117,19 +117,49 @@ def _fold(fitter: GreyBoxFitter, problems: Sequence[DayProblem], i: int,
     if all(g is not None and math.isfinite(g) for g in guesses.values()):
         # predict_day takes per-day values from initial_guess (the fold lacks this day)
         return fold, predict_day(fold, held, template), 0, "initial_guess"
-    # calibrate the per-day parameters on the first 10 % with the shared ones fixed
-    n = held.measured.shape[0]
-    n_cal = max(int(math.ceil(CALIBRATION_FRACTION * n)), 2)
-    cal_params = ParameterSet(tuple(replace(p, vary=False) for p in fold.parameters.items_)
-                              + tuple(perday))
-    if not any(p.vary for p in cal_params.items_):
-        return fold, predict_day(fold, held, template), 0, "initial_guess"
-    settings = fitter.get_params()  # a clone of the fitter for the per-day parameters
-    settings.update(parameters=cal_params, ci_method="ess")
-    cal_fitter = type(fitter)(**settings)
-    cal_res = cal_fitter.fit([_MaskedProblem(held, n_cal)])
-    pred = predict_day(cal_res, held, template)  # shared fixed at the fold's values
+    pred, n_cal = calibrate_per_day(fold, held, template, perday, fitter=fitter)
+    if n_cal == 0:
+        return fold, pred, 0, "initial_guess"
     return fold, pred, n_cal, "calibrate_first_10pct"
+
+
+def calibrate_per_day(result: FitResult, held: DayProblem, template: ParameterSet,
+                      per_day: Sequence, *, fitter: GreyBoxFitter | None = None,
+                      fraction: float = CALIBRATION_FRACTION) -> tuple[np.ndarray, int]:
+    """Free-run prediction of a held-out day whose per-day parameters ``per_day`` (e.g.
+    the initial wall and interior-mass temperatures of a car that was not soaked) are
+    fitted on the first ``fraction`` of its samples with the shared parameters fixed at
+    ``result``'s values (MATLAB ``compare`` with an estimated initial condition, but on a
+    calibration window only).
+
+    Parameters
+    ----------
+    result : the fit whose shared parameters are used
+    held : the held-out day
+    template : the fit's parameter set (for :func:`~thermid.ident.engine.predict_day`)
+    per_day : the per-day :class:`~thermid.sim.parameters.Parameter` objects to calibrate
+        (free ones only are fitted)
+    fitter : fitter whose settings the calibration fit copies (default
+        :class:`GreyBoxFitter` defaults)
+    fraction : share of the day's samples used for the calibration [-]
+
+    Returns
+    -------
+    prediction (T, n_out) [channel units], and the first sample to score (``n_cal``; 0
+    when nothing was calibrated: the prediction uses ``initial_guess``)
+    """
+    per_day = [p for p in per_day if p.per_day]
+    if not any(p.vary for p in per_day):
+        return predict_day(result, held, template), 0
+    n = held.measured.shape[0]
+    n_cal = max(int(math.ceil(fraction * n)), 2)
+    cal_params = ParameterSet(tuple(replace(p, vary=False) for p in result.parameters.items_
+                                    if not p.per_day) + tuple(per_day))
+    settings = {} if fitter is None else fitter.get_params()
+    settings.update(parameters=cal_params, ci_method="ess")
+    cal_res = (GreyBoxFitter if fitter is None else type(fitter))(**settings).fit(
+        [_MaskedProblem(held, n_cal)])
+    return predict_day(cal_res, held, template), n_cal  # shared fixed at result's values
 
 
 def _fold_star(args):

@@ -527,7 +527,7 @@ def coolant_cruise(
     speed_mph: float = 20.0, ambient_degC: float = 5.0, duration_s: float = 2400.0,
     fan_setting: float = 4.0, coolant_start_degC: float = 80.0, occupants: int = 1,
     cloud_factor: float = 0.3, heading_deg: float = 90.0, date: str = "2026-03-25",
-    fleet_seed: int = 0,
+    soaked_cabin: bool = False, fleet_seed: int = 0,
 ) -> ScenarioDay:
     """Constant-speed cruise in charge-depleting mode with the engine off (§4.4, Fig. 4.6,
     4.7): warm coolant (~80 degC) cools with the speed-dependent loss. Blower at
@@ -541,6 +541,9 @@ def coolant_cruise(
     fan_setting : blower fan setting [-]
     coolant_start_degC : initial coolant temperature [degC]
     occupants : people on board
+    soaked_cabin : the cabin air, interior and walls start at ambient (the car stood
+        outdoors before the cruise); default: cabin air and interior 10 K, walls 5 K
+        above ambient (a car just driven with the heater on)
     """
     site = SITES["apsrc"]
     n = int(duration_s)
@@ -555,8 +558,9 @@ def coolant_cruise(
     inputs = {"ambient_temp_degC": amb, "vehicle_speed_m_s": v, "occupants": np.full(n, float(occupants)),
               "traction_battery_power_W": p_trac, **_outdoor(start, n, site, heading_deg, cloud_factor),
               **presc}
-    initial = {"cabin_air_temp_degC": ambient_degC + 10.0, "interior_mass_temp_degC": ambient_degC + 10.0,
-               "walls_temp_degC": ambient_degC + 5.0, "coolant_temp_degC": coolant_start_degC,
+    rise_air, rise_wall = (0.0, 0.0) if soaked_cabin else (10.0, 5.0)
+    initial = {"cabin_air_temp_degC": ambient_degC + rise_air, "interior_mass_temp_degC": ambient_degC + rise_air,
+               "walls_temp_degC": ambient_degC + rise_wall, "coolant_temp_degC": coolant_start_degC,
                "heater_loop_temp_degC": ambient_degC, "catalyst_temp_degC": 150.0,
                "hv_battery_temp_degC": 15.0, "soc_frac": 0.85}
     name = f"coolant_cruise_{_tag(speed_mph)}mph"
@@ -568,7 +572,8 @@ def coolant_cruise(
         notes=(f"Coolant cool-down at a {speed_mph:g} mph cruise in CD mode, engine off (thesis 4.4); "
                f"blower {fan_setting:g} fresh air, heater and A/C off."),
         options={"speed_mph": speed_mph, "ambient_degC": ambient_degC, "duration_s": duration_s,
-                 "fan_setting": fan_setting, "coolant_start_degC": coolant_start_degC},
+                 "fan_setting": fan_setting, "coolant_start_degC": coolant_start_degC,
+                 **({"soaked_cabin": True} if soaked_cabin else {})},
     )
 
 

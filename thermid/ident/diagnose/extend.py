@@ -5,9 +5,15 @@ also from the existing parameters' prior values; the better of the two is kept.
 
 Before/after: fit % and RMSE per day and channel, held-out RMSE, residual whiteness,
 the segment waterfall (SSE of the worst segments before vs after), ΔAIC, ΔBIC and the
-likelihood-ratio test ``LR = n_eff ln(SSE_0 / SSE_1) ~ chi2(k)`` with the effective
-sample size of the refit (autocorrelated residuals). The change is accepted if the LR
-p-value is < 0.05 and the held-out RMSE improves (when held-out days are given).
+likelihood-ratio test of the two models with AR(1) errors (:func:`ar1_log_likelihood`:
+each model's residual of each day and channel an AR(1) process with its own lag-1
+coefficient, a common innovation variance; ``LR = 2 (l_1 - l_0) ~ chi2(k)``). The
+residuals of a thermal model are strongly autocorrelated; the plain Gaussian LR with all
+samples would call nearly any added term significant, and the one with the effective
+sample size ``n (1 - rho)/(1 + rho)`` of the refit none (with ``rho`` near 1 the refit's
+n_eff is a handful of samples even when the error fell fourfold). The change is
+accepted if the LR p-value is < 0.05 and the held-out RMSE improves (when held-out days
+are given).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from thermid.errors import FitError
 from thermid.ident.diagnose.candidates import Candidate, candidate_from_effect
 from thermid.ident.diagnose.lineage import append_lineage
 from thermid.ident.diagnose.localise import acf_with_bounds, worst_segments
+from thermid.ident.diagnose.score import RHO_MAX, lag1, prais_winsten
 from thermid.ident.diagnose.vehicle_problem import param_arrays, template_with
 from thermid.ident.engine import GreyBoxFitter
 from thermid.ident.metrics import channel_metrics
@@ -47,6 +54,61 @@ def day_metrics(problems: Sequence, values: Mapping[str, float], template) -> di
     return out
 
 
+def heldout_metrics(result: FitResult, heldout: Sequence, template) -> dict:
+    """day -> channel -> metrics of the held-out days' free-run predictions.
+
+    A held-out day has no fitted per-day values. Initial states that are measured (the
+    cabin air, the coolant) start at the first measurement; free per-day initial states
+    of unmeasured nodes (``T_m0``, ``T_w0`` of a fit with ``vary_initial_states``: a car
+    that was not soaked) are calibrated on the first 10 % of the day with the shared
+    parameters fixed (:func:`~thermid.ident.validate.calibrate_per_day`, as the
+    leave-one-day-out validation does), and the metrics use the remaining samples.
+    """
+    from thermid.ident.validate import calibrate_per_day
+
+    out = {}
+    for p in heldout:
+        unmeasured = set(getattr(p, "unmeasured_initial_parameters", ()))
+        cal = [q for q in template.items_ if q.per_day and q.vary and q.name in unmeasured]
+        if not cal:
+            out.update(day_metrics([p], result.values(), template))
+            continue
+        pred, n0 = calibrate_per_day(result, p, template, [q for q in template.items_ if q.per_day])
+        out[p.day_id] = {ch: channel_metrics(p.measured[n0:, c], pred[n0:, c])
+                         for c, ch in enumerate(p.output_names)}
+    return out
+
+
+def ar1_log_likelihood(residuals: Mapping[str, np.ndarray]) -> tuple[float, int]:
+    """Concentrated Gaussian log-likelihood of residuals with AR(1) errors, and the
+    number of samples.
+
+    Each day's channel ``r`` is an AR(1) process with its own lag-1 coefficient
+    ``rho`` (:func:`~thermid.ident.diagnose.score.lag1`, clipped to [0, RHO_MAX]); the
+    Prais-Winsten innovations ``w`` share one variance ``sigma^2 = sum w^2 / n``:
+    ``l = -n/2 (ln(2 pi sigma^2) + 1) + 1/2 sum_blocks ln(1 - rho^2)``.
+
+    Parameters
+    ----------
+    residuals : day -> (T, n_out) measured - predicted [channel unit] (NaN skipped)
+    """
+    sse_w, n, jac = 0.0, 0, 0.0
+    for r in residuals.values():
+        r = np.asarray(r, dtype=float).reshape(len(r), -1)
+        for c in range(r.shape[1]):
+            e = r[np.isfinite(r[:, c]), c]
+            if e.size == 0:
+                continue
+            rho = min(max(lag1(e), 0.0), RHO_MAX)
+            w = prais_winsten(e, rho)
+            sse_w += float(w @ w)
+            n += e.size
+            jac += 0.5 * math.log(1.0 - rho * rho)
+    if n == 0 or sse_w <= 0.0:
+        return math.inf, n
+    return -0.5 * n * (math.log(2.0 * math.pi * sse_w / n) + 1.0) + jac, n
+
+
 def _pooled_rmse(m: dict) -> float:
     num = sum(v["rmse"] ** 2 * v["n"] for d in m.values() for v in d.values())
     den = sum(v["n"] for d in m.values() for v in d.values())
@@ -63,7 +125,7 @@ def summary(result: FitResult, problems: Sequence, template, heldout: Sequence =
            "fit_percent": {d: {c: v["nrmse_fit_percent"] for c, v in m.items()} for d, m in fitm.items()},
            "whiteness": {"ljung_box_p": w.ljung_box_p, "fraction_outside": w.fraction_outside}}
     if heldout:
-        hm = day_metrics(heldout, result.values(), template)
+        hm = heldout_metrics(result, heldout, template)
         out["heldout_rmse"] = _pooled_rmse(hm)
         out["heldout"] = hm
     return out
@@ -194,7 +256,9 @@ def extend(problems: Sequence, result: FitResult, template, effect: str | Candid
     before = summary(result, problems, template, heldout)
     after = summary(res2, new, tmpl2, new_h)
     k = res2.n_free - result.n_free
-    lr = max(res2.n_eff, 1.0) * math.log(result.chi2 / res2.chi2) if res2.chi2 > 0 else math.inf
+    ll0, _ = ar1_log_likelihood(result.residuals)
+    ll1, _ = ar1_log_likelihood(res2.residuals)
+    lr = max(2.0 * (ll1 - ll0), 0.0) if math.isfinite(ll1) else math.inf
     lr_p = float(stats.chi2.sf(lr, max(k, 1)))
     segs = worst_segments(problems, result.residuals, top=5)
     after_segs = {(s.day_id, s.channel, s.start_s): s.sse

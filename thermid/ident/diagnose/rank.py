@@ -176,8 +176,15 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
     tops = {v for v in top.values() if v is not None}
     best = ra[0] if ra else None
     if best is not None and not score[best].significant:
-        st.append(f"no candidate is significant at 5 % (Holm); the best, {best}, has "
-                  f"p = {score[best].p_holm:.2g}")
+        sig = [n for n in ra if score[n].significant]
+        if sig:
+            st.append(f"the largest predicted drop, {best}, is not significant at 5 % (Holm, "
+                      f"p = {score[best].p_holm:.2g}); significant: " + ", ".join(
+                          f"{n} (p = {score[n].p_holm:.2g})" for n in sig)
+                      + "; refit with extend to decide")
+        else:
+            st.append(f"no candidate is significant at 5 % (Holm); the best, {best}, has "
+                      f"p = {score[best].p_holm:.2g}")
         best = None
     elif len(tops) == 1 and best is not None:
         st.append(f"all views rank {best} first (predicted drop "

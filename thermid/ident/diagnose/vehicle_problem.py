@@ -216,6 +216,13 @@ class VehicleDayProblem:
                 out[:, j:j + n, c] = res.output(col)[:, :n]
         return out
 
+    @property
+    def unmeasured_initial_parameters(self) -> tuple[str, ...]:
+        """Initial-state parameters none of whose states is a measured output (e.g.
+        ``T_m0``, ``T_w0``): a held-out day cannot take them from its first sample."""
+        return tuple(k for k, states in self.initial_parameters.items()
+                     if not set(states) & set(self._cols))
+
     def initial_guess(self, name: str) -> float | None:
         """Start of an initial-state parameter [degC]: the day's ``initial`` value of the
         first state it sets; ``None`` for any other name."""
