@@ -30,8 +30,8 @@ What the testbench days show (and the tests assert):
 * Control: the base structure on a characterisation day and a sunny soak with nothing
   hidden; the score test's Newey-West variance keeps the testbench's residual colour
   (non-uniform cabin, 20 s probe lag, 0.1 K logger resolution) from making candidates
-  significant. Three day sets here; the 20-seed control runs on the cheap simulator
-  days in ``tests/test_diagnose.py``.
+  significant. Twenty day sets (seeds and fleet vehicles), as the issue's control asks;
+  ``tests/test_diagnose.py`` repeats it on simulator days.
 * Catalyst: the cool-down fit's segments come back from the lake and are diagnosed.
 """
 
@@ -98,7 +98,7 @@ NOT_SIGNIFICANT_BEFORE_REFIT = {"occupants"}
 # with it missing, the two-hour characterisation day's heater steps give view (b) a
 # sensor-lag signature as strong as the occupants' heat.
 FITTER = {"occupants": {"sensor_lag": True, "fixed_values": {"tau_sensor_s": 20.0}}}
-CONTROL_SEEDS = (0, 1, 2)
+CONTROL_SEEDS = tuple(range(20))
 CONTROL_DAYS = [("thermal_mass", TM), _soak(180.0, "2026-05-20")]
 # coolant cruises, engine off: two fan settings at each speed; held out: the highest fan
 COOLANT_FIT = [(20.0, 1.0), (20.0, 7.0), (55.0, 7.0), (55.0, 1.0)]
@@ -128,8 +128,8 @@ def lake(tmp_path_factory):
         add((hidden, "fit"), veh, (hidden,), fit, 10 * n + 1)
         add((hidden, "held"), veh, (hidden,), held, 10 * n + 5)
     for s in CONTROL_SEEDS:
-        add(("control", s), f"V{6 + s:02d}", (), CONTROL_DAYS, 100 + 10 * s)
-    add(("control", "held"), "V06", (), [_soak(0.0, "2026-05-22")], 150)
+        add(("control", s), f"V{40 + s}", (), CONTROL_DAYS, 1000 + 10 * s)
+    add(("control", "held"), "V40", (), [_soak(0.0, "2026-05-22")], 1005)
     cool = [("coolant_cruise", {**COOL, "speed_mph": v, "fan_setting": f, "date": f"2026-04-{10 + i}"})
             for i, (v, f) in enumerate(COOLANT_FIT + COOLANT_HELD)]
     add(("coolant", "all"), "V09", ("coolant_loss_blower",), cool, 200)
@@ -195,7 +195,8 @@ def test_hidden_effect_on_testbench_days(hidden, lake, tmp_path):
 
 
 def test_control_days_no_false_alarm(lake):
-    """Nothing hidden: no candidate significant at 5 % (Holm) in more than 1 of the day sets."""
+    """Nothing hidden: no candidate significant at 5 % (Holm) in more than 1 of the 20 day
+    sets (the score test alone decides significance: no refit predictions needed)."""
     root, keys = lake
     hits = []
     for s in CONTROL_SEEDS:
@@ -203,7 +204,7 @@ def test_control_days_no_false_alarm(lake):
         fd = fit_days(root / "lake", res)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            dg = diagnose(fd.problems, fd.values, fd.template, views=("a",))
+            dg = diagnose(fd.problems, fd.values, fd.template, views=("a",), refit_steps=0)
         assert {r["candidate"] for r in dg.rows} == {"solar_glass", "solar_shell", "sensor_lag"}
         hits.append([r["candidate"] for r in dg.rows if r["score_significant"]])
     assert sum(bool(h) for h in hits) <= 1, hits
