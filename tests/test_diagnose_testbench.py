@@ -297,3 +297,55 @@ def test_extension_with_nothing_hidden_is_rejected(lake, tmp_path):
     assert ext.lr_p_value >= 0.05 or ext.after["heldout_rmse"] >= ext.before["heldout_rmse"]
     rec = read_lineage(lin)
     assert rec[-1]["what"] == "add solar_shell" and rec[-1]["accepted"] is False
+
+
+def test_every_logged_channel_reaches_the_diagnosis(lake):
+    """Cross-correlations and regime maps see every logged channel of a lake day, not only
+    the model inputs: on the fit grid for a cabin day (the EasyLog sensors that make up
+    the measured output left out), on the segment's own rows for a catalyst cool-down."""
+    import numpy as np
+
+    from thermid.ident.cabin import load_day
+    from thermid.ident.catalyst import cooldown_problems
+    from thermid.ident.diagnose.localise import cross_correlations, regime_error_map
+    from thermid.ident.sim_problem import CABIN_SENSOR_CHANNELS
+
+    root, keys = lake
+    res = _fit(root, keys[("thermocouple_lag", "fit")])
+    fd = fit_days(root / "lake", res)
+    p = fd.problems[0]
+    logged = set(p.channels.columns) - set(p.inputs.columns)
+    assert {"weather_air_temp_degC", "coolant_temp_degC", "can_cabin_air_temp_degC",
+            "heater_on"} <= logged, sorted(logged)
+    assert not set(CABIN_SENSOR_CHANNELS + p.output_names) & set(p.channels.columns)
+    vehicle, day = p.day_id.split("/")
+    frame, _ = load_day(root / "lake", vehicle, day)
+    t = frame["time_s"].to_numpy(float)
+    seen = [c for c in sorted(logged - {"heater_on"})
+            if np.isfinite(frame[c].to_numpy(float)).sum() > len(frame) // 2]
+    assert seen, sorted(logged)  # e.g. the hv battery / coolant channels of the parked car
+    for c in seen:
+        x = frame[c].to_numpy(float)
+        got = p.channels[c].to_numpy()
+        for j in range(0, len(got), 17):  # fit step j holds [t_j, t_j + 10 s)
+            window = (t >= t[0] + 5.0 + 10.0 * j) & (t < t[0] + 15.0 + 10.0 * j)
+            if np.isfinite(x[window]).any():
+                assert got[j] == pytest.approx(float(np.nanmean(x[window])), abs=1e-9), c
+    rows = cross_correlations(fd.problems, fd.fit.residuals)
+    assert logged & {r["channel"] for r in rows}
+    assert "heater_on" in regime_error_map(fd.problems, fd.fit.residuals)
+    ids = keys[("catalyst", "all")]
+    fit = root / "catalyst_out" / "catalyst.json"
+    if not fit.exists():
+        _run("fit", "catalyst", "--lake", root / "lake", "--days", ",".join(ids), "--holdout", 0,
+             "--out", fit)
+    cat = fit_days(root / "lake", fit).problems[1]
+    vehicle, day = cat.day_id.partition("#")[0].split("/")
+    frame, _ = load_day(root / "lake", vehicle, day)
+    assert len(cat.channels) == len(cat.inputs) and "coolant_temp_degC" in cat.channels
+    (seg,) = [q for q in cooldown_problems(cat.day_id.partition("#")[0], frame.reset_index(drop=True))
+              if q.day_id == cat.day_id]
+    rows = seg.source_rows
+    assert rows.stop - rows.start == len(cat.channels)
+    np.testing.assert_array_equal(cat.channels["coolant_temp_degC"].to_numpy(),
+                                  frame["coolant_temp_degC"].to_numpy(float)[rows])

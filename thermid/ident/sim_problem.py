@@ -412,6 +412,28 @@ def _time_s(frame: pd.DataFrame) -> np.ndarray:
     return t
 
 
+def grid_channels(frame: pd.DataFrame, step_s: float = 10.0,
+                  exclude: Sequence[str] = ()) -> pd.DataFrame:
+    """Every numeric channel of a fused day averaged onto the fit grid of
+    :func:`day_inputs` (interval means over ``[t_k, t_k + step)``), for the diagnosis's
+    cross-correlations and regime maps: all the logged channels, not only the model's
+    inputs.
+
+    Parameters
+    ----------
+    frame : fused day table with ``time_s`` [s] (or ``time_utc``)
+    step_s : fit step [s]
+    exclude : columns left out (e.g. the measured outputs) besides the time columns
+    """
+    t = _time_s(frame)
+    grid = _grid(t, step_s)
+    edges = np.r_[grid, grid[-1] + step_s]
+    skip = {"time_s", "time_utc", *exclude}
+    cols = {c: _interval_means(t, frame[c].to_numpy(dtype=float), edges)
+            for c in frame.columns if c not in skip and pd.api.types.is_numeric_dtype(frame[c])}
+    return pd.DataFrame(cols)
+
+
 def measured_outputs(frame: pd.DataFrame, names: Sequence[str], *, step_s: float = 10.0
                      ) -> np.ndarray:
     """Measured channels on the fit grid, (T, n_out), centred ``step_s`` averages.
@@ -794,4 +816,4 @@ def parameters_for(problem: SimDayProblem, free: Sequence[str],
 
 __all__ = ["CABIN_OUTPUT", "CABIN_SENSOR_CHANNELS", "INITIAL_STATE_PARAMETERS",
            "SimDayProblem", "day_inputs", "frame_hash", "initial_state_parameter",
-           "measured_outputs", "parameters_for", "supply_mass_flow_from_blower"]
+           "measured_outputs", "parameters_for", "supply_mass_flow_from_blower", "grid_channels"]

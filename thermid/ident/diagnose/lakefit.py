@@ -46,7 +46,26 @@ SOAKED_WITH_AIR: tuple[str, ...] = ("cabin_sensor_temp_degC",)
 """States that start with the cabin air (the sensor sits in it)."""
 
 
-def from_sim_problem(sp: SimDayProblem, *, timezone: str | None = None) -> VehicleDayProblem:
+def _with_logged(inputs: pd.DataFrame, logged: pd.DataFrame | None) -> pd.DataFrame:
+    """The model inputs plus every other logged channel on the same rows (diagnosis), and
+    the heater state (``heater_power_W`` above :data:`~thermid.ident.coolant.HEATER_ON_W`)
+    for the regime maps where no input carries it."""
+    from thermid.ident.coolant import HEATER_ON_W
+
+    out = inputs.reset_index(drop=True)
+    if logged is not None:
+        extra = logged[[c for c in logged.columns if c not in inputs.columns]].reset_index(drop=True)
+        if len(extra) != len(inputs):
+            raise FitError(f"logged channels have {len(extra)} rows, the problem {len(inputs)}")
+        out = pd.concat([out, extra], axis=1)
+    if "heater_on" not in out.columns and "heater_power_W" in out.columns:
+        out["heater_on"] = (np.nan_to_num(out["heater_power_W"].to_numpy(float)) > HEATER_ON_W
+                            ).astype(float)
+    return out
+
+
+def from_sim_problem(sp: SimDayProblem, *, timezone: str | None = None,
+                     logged: pd.DataFrame | None = None) -> VehicleDayProblem:
     """The same lake day as a :class:`VehicleDayProblem` (same inputs, measurements, step,
     sub-steps, initial states and effects).
 
@@ -55,6 +74,9 @@ def from_sim_problem(sp: SimDayProblem, *, timezone: str | None = None) -> Vehic
     sp : the lake day's fit problem
     timezone : IANA zone of the manifest, for the local clock labels of the segments
         (elapsed hours if ``None``)
+    logged : every other logged channel on the problem's grid
+        (:func:`~thermid.ident.sim_problem.grid_channels`), for cross-correlations and
+        regime maps; default the inputs only
     """
     from thermid.sim.model import VehicleModel
 
@@ -77,12 +99,14 @@ def from_sim_problem(sp: SimDayProblem, *, timezone: str | None = None) -> Vehic
         sp.day_id, inputs, sp.measured,
         model=VehicleModel(effects=sp.effects, control="prescribed"),
         output_names=sp.output_names, dt_s=sp.dt_s, n_sub=sp.n_sub, initial=initial,
-        channels=inputs, start_hour=start_hour, initial_parameters=init_params,
-        base_parameters=sp.base_parameters, data_hash=sp.data_hash)
+        channels=_with_logged(inputs, logged), start_hour=start_hour,
+        initial_parameters=init_params, base_parameters=sp.base_parameters,
+        data_hash=sp.data_hash)
 
 
 def from_powertrain_problem(pp, effects: Sequence[str] | None = None, *,
-                            start_hour: float | None = None) -> VehicleDayProblem:
+                            start_hour: float | None = None,
+                            logged: pd.DataFrame | None = None) -> VehicleDayProblem:
     """A coolant or catalyst lake day (:class:`~thermid.ident.coolant.PowertrainDayProblem`)
     as a :class:`VehicleDayProblem`: same inputs, measurement, step and sub-steps; the
     per-day initial state (``T_cool0`` / ``T_cat0`` [degC]) sets the output node, the
@@ -93,6 +117,8 @@ def from_powertrain_problem(pp, effects: Sequence[str] | None = None, *,
     pp : the powertrain day problem
     effects : effects of the model (default the problem's)
     start_hour : local clock time of the first sample [h], for segment labels
+    logged : every other logged channel on the problem's rows, for cross-correlations
+        and regime maps; default the inputs only
     """
     from thermid.sim.model import VehicleModel
 
@@ -106,7 +132,7 @@ def from_powertrain_problem(pp, effects: Sequence[str] | None = None, *,
         pp.day_id, inputs, pp.measured,
         model=VehicleModel(effects=tuple(effects or pp.effects), control="prescribed"),
         output_names=pp.output_names, dt_s=pp.dt_s, n_sub=pp.n_sub, initial=initial,
-        channels=inputs, start_hour=start_hour,
+        channels=_with_logged(inputs, logged), start_hour=start_hour,
         initial_parameters={pp.state_parameter: (out,)},
         base_parameters=pp.base_parameters, data_hash=pp.data_hash,
         output_tau_s=float(getattr(pp, "sensor_tau_s", 0.0)))
@@ -281,8 +307,12 @@ def _powertrain_days(lake: str | Path, res: FitResult, keys: Sequence[tuple[str,
                                + (f" {seg!r}" if seg else "") + " in the lake day")
         # clock labels for whole days; a segment's own clock is not kept by the problem
         h0 = _start_hour(frame, rep) if kind == "coolant" else None
+        numeric = frame[[c for c in frame.columns if c not in ("time_s", "time_utc")
+                         and pd.api.types.is_numeric_dtype(frame[c])
+                         and c not in pps[0].output_names]].astype(float)
         for pp in pps:
-            vp = from_powertrain_problem(pp, effects, start_hour=h0)
+            rows = getattr(pp, "source_rows", slice(0, len(frame)))
+            vp = from_powertrain_problem(pp, effects, start_hour=h0, logged=numeric.iloc[rows])
             probs.append(vp)
             scen[vp.day_id] = _scenario(rep)
     return probs, scen
@@ -323,6 +353,7 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         is_indoors,
         load_day,
     )
+    from thermid.ident.sim_problem import CABIN_SENSOR_CHANNELS, grid_channels
     from thermid.pipelines.lake import list_days
 
     res = fit if isinstance(fit, FitResult) else load_fit(fit, vehicle)
@@ -355,7 +386,8 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         sp = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=day_hash(rep),
                                  sky_temp=sky)
         tz = (rep.get("manifest", rep) or {}).get("timezone")
-        vp = from_sim_problem(sp, timezone=tz)
+        vp = from_sim_problem(sp, timezone=tz, logged=grid_channels(
+            frame, fitter.step_s, exclude=sp.output_names + CABIN_SENSOR_CHANNELS))
         probs.append(vp)
         scen[vp.day_id] = sc
     return FitDays(res, template, values_for(values, template, probs), probs, effects, scen,
