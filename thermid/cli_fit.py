@@ -77,16 +77,50 @@ def fit_cabin_cmd(
     blower: Path = typer.Option(None, help="blower fit JSON (thermid fit blower); default curve"),
     no_validate: bool = typer.Option(False, help="skip leave-one-day-out on several days"),
     jobs: int = typer.Option(1, help="worker processes for the leave-one-day-out folds"),
+    supply_air: str = typer.Option("measured", help="supply-air temperature the cabin model "
+                                   "sees: 'measured', or 'heater-core' (the nominal heater "
+                                   "core's eps-NTU supply temperature, Eq. (3.14)-(3.20), "
+                                   "while the core runs at capacity, and the input "
+                                   "core_heat_nominal_W [W] of the heater_core_fouling "
+                                   "candidate)"),
+    ua_core_nominal: float = typer.Option(None, help="nominal heater-core UA [W/K] for "
+                                          "--supply-air heater-core; default the simulator's "
+                                          "UA_core_W_K (260 W/K)"),
+    heater_core_fit: Path = typer.Option(None, help="heater-core fit JSON (thermid fit "
+                                         "heater-core) whose UA [W/K] is the nominal one"),
+    coolant_flow_kg_s: float = typer.Option(None, help="coolant mass flow through the core "
+                                            "[kg/s] for --supply-air heater-core; default the "
+                                            "simulator's m_coolant_core_kg_s"),
+    capacity_margin_k: float = typer.Option(None, help="core at capacity while the cabin is "
+                                            "more than this below its set-point [K]; default 3"),
 ) -> None:
     """Cabin thermal masses and UA terms from characterisation days (§4.1, Table 4.1)."""
     import warnings
 
-    from thermid.ident.cabin import THERMAL_MASS_FREE, ThermalMassFitter, fit_cabin
+    from thermid.errors import ConfigError
+    from thermid.ident.cabin import (
+        THERMAL_MASS_FREE,
+        ThermalMassFitter,
+        fit_cabin,
+        ua_core_from_fit,
+    )
 
     try:
+        mode = supply_air.replace("-", "_")
+        if mode not in ("measured", "heater_core"):
+            raise ConfigError(f"--supply-air must be 'measured' or 'heater-core', got {supply_air!r}")
+        if ua_core_nominal is not None and heater_core_fit is not None:
+            raise ConfigError("give --ua-core-nominal or --heater-core-fit, not both")
+        if mode == "measured" and any(v is not None for v in (
+                ua_core_nominal, heater_core_fit, coolant_flow_kg_s, capacity_margin_k)):
+            raise ConfigError("--ua-core-nominal, --heater-core-fit, --coolant-flow-kg-s and "
+                              "--capacity-margin-k need --supply-air heater-core")
+        ua = ua_core_from_fit(heater_core_fit) if heater_core_fit is not None else ua_core_nominal
         fitter = ThermalMassFitter(
             free=tuple(f.strip() for f in free.split(",") if f.strip()) if free else THERMAL_MASS_FREE,
-            step_s=step_s, sensor_lag=sensor_lag, blower=_blower(blower))
+            step_s=step_s, sensor_lag=sensor_lag, blower=_blower(blower), supply_air=mode,
+            ua_core_nominal_W_K=ua, coolant_mass_flow_kg_s=coolant_flow_kg_s,
+            capacity_margin_K=capacity_margin_k)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # they are in the report and the JSON
             res = fit_cabin(lake, days, fitter=fitter, validate=not no_validate, n_jobs=jobs)

@@ -121,6 +121,20 @@ class ThermalMassFitter:
         :data:`thermid.sim.builtin_effects.CABIN_EFFECTS_DEFAULT`)
     sky_temp : ``"ambient"`` (indoors, the default for characterisation) or ``"swinbank"``
     blower : blower curve for days with the blower on (default curve if ``None``)
+    supply_air : ``"measured"`` (default): the model's supply air is the measured
+        ``supply_air_temp_degC``; ``"heater_core"``: while the heater core runs at
+        capacity (cabin more than ``capacity_margin_K`` below the set-point) it is the
+        nominal heater core's eps-NTU supply temperature from the measured core inlet
+        coolant temperature, Eq. (3.14)-(3.20), and the days get the input
+        ``core_heat_nominal_W`` [W] that the ``heater_core_fouling`` candidate needs
+        (:func:`thermid.ident.sim_problem.heater_core_supply`); the measured supply
+        temperature elsewhere
+    ua_core_nominal_W_K : nominal heater-core UA [W K^-1] for ``"heater_core"``; default
+        the simulator's ``UA_core_W_K`` (260 W/K), or the ``ua_W_K`` of a heater-core fit
+    coolant_mass_flow_kg_s : coolant flow through the core [kg s^-1] for
+        ``"heater_core"``; default the simulator's ``m_coolant_core_kg_s``
+    capacity_margin_K : at-capacity margin below the set-point [K] for ``"heater_core"``;
+        default :data:`thermid.ident.heater_core_fit.CAPACITY_MARGIN_K`
     loss, f_scale, ci_method, n_bootstrap, max_nfev, diff_step, random_state : passed to
         :class:`~thermid.ident.engine.GreyBoxFitter`
 
@@ -144,6 +158,10 @@ class ThermalMassFitter:
         effects: Sequence[str] = CABIN_EFFECTS_DEFAULT,
         sky_temp: str = "ambient",
         blower: BlowerCurve | None = None,
+        supply_air: str = "measured",
+        ua_core_nominal_W_K: float | None = None,
+        coolant_mass_flow_kg_s: float | None = None,
+        capacity_margin_K: float | None = None,
         loss: str = "linear",
         f_scale: float = 1.0,
         ci_method: str = "ess",
@@ -161,6 +179,10 @@ class ThermalMassFitter:
         self.effects = effects
         self.sky_temp = sky_temp
         self.blower = blower
+        self.supply_air = supply_air
+        self.ua_core_nominal_W_K = ua_core_nominal_W_K
+        self.coolant_mass_flow_kg_s = coolant_mass_flow_kg_s
+        self.capacity_margin_K = capacity_margin_K
         self.loss = loss
         self.f_scale = f_scale
         self.ci_method = ci_method
@@ -187,7 +209,17 @@ class ThermalMassFitter:
             frame, manifest, day_id=day_id, step_s=self.step_s, outputs=(CABIN_OUTPUT,),
             effects=tuple(self.effects), sensor_lag=self.sensor_lag, blower=self.blower,
             sky_temp=sky_temp or self.sky_temp, n_sub=self.n_sub, data_hash=data_hash,
-            soaked_states=() if self.vary_initial_states else SOAKED_STATES)
+            soaked_states=() if self.vary_initial_states else SOAKED_STATES,
+            **self.supply_air_options())
+
+    def supply_air_options(self) -> dict[str, Any]:
+        """The supply-air keywords of :meth:`SimDayProblem.from_frame` (none with the
+        default ``supply_air="measured"``)."""
+        if self.supply_air == "measured":
+            return {}
+        return {"supply_air": self.supply_air, "ua_core_nominal_W_K": self.ua_core_nominal_W_K,
+                "coolant_mass_flow_kg_s": self.coolant_mass_flow_kg_s,
+                "capacity_margin_K": self.capacity_margin_K}
 
     def parameter_set(self, problem: SimDayProblem) -> ParameterSet:
         """The fit's :class:`ParameterSet` (free, fixed and per-day) for ``problem``'s effects."""
@@ -205,7 +237,25 @@ class ThermalMassFitter:
                              diff_step=self.diff_step)
 
     def settings(self) -> dict[str, Any]:
-        """JSON-ready settings of this fitter (``blower`` as its source)."""
+        """JSON-ready settings of this fitter (``blower`` as its source). The supply-air
+        keys (``supply_air``, ``ua_core_nominal_W_K`` [W K^-1],
+        ``coolant_mass_flow_kg_s`` [kg s^-1], ``capacity_margin_K`` [K]) are written only
+        when ``supply_air`` is not ``"measured"``, so results of the default fitter keep
+        their bytes; :func:`supply_air_settings` reads them back."""
+        extra: dict[str, Any] = {}
+        if self.supply_air != "measured":
+            from thermid.ident.heater_core_fit import CAPACITY_MARGIN_K
+            from thermid.sim.layout import ALL_PARAMETERS
+
+            def val(v, default):
+                return float(default if v is None else v)
+
+            extra = {"supply_air": self.supply_air,
+                     "ua_core_nominal_W_K": val(self.ua_core_nominal_W_K,
+                                                ALL_PARAMETERS["UA_core_W_K"].value),
+                     "coolant_mass_flow_kg_s": val(self.coolant_mass_flow_kg_s,
+                                                   ALL_PARAMETERS["m_coolant_core_kg_s"].value),
+                     "capacity_margin_K": val(self.capacity_margin_K, CAPACITY_MARGIN_K)}
         return {
             "free": list(self.free),
             "vary_initial_states": bool(self.vary_initial_states),
@@ -213,6 +263,7 @@ class ThermalMassFitter:
             "step_s": float(self.step_s), "n_sub": self.n_sub, "sensor_lag": bool(self.sensor_lag),
             "effects": list(self.effects), "sky_temp": self.sky_temp,
             "blower": None if self.blower is None else self.blower.source,
+            **extra,
         }
 
     def model_structure(self, problem: SimDayProblem) -> dict[str, Any]:
@@ -269,6 +320,38 @@ class ThermalMassFitter:
         if not hasattr(self, "result_"):
             raise NotFittedError("ThermalMassFitter is not fitted; call fit first")
         return predict_day(self.result_, problem, self.fitter_.parameters, k=k)
+
+
+def supply_air_settings(cab: Mapping[str, Any]) -> dict[str, Any]:
+    """The supply-air keywords of :class:`ThermalMassFitter` stored in a fit's cabin
+    settings (:meth:`ThermalMassFitter.settings`); ``{}`` for a measured-supply fit."""
+    mode = str(cab.get("supply_air", "measured"))
+    if mode == "measured":
+        return {}
+
+    def opt(k):
+        return None if cab.get(k) is None else float(cab[k])
+
+    return {"supply_air": mode, "ua_core_nominal_W_K": opt("ua_core_nominal_W_K"),
+            "coolant_mass_flow_kg_s": opt("coolant_mass_flow_kg_s"),
+            "capacity_margin_K": opt("capacity_margin_K")}
+
+
+def ua_core_from_fit(path: str | Path) -> float:
+    """The heater-core UA [W K^-1] of a ``thermid fit heater-core`` JSON
+    (``summary.ua_W_K``), for ``ua_core_nominal_W_K``."""
+    p = Path(path)
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{p}: cannot read the heater-core fit ({exc})") from exc
+    if d.get("kind") != "thermid.heater_core_fit":
+        raise ConfigError(f"{p}: not a heater-core fit (kind {d.get('kind')!r}); write one "
+                          "with 'thermid fit heater-core'")
+    ua = (d.get("summary") or {}).get("ua_W_K")
+    if ua is None or not float(ua) > 0:
+        raise ConfigError(f"{p}: summary.ua_W_K missing or not > 0 ({ua!r})")
+    return float(ua)
 
 
 # ----------------------------------------------------------------------------- lake days
@@ -492,7 +575,8 @@ def validate_cabin(
     fitter = ThermalMassFitter(
         step_s=float(step_s or cab.get("step_s", 10.0)), n_sub=cab.get("n_sub"),
         sensor_lag=bool(cab.get("sensor_lag", False)),
-        effects=tuple(cab.get("effects", CABIN_EFFECTS_DEFAULT)), blower=blower)
+        effects=tuple(cab.get("effects", CABIN_EFFECTS_DEFAULT)), blower=blower,
+        **supply_air_settings(cab))
     scen: dict[str, str] = {}
     if problems is None:
         keys = _parse_days(days)
@@ -697,4 +781,5 @@ def synthetic_cabin_day(
 __all__ = ["CABIN_PARAMETERS", "SOLAR_FREE", "THERMAL_MASS_FREE", "THERMAL_MASS_FREE_ALL",
            "THERMAL_MASS_PER_DAY", "THERMAL_MASS_PER_DAY_FREE",
            "CabinValidation", "ThermalMassFitter", "fit_cabin", "lake_days", "lake_problems",
-           "load_day", "synthetic_cabin_day", "validate_cabin"]
+           "load_day", "supply_air_settings", "synthetic_cabin_day", "ua_core_from_fit",
+           "validate_cabin"]

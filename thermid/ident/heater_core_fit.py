@@ -57,6 +57,39 @@ project's CAN thermocouples (supply vent, core inlet) and the EasyLog cabin prob
 (the air-temperature loggers of Table 2.2)."""
 
 
+CAPACITY_MARGIN_K = 3.0
+"""Default margin of :func:`supply_regulated` [K]: the cabin more than this below its
+set-point counts as "climate control asking for the hottest air"."""
+
+
+def supply_regulated(cabin_temp_degC: np.ndarray, setpoint_degC: np.ndarray | float,
+                     margin_K: float = CAPACITY_MARGIN_K) -> np.ndarray:
+    """Samples whose supply-air temperature the climate control regulates [bool]; the
+    others have the heater core at its eps-NTU capacity (§3.6).
+
+    The climate control asks for a supply heat ``q_need`` and the core delivers
+    ``min(q_need, q_max)`` with ``q_max = eps C_min (T_coolant,in - T_air,in)``
+    (Eq. (3.17)-(3.18)); only while the cabin is well below its set-point is ``q_need``
+    above ``q_max`` (blend door open, hottest air). A sample is regulated when the cabin
+    is less than ``margin_K`` below the set-point (or above it). A NaN cabin reading is
+    not "regulated": the caller decides (the heater-core fit keeps such samples, the
+    cabin problem's ``supply_air="heater_core"`` does not treat them as at capacity).
+
+    Parameters
+    ----------
+    cabin_temp_degC : cabin air temperature per sample [degC] (de-lag it first: a
+        lagging probe reads low during a warm-up and leaves samples "at capacity" that
+        the control already regulates)
+    setpoint_degC : climate-control set-point, per sample or one value [degC]
+    margin_K : margin below the set-point [K], >= 0
+    """
+    if not margin_K >= 0:
+        raise ConfigError(f"capacity margin must be >= 0 K, got {margin_K}")
+    cab = np.asarray(cabin_temp_degC, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return cab > np.asarray(setpoint_degC, dtype=float) - margin_K
+
+
 def _delag_segments(values: np.ndarray, time_s: np.ndarray, tau_s: float,
                     half_window_s: float, day: np.ndarray | None = None) -> np.ndarray:
     """:func:`delag` on each stretch of uniform time steps and of one ``day`` label
@@ -338,7 +371,7 @@ def fit_heater_core_from_frame(
     *,
     air_in_column: str = "ambient_temp_degC",
     n_fan_settings: int = 8,
-    capacity_margin_K: float = 3.0,
+    capacity_margin_K: float = CAPACITY_MARGIN_K,
     sensor_tau_s: Mapping[str, float] | None = None,
     derivative_half_window_s: float = 10.0,
     day_column: str = "day_id",
@@ -362,7 +395,7 @@ def fit_heater_core_from_frame(
     n_fan_settings : fan settings spanned by ``blower_pct`` 0..100 % [-]
     capacity_margin_K : with ``cabin_air_temp_degC`` and ``setpoint_degC`` columns, only
         samples with the cabin more than this below the set-point are used (blend door
-        open, core at capacity) [K]
+        open, core at capacity, :func:`supply_regulated`) [K]
     sensor_tau_s : probe time constant per channel [s] (default :data:`SENSOR_TAU_S`);
         each listed column is de-lagged (:func:`delag`) before use; ``{}`` uses the raw
         readings
@@ -405,8 +438,8 @@ def fit_heater_core_from_frame(
             # only while the cabin is well below its set-point does the climate control ask
             # for the hottest air, so the blend door is open and the core runs at its
             # eps-NTU capacity; elsewhere the supply temperature is regulated (§3.6)
-            regulated = df["cabin_air_temp_degC"].to_numpy(float) > (
-                df["setpoint_degC"].to_numpy(float) - capacity_margin_K)
+            regulated = supply_regulated(df["cabin_air_temp_degC"].to_numpy(float),
+                                         df["setpoint_degC"].to_numpy(float), capacity_margin_K)
             t_sup[regulated] = np.nan
     vent = df["vent_mode"].to_numpy(float) if "vent_mode" in df else np.zeros(len(df))
     eng = df["engine_on"].to_numpy(float) if "engine_on" in df else np.zeros(len(df))

@@ -245,6 +245,131 @@ def _inlet_air_temp(ambient_degC: np.ndarray, cabin_degC: np.ndarray | None) -> 
     return np.where(np.isfinite(cab), r * cab + (1.0 - r) * amb, amb)
 
 
+SUPPLY_AIR_MODES: tuple[str, ...] = ("measured", "heater_core")
+"""Where the cabin problem's supply-air temperature comes from (module docstring)."""
+
+
+def _cabin_reading(frame: pd.DataFrame) -> np.ndarray | None:
+    """The measured cabin air temperature at the table's rate [degC]: the column
+    ``cabin_air_temp_degC``, else the mean of the EasyLog channels present, else ``None``."""
+    if CABIN_OUTPUT in frame.columns:
+        return frame[CABIN_OUTPUT].to_numpy(dtype=float)
+    present = [c for c in CABIN_SENSOR_CHANNELS if c in frame.columns]
+    if not present:
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(np.column_stack([frame[c].to_numpy(float) for c in present]), axis=1)
+
+
+def _setpoint(frame: pd.DataFrame, m: Mapping[str, Any], day_id: str) -> np.ndarray | float:
+    if "setpoint_degC" in frame.columns:
+        return frame["setpoint_degC"].to_numpy(dtype=float)
+    if m.get("setpoint_degC") is not None:
+        return float(m["setpoint_degC"])
+    raise ConfigError(f"{day_id}: supply_air='heater_core' needs the climate-control "
+                      "set-point: a 'setpoint_degC' column or the manifest's setpoint_degC")
+
+
+def heater_core_supply(
+    frame: pd.DataFrame,
+    edges: np.ndarray,
+    ambient_degC: np.ndarray,
+    supply_mass_flow_kg_s: np.ndarray,
+    setpoint_degC: np.ndarray | float,
+    *,
+    ua_core_W_K: float | None = None,
+    coolant_mass_flow_kg_s: float | None = None,
+    capacity_margin_K: float | None = None,
+    sensor_tau_s: Mapping[str, float] | None = None,
+    day_id: str = "day",
+) -> dict[str, np.ndarray]:
+    """Supply air of the nominal heater core on the fit grid, Eq. (3.14)-(3.20).
+
+    On each fit step ``[edges[k], edges[k+1])``: the core inlet coolant temperature
+    ``T_c,in`` (``heater_core_inlet_temp_degC``) and the cabin reading are de-lagged at
+    the table's rate (``x = y + tau dy/dt``, :func:`thermid.ident.sensor_lag.delag`; the
+    raw reading where the de-lag is undefined, at the ends of the day) and averaged; the
+    inlet air ``T_in`` is the recirculation mix of the cabin and ambient air
+    (:func:`_inlet_air_temp`); with ``C_air = m_dot c_p`` (blower-curve mass flow) and
+    ``C_c = m_dot,c c_p,c`` the counter-flow effectiveness at ``NTU = UA / C_min`` gives
+    ``T_sup,nom = T_in + eps C_min / C_air (T_c,in - T_in)``
+    (:func:`thermid.sim.heater_core.heater_core`).
+
+    Parameters
+    ----------
+    frame : fused day table with ``time_s`` (or ``time_utc``),
+        ``heater_core_inlet_temp_degC`` and the cabin reading
+    edges : (T + 1,) fit-step edges [s], on the table's time axis
+    ambient_degC : (T,) ambient on the grid [degC]
+    supply_mass_flow_kg_s : (T,) supply-air mass flow on the grid [kg s^-1]
+    setpoint_degC : climate-control set-point, per table row or one value [degC]
+    ua_core_W_K : nominal heater-core conductance [W K^-1]; default the simulator's
+        ``UA_core_W_K``
+    coolant_mass_flow_kg_s : coolant flow through the core [kg s^-1]; default the
+        simulator's ``m_coolant_core_kg_s``
+    capacity_margin_K : :func:`~thermid.ident.heater_core_fit.supply_regulated` margin
+        [K]; default :data:`~thermid.ident.heater_core_fit.CAPACITY_MARGIN_K`
+    sensor_tau_s : probe time constants per channel [s] (default
+        :data:`~thermid.ident.heater_core_fit.SENSOR_TAU_S`: core inlet 5 s, cabin 20 s);
+        ``{}`` uses the raw readings
+    day_id : used in messages
+
+    Returns
+    -------
+    ``supply_air_temp_degC`` (T_sup,nom) [degC], ``at_capacity`` (bool: the cabin,
+    de-lagged, more than the margin below the set-point, the core reading present and
+    the blower on), ``core_heat_nominal_W`` = ``m_dot c_p (T_sup,nom - T_in)`` [W],
+    ``inlet_air_temp_degC`` [degC] and ``core_inlet_temp_degC`` [degC], all (T,)
+    """
+    from thermid.ident.heater_core_fit import CAPACITY_MARGIN_K, SENSOR_TAU_S, supply_regulated
+    from thermid.ident.sensor_lag import delag
+    from thermid.sim.geometry import CP_AIR_J_KG_K
+    from thermid.sim.heater_core import heater_core
+    from thermid.sim.layout import ALL_PARAMETERS
+
+    if "heater_core_inlet_temp_degC" not in frame.columns:
+        raise ConfigError(f"{day_id}: supply_air='heater_core' needs the core inlet coolant "
+                          "temperature 'heater_core_inlet_temp_degC'")
+    cabin = _cabin_reading(frame)
+    if cabin is None:
+        raise ConfigError(f"{day_id}: supply_air='heater_core' needs the cabin reading "
+                          f"{CABIN_OUTPUT!r} (or the EasyLog channels)")
+    ua = float(ALL_PARAMETERS["UA_core_W_K"].value if ua_core_W_K is None else ua_core_W_K)
+    m_cool = float(ALL_PARAMETERS["m_coolant_core_kg_s"].value if coolant_mass_flow_kg_s is None
+                   else coolant_mass_flow_kg_s)
+    if not (ua > 0 and m_cool > 0):
+        raise ConfigError(f"{day_id}: nominal UA_core ({ua} W/K) and the core coolant flow "
+                          f"({m_cool} kg/s) must be > 0")
+    margin = CAPACITY_MARGIN_K if capacity_margin_K is None else float(capacity_margin_K)
+    taus = dict(SENSOR_TAU_S if sensor_tau_s is None else sensor_tau_s)
+    t = _time_s(frame)
+    dt = float(np.median(np.diff(t)))
+
+    def dl(x: np.ndarray, col: str) -> np.ndarray:
+        tau = float(taus.get(col, 0.0))
+        if tau <= 0:
+            return x
+        y = delag(x, tau, dt, half_window_s=max(10.0, dt))
+        return np.where(np.isfinite(y), y, x)
+
+    t_core = _interval_means(t, dl(frame["heater_core_inlet_temp_degC"].to_numpy(float),
+                                   "heater_core_inlet_temp_degC"), edges)
+    cab_raw = dl(cabin, CABIN_OUTPUT)
+    cab = _interval_means(t, cab_raw, edges)
+    sp = np.asarray(setpoint_degC, dtype=float)
+    sp_grid = _interval_means(t, sp, edges) if sp.ndim == 1 else np.full(cab.shape, float(sp))
+    t_in = _inlet_air_temp(ambient_degC, cab)
+    mdot = np.asarray(supply_mass_flow_kg_s, dtype=float)
+    at_cap = (np.isfinite(cab) & ~supply_regulated(cab, sp_grid, margin) & np.isfinite(t_core)
+              & (mdot > 0))
+    hc = heater_core(mdot, m_cool, t_in, np.where(np.isfinite(t_core), t_core, t_in), ua)
+    t_nom = hc["air_out_temp_degC"]
+    return {"supply_air_temp_degC": t_nom, "at_capacity": at_cap,
+            "core_heat_nominal_W": np.where(at_cap, mdot * CP_AIR_J_KG_K * (t_nom - t_in), 0.0),
+            "inlet_air_temp_degC": t_in, "core_inlet_temp_degC": t_core}
+
+
 def day_inputs(
     frame: pd.DataFrame,
     manifest: Any = None,
@@ -253,6 +378,10 @@ def day_inputs(
     blower: BlowerCurve | None = None,
     sky_temp: str = "swinbank",
     day_id: str = "day",
+    supply_air: str = "measured",
+    ua_core_nominal_W_K: float | None = None,
+    coolant_mass_flow_kg_s: float | None = None,
+    capacity_margin_K: float | None = None,
 ) -> tuple[np.ndarray, pd.DatetimeIndex | None, dict[str, np.ndarray]]:
     """Model inputs of a fused day on the fit grid (table in the module docstring).
 
@@ -265,6 +394,16 @@ def day_inputs(
         :func:`thermid.sim.blower.default_blower_curve`
     sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
     day_id : used in messages
+    supply_air : ``"measured"`` (default): the supply-air input is the measured
+        ``supply_air_temp_degC``; ``"heater_core"``: where the core runs at capacity it
+        is the nominal heater core's ``T_sup,nom`` (:func:`heater_core_supply`), and the
+        input ``core_heat_nominal_W`` [W] is added (0 where the supply is regulated)
+    ua_core_nominal_W_K : nominal heater-core UA [W K^-1] (``"heater_core"``); default
+        the simulator's ``UA_core_W_K``
+    coolant_mass_flow_kg_s : coolant flow through the core [kg s^-1] (``"heater_core"``);
+        default the simulator's ``m_coolant_core_kg_s``
+    capacity_margin_K : at-capacity margin below the set-point [K] (``"heater_core"``);
+        default :data:`~thermid.ident.heater_core_fit.CAPACITY_MARGIN_K`
 
     Returns
     -------
@@ -274,6 +413,8 @@ def day_inputs(
     """
     if sky_temp not in ("swinbank", "ambient"):
         raise ConfigError(f"sky_temp must be 'swinbank' or 'ambient', got {sky_temp!r}")
+    if supply_air not in SUPPLY_AIR_MODES:
+        raise ConfigError(f"supply_air must be one of {list(SUPPLY_AIR_MODES)}, got {supply_air!r}")
     if not step_s > 0:
         raise ConfigError(f"step_s must be > 0, got {step_s}")
     m = _manifest_dict(manifest)
@@ -357,6 +498,15 @@ def day_inputs(
     u["supply_mass_flow_kg_s"] = mdot
     u["supply_air_temp_degC"] = np.where(np.isfinite(sup), sup, u["ambient_temp_degC"]) \
         if np.isfinite(sup).any() else u["ambient_temp_degC"].copy()
+    if supply_air == "heater_core":
+        hc = heater_core_supply(
+            frame, edges, u["ambient_temp_degC"], mdot, _setpoint(frame, m, day_id),
+            ua_core_W_K=ua_core_nominal_W_K, coolant_mass_flow_kg_s=coolant_mass_flow_kg_s,
+            capacity_margin_K=capacity_margin_K, day_id=day_id)
+        cap = hc["at_capacity"]
+        u["supply_air_temp_degC"] = np.where(cap, hc["supply_air_temp_degC"],
+                                             u["supply_air_temp_degC"])
+        u["core_heat_nominal_W"] = hc["core_heat_nominal_W"]
     # solar loads, Eq. (3.9)-(3.12), at the step midpoints
     time_utc = None
     if "time_utc" in cols:
@@ -433,11 +583,7 @@ def measured_outputs(frame: pd.DataFrame, names: Sequence[str], *, step_s: float
         if name in frame.columns:
             x = frame[name].to_numpy(dtype=float)
         elif name == CABIN_OUTPUT and any(c in frame.columns for c in CABIN_SENSOR_CHANNELS):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                x = np.nanmean(np.column_stack(
-                    [frame[c].to_numpy(float) for c in CABIN_SENSOR_CHANNELS if c in frame.columns]),
-                    axis=1)
+            x = _cabin_reading(frame)
         else:
             raise ConfigError(f"measured channel {name!r} not in the day table")
         out[:, j] = _interval_means(t, x, centred, instantaneous=True)
@@ -598,6 +744,10 @@ class SimDayProblem:
         reset_states: Mapping[str, str] | None = None,
         soaked_states: Sequence[str] = (),
         data_hash: str | None = None,
+        supply_air: str = "measured",
+        ua_core_nominal_W_K: float | None = None,
+        coolant_mass_flow_kg_s: float | None = None,
+        capacity_margin_K: float | None = None,
     ) -> SimDayProblem:
         """Build the problem from a fused day table (or any table of canonical channels).
 
@@ -617,6 +767,9 @@ class SimDayProblem:
         n_sub : Euler sub-steps per step; default ceil(step_s / 2 s)
         base_parameters, initial_parameters, reset_states, soaked_states : see the class
         data_hash : default the sha256 of ``frame``
+        supply_air, ua_core_nominal_W_K, coolant_mass_flow_kg_s, capacity_margin_K : the
+            supply-air source, see :func:`day_inputs` (``"heater_core"``: nominal heater
+            core where it runs at capacity, and the input ``core_heat_nominal_W``)
         """
         m = _manifest_dict(manifest)
         if day_id is None:
@@ -626,7 +779,10 @@ class SimDayProblem:
         if sensor_lag and "sensor_lag" not in effs:
             effs = effs + ("sensor_lag",)
         t, tu, u = day_inputs(frame, m, step_s=step_s, blower=blower, sky_temp=sky_temp,
-                              day_id=day_id)
+                              day_id=day_id, supply_air=supply_air,
+                              ua_core_nominal_W_K=ua_core_nominal_W_K,
+                              coolant_mass_flow_kg_s=coolant_mass_flow_kg_s,
+                              capacity_margin_K=capacity_margin_K)
         if isinstance(outputs, Mapping):
             names, mo = tuple(outputs), dict(outputs)
         else:
@@ -793,5 +949,6 @@ def parameters_for(problem: SimDayProblem, free: Sequence[str],
 
 
 __all__ = ["CABIN_OUTPUT", "CABIN_SENSOR_CHANNELS", "INITIAL_STATE_PARAMETERS",
-           "SimDayProblem", "day_inputs", "frame_hash", "initial_state_parameter",
+           "SUPPLY_AIR_MODES", "SimDayProblem", "day_inputs", "frame_hash",
+           "heater_core_supply", "initial_state_parameter",
            "measured_outputs", "parameters_for", "supply_mass_flow_from_blower"]

@@ -7,7 +7,11 @@ candidate effects on. Three kinds of fit (:func:`fit_kind`):
 
 ``cabin`` (``thermid fit cabin``, ``thermid extend``)
     the :class:`~thermid.ident.sim_problem.SimDayProblem` of each day with the fit's
-    step, sub-steps, effects and sky model, converted by :func:`from_sim_problem`;
+    step, sub-steps, effects, sky model and supply-air source (``supply_air``: the
+    measured supply air, or the nominal heater core at capacity with the input
+    ``core_heat_nominal_W`` of the ``heater_core_fouling`` candidate,
+    :func:`~thermid.ident.cabin.supply_air_settings`), converted by
+    :func:`from_sim_problem`;
 ``coolant`` (``thermid fit coolant``, Eq. (3.13))
     the :class:`~thermid.ident.coolant.PowertrainDayProblem` of
     :func:`~thermid.ident.coolant.coolant_problem` (1 Hz, prescribed inputs of
@@ -322,6 +326,7 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         day_hash,
         is_indoors,
         load_day,
+        supply_air_settings,
     )
     from thermid.pipelines.lake import list_days
 
@@ -346,7 +351,8 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
     fitter = ThermalMassFitter(
         step_s=float(cab.get("step_s", res.model_structure.get("step_s", 10.0))),
         n_sub=cab.get("n_sub"), effects=effects,
-        vary_initial_states=bool(cab.get("vary_initial_states", False)))
+        vary_initial_states=bool(cab.get("vary_initial_states", False)),
+        **supply_air_settings(cab))
     probs, scen = [], {}
     for v, t in keys:
         frame, rep = load_day(lake, v, t)
