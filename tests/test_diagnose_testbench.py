@@ -22,9 +22,11 @@ What the testbench days show (and the tests assert):
   :mod:`thermid.ident.cabin`); that start error is as large as the occupants' heat, so
   view (b) and the held-out error follow it (``tests/test_diagnose.py`` checks
   occupants on simulator days).
-* ``heater_core_fouling`` is not a cabin-side effect on lake days: the cabin model takes
-  the *measured* supply-air temperature, which already carries the fouling (it is found
-  by the heater-core fit, ``UA_core``).
+* ``heater_core_fouling`` is not checked here: with the default *measured* supply-air
+  temperature, which already carries the fouling, the cabin model cannot miss it (the
+  heater-core fit finds it, ``UA_core``). ``tests/test_diagnose_fouling_testbench.py``
+  checks it on lake days with the cabin fit's ``supply_air="heater_core"`` (nominal
+  heater core while it runs at capacity, :mod:`thermid.ident.sim_problem`).
 * Control: the base structure on a characterisation day and a sunny soak with nothing
   hidden; the score test's Newey-West variance keeps the testbench's residual colour
   (non-uniform cabin, 20 s probe lag, 0.1 K logger resolution) from making candidates

@@ -38,7 +38,12 @@ ambient_temp_degC          ``ambient_temp_degC`` (CAN), else ``weather_air_temp_
                            on an ``indoors`` day (manifest) a station file is the room
                            thermometer and is preferred (the CAN outside-air signal has
                            a 0.5 K quantum), CAN filling its gaps
-supply_air_temp_degC       ``supply_air_temp_degC``
+supply_air_temp_degC       ``supply_air_temp_degC`` (``supply_air="measured"``, the
+                           default); with ``supply_air="heater_core"`` the nominal heater
+                           core's T_sup,nom where the core runs at capacity (below)
+core_heat_nominal_W        only with ``supply_air="heater_core"``: m_dot c_p (T_sup,nom -
+                           T_in) [W] at capacity, 0 where the supply is regulated (the
+                           input of the ``heater_core_fouling`` candidate)
 supply_mass_flow_kg_s      ``supply_mass_flow_kg_s`` if present, else blower curve (§2.4,
                            Fig. 4.2) at the fan setting of ``blower_pct``, the vent mode and
                            the engine state, times the inlet-air density at ambient
@@ -53,6 +58,28 @@ vehicle_on                 ``vehicle_on`` column, else 1 where any of the CAN ch
 others                     a column of the same name (``test_heater_power_W``,
                            ``vehicle_speed_m_s``, ``fuel_rate_kg_s``, ``engine_on``, ...)
 =========================  ==============================================================
+
+Supply air from the nominal heater core
+---------------------------------------
+The measured supply-air temperature already carries a fouled heater core, so a cabin
+model driven by it cannot miss the fouling. With ``supply_air="heater_core"``
+(:func:`heater_core_supply`) the supply air the model sees is, while the core runs at
+capacity, the counter-flow eps-NTU outlet of the *nominal* core, Eq. (3.14)-(3.20):
+``T_sup,nom = T_in + eps(NTU, C_r) C_min / C_air (T_c,in - T_in)`` with the measured
+core inlet coolant ``heater_core_inlet_temp_degC`` (de-lagged, 5 s probe), the inlet air
+``T_in`` (recirculation mix of cabin and ambient), the blower-curve air mass flow and the
+coolant flow through the core (``coolant_mass_flow_kg_s``, default the simulator's
+``m_coolant_core_kg_s``), at the nominal ``ua_core_nominal_W_K`` [W K^-1] (default the
+simulator's ``UA_core_W_K``, or a heater-core fit's UA). "At capacity" is the heater-core
+fit's rule (:func:`~thermid.ident.heater_core_fit.supply_regulated`): the cabin reading,
+de-lagged (20 s probe), more than ``capacity_margin_K`` below the day's
+``setpoint_degC``; elsewhere the climate control regulates the supply temperature and the
+measurement is used. The de-lags matter on testbench cold drives (measured, no fouling):
+with the raw readings the at-capacity samples' T_sup,nom is 0.4-0.7 K below the
+de-lagged supply-air reading on average (the lagging core probe) and up to 9-14 K above
+it at the end of the warm-up (the lagging cabin probe keeps samples "at capacity" that
+the control already regulates); de-lagged, the mean is 0.25-0.35 K and the largest
+0.7-1.3 K.
 
 k-step-ahead prediction
 -----------------------
