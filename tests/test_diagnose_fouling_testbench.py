@@ -21,9 +21,9 @@ two short drives leave the score test's Newey-West variance too wide (measured: 
 The fit runs through the cabin probes' known 20 s lag (``sensor_lag`` with
 ``tau_sensor_s`` fixed at :data:`~thermid.ident.heater_core_fit.SENSOR_TAU_S`, the
 EasyLog probes of Table 2.2): a cold warm-up raises the cabin by ~0.1 K/s, so the lag is
-a ~2 K reading error. Without it (measured) the base fit goes degenerate (``C_w`` at its
-lower bound), view (b) ranks ``sensor_lag`` first and the added fouling fits the lag
-instead of the fouling.
+a ~2 K reading error. Without it (measured on these days) the base fit goes degenerate
+(``C_w`` at its lower bound, 1000 J/K), view (b) ranks ``sensor_lag`` first and the
+held-out error after adding the fouling stays at 0.67 K (from 1.56 K).
 
 Control: vehicle V02, the same days with nothing hidden: the fouling candidate is
 offered (excited) and not significant.

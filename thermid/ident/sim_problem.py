@@ -74,12 +74,14 @@ simulator's ``UA_core_W_K``, or a heater-core fit's UA). "At capacity" is the he
 fit's rule (:func:`~thermid.ident.heater_core_fit.supply_regulated`): the cabin reading,
 de-lagged (20 s probe), more than ``capacity_margin_K`` below the day's
 ``setpoint_degC``; elsewhere the climate control regulates the supply temperature and the
-measurement is used. The de-lags matter on testbench cold drives (measured, no fouling):
-with the raw readings the at-capacity samples' T_sup,nom is 0.4-0.7 K below the
-de-lagged supply-air reading on average (the lagging core probe) and up to 9-14 K above
-it at the end of the warm-up (the lagging cabin probe keeps samples "at capacity" that
-the control already regulates); de-lagged, the mean is 0.25-0.35 K and the largest
-0.7-1.3 K.
+measurement is used. The de-lags matter on testbench cold drives (measured on three
+drives without fouling, T_sup,nom against the de-lagged supply-air reading on the
+at-capacity steps): with the raw cabin reading the 3 K rule keeps the last 2-3 steps of
+the warm-up "at capacity" although the control already regulates, and T_sup,nom there is
+up to 9-14 K too high; with the raw core reading (and a 4-5 K margin that avoids those
+steps) T_sup,nom is 0.4-0.7 K low on average, the lagging core probe; with both
+de-lagged the mean is +0.3 K and the largest +0.7 to +1.3 K, against the 8-9 K a
+UA_core lowered by 40 % takes off the supply air.
 
 k-step-ahead prediction
 -----------------------
