@@ -161,9 +161,15 @@ def test_fit_cabin_cli_heater_core_supply(lake, tmp_path):
     days = keys[("control", "fit")]
     r = CliRunner().invoke(app, ["fit", "cabin", "--lake", str(root / "lake"), "--days",
                                  ",".join(days), "--out", str(out), "--no-validate",
-                                 "--supply-air", "heater-core", "--ua-core-nominal", "200"])
+                                 "--supply-air", "heater-core", "--ua-core-nominal", "200",
+                                 "--sensor-tau-s", "20", "--vary-initial-states"])
     assert r.exit_code == 0, (r.output, r.exception)
-    cab = json.loads(out.read_text())["settings"]["cabin"]
+    res = json.loads(out.read_text())
+    cab = res["settings"]["cabin"]
+    # the probe lag held at the given time constant; wall and mass starts free per day
+    assert cab["sensor_lag"] and cab["fixed_values"] == {"tau_sensor_s": 20.0}
+    assert cab["vary_initial_states"]
+    assert "sensor_lag" in res["model_structure"]["effects"]
     assert supply_air_settings(cab) == {
         "supply_air": "heater_core", "ua_core_nominal_W_K": 200.0,
         "coolant_mass_flow_kg_s": ALL_PARAMETERS["m_coolant_core_kg_s"].value,
@@ -177,10 +183,16 @@ def test_fit_cabin_cli_heater_core_supply(lake, tmp_path):
                              day_id=days[0])
     np.testing.assert_array_equal(fd.problems[0].inputs["core_heat_nominal_W"].to_numpy(),
                                   u["core_heat_nominal_W"])
+    assert {q.name for q in fd.template.items_ if q.per_day and q.vary} >= {"T_m0", "T_w0"}
+    assert fd.values["tau_sensor_s"] == 20.0
     bad = CliRunner().invoke(app, ["fit", "cabin", "--lake", str(root / "lake"), "--days",
                                    days[0], "--out", str(tmp_path / "x.json"),
                                    "--ua-core-nominal", "200"])
     assert bad.exit_code == 1 and "need --supply-air heater-core" in bad.output
+    bad = CliRunner().invoke(app, ["fit", "cabin", "--lake", str(root / "lake"), "--days",
+                                   days[0], "--out", str(tmp_path / "x.json"),
+                                   "--sensor-tau-s", "-1"])
+    assert bad.exit_code == 1 and "--sensor-tau-s must be > 0 s" in bad.output
 
 
 # ----------------------------------------------------------------------------- unit test

@@ -74,6 +74,12 @@ def fit_cabin_cmd(
     free: str = typer.Option(None, help="comma-separated free parameters; default "
                              "C_i,C_m,C_w,UA_ew"),
     sensor_lag: bool = typer.Option(False, help="fit through a first-order sensor lag"),
+    sensor_tau_s: float = typer.Option(None, help="time constant of that lag [s], held fixed "
+                                       "(implies --sensor-lag; list tau_sensor_s in --free to "
+                                       "fit it from this start); e.g. 20 for the EasyLog probes"),
+    vary_initial_states: bool = typer.Option(False, help="interior-mass and wall start "
+                                             "temperatures free per day (a car that was not "
+                                             "soaked); default T_m0 = T_w0 = T_i0"),
     blower: Path = typer.Option(None, help="blower fit JSON (thermid fit blower); default curve"),
     no_validate: bool = typer.Option(False, help="skip leave-one-day-out on several days"),
     jobs: int = typer.Option(1, help="worker processes for the leave-one-day-out folds"),
@@ -115,10 +121,14 @@ def fit_cabin_cmd(
                 ua_core_nominal, heater_core_fit, coolant_flow_kg_s, capacity_margin_k)):
             raise ConfigError("--ua-core-nominal, --heater-core-fit, --coolant-flow-kg-s and "
                               "--capacity-margin-k need --supply-air heater-core")
+        if sensor_tau_s is not None and not sensor_tau_s > 0:
+            raise ConfigError(f"--sensor-tau-s must be > 0 s, got {sensor_tau_s}")
         ua = ua_core_from_fit(heater_core_fit) if heater_core_fit is not None else ua_core_nominal
         fitter = ThermalMassFitter(
             free=tuple(f.strip() for f in free.split(",") if f.strip()) if free else THERMAL_MASS_FREE,
-            step_s=step_s, sensor_lag=sensor_lag, blower=_blower(blower), supply_air=mode,
+            step_s=step_s, sensor_lag=sensor_lag or sensor_tau_s is not None,
+            fixed_values=None if sensor_tau_s is None else {"tau_sensor_s": sensor_tau_s},
+            vary_initial_states=vary_initial_states, blower=_blower(blower), supply_air=mode,
             ua_core_nominal_W_K=ua, coolant_mass_flow_kg_s=coolant_flow_kg_s,
             capacity_margin_K=capacity_margin_k)
         with warnings.catch_warnings():
