@@ -134,3 +134,34 @@ def test_localise_and_custom_effect_file(tmp_path):
     rec = read_lineage(lin)
     assert rec[-1]["what"] == "add dash_electronics" and rec[-1]["accepted"]
     assert "dash_electronics" not in CANDIDATES
+
+
+def _score(name, p_holm, share, beta=1.0):
+    from thermid.ident.diagnose.score import ScoreResult
+
+    return ScoreResult(name, 10.0, p_holm, p_holm, 100.0 * share, share, beta, beta > 0, 0.5)
+
+
+def test_verdict_statements():
+    """The verdict names what decides: significance, agreement, confounding, size, sign."""
+    from thermid.ident.diagnose.rank import verdict
+
+    sc = {"a": _score("a", 0.001, 0.4), "b": _score("b", 0.5, 0.1)}
+    best, st = verdict(["a", "b"], ["a", "b"], ["a", "b"], sc, [])
+    assert best == "a" and st == ["all views rank a first (predicted drop 40 % of the squared error)"]
+    # the top one not significant, another one is: say both, pick none
+    sc = {"a": _score("a", 0.3, 0.4), "b": _score("b", 0.01, 0.1)}
+    best, st = verdict(["a", "b"], ["a"], [], sc, [])
+    assert best is None and "a, is not significant" in st[0] and "b (p = 0.01)" in st[0]
+    # significant but removing 0.1 % of the squared error: reported as small, still the best
+    sc = {"a": _score("a", 0.001, 0.001), "b": _score("b", 0.9, 0.0)}
+    best, st = verdict(["a", "b"], ["b", "a"], [], sc, [])
+    assert best == "a" and st[0].startswith("the views disagree: view (a) ranks a first, view (b)")
+    assert "a is significant but small: it would remove 0.1 % of the squared error" in st[1]
+    # confounded with another candidate: both named, none picked; a wrong sign is said
+    sc = {"a": _score("a", 0.001, 0.4), "b": _score("b", 0.002, 0.3)}
+    best, st = verdict(["a", "b"], ["a"], ["a"], sc, [("a", "b", 0.95)])
+    assert best is None and "a and b cannot be separated on these days" in st[-1]
+    sc = {"a": _score("a", 0.001, 0.4, beta=-2.0)}
+    best, st = verdict(["a"], ["a"], ["a"], sc, [])
+    assert best == "a" and st[-1] == "a: the predicted parameter -2 has the wrong sign"

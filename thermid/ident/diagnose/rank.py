@@ -10,7 +10,7 @@ correlate with ``|corr| > 0.9`` on these days cannot be separated by them.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,6 +27,7 @@ from thermid.ident.diagnose.disturbance import (
 from thermid.ident.diagnose.localise import fit_ar, prewhitened_ccf
 from thermid.ident.diagnose.score import (
     REFIT_STEPS,
+    ScoreResult,
     compute_sensitivities,
     projected_sensitivities,
     refine_predictions,
@@ -66,6 +67,11 @@ class Diagnosis:
         return {"rows": self.rows, "ranking": self.ranking, "best": self.best,
                 "confounded": [list(c) for c in self.confounded],
                 "statements": self.statements, "sse": self.sse}
+
+
+SMALL_SHARE = 0.01
+"""A significant candidate predicted to remove less than this share of the squared error
+is reported as small [-]."""
 
 
 def _order(values: dict[str, float]) -> list[str]:
@@ -170,8 +176,26 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
             row.update({f"xcorr_{k}": v for k, v in xc[n].items()})
             row["rank_c"] = rc.index(n) + 1
         rows.append(row)
-    # ---- statements
-    st = []
+    best, st = verdict(ra, rb, rc, score, conf)
+    return Diagnosis(rows, ra, best, conf, st, float(sens.r @ sens.r),
+                     {**extras, "sensitivities": sens, "score": score, "disturbance_fits": dist,
+                      "refit_predictions": refits})
+
+
+def verdict(ra: Sequence[str], rb: Sequence[str], rc: Sequence[str],
+            score: Mapping[str, ScoreResult], confounded: Sequence[tuple[str, str, float]]
+            ) -> tuple[str | None, list[str]]:
+    """The candidate all evidence points to (``None`` if none) and the statements saying
+    why: significance (Holm), agreement of the views, confounding, practical size, sign.
+
+    Parameters
+    ----------
+    ra, rb, rc : candidates ranked by view (a), (b), (c) (empty if not computed)
+    score : view (a) results by candidate
+    confounded : ``(a, b, correlation)`` pairs whose projected sensitivities correlate
+        above :data:`CONFOUND_CORR`
+    """
+    st: list[str] = []
     top = {"a": ra[0] if ra else None, "b": rb[0] if rb else None, "c": rc[0] if rc else None}
     tops = {v for v in top.values() if v is not None}
     best = ra[0] if ra else None
@@ -192,13 +216,16 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
     elif best is not None:
         st.append("the views disagree: " + ", ".join(f"view ({k}) ranks {v} first"
                                                   for k, v in top.items() if v))
-    for a_, b_, corr in conf:
+    for a_, b_, corr in confounded:
         if best in (a_, b_):
             st.append(f"{a_} and {b_} cannot be separated on these days (correlation of "
                       f"their sensitivities {corr:.2f})")
             best = None
+    top_a = ra[0] if ra else None
+    if top_a is not None and score[top_a].significant and score[top_a].predicted_share < SMALL_SHARE:
+        st.append(f"{top_a} is significant but small: it would remove "
+                  f"{100 * score[top_a].predicted_share:.2g} % of the squared error (the "
+                  "model misses little that these candidates describe)")
     if best is not None and not score[best].sign_ok:
         st.append(f"{best}: the predicted parameter {score[best].beta_hat:.3g} has the wrong sign")
-    return Diagnosis(rows, ra, best, conf, st, float(sens.r @ sens.r),
-                     {**extras, "sensitivities": sens, "score": score, "disturbance_fits": dist,
-                      "refit_predictions": refits})
+    return best, st
