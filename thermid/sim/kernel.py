@@ -163,15 +163,94 @@ E_SUPPLY, E_IM, E_IW, E_EW, E_RMW, E_RWS, E_OCC, E_AUX, E_SSH, E_SGL, E_INF, E_E
 E_FUEL, E_CLOSS, E_CLBLOW, E_DRAW, E_H2C, E_CATCOOL, E_CATV2, E_BH, E_BAMB, E_BJ, E_LAG = range(13, 24)
 
 
+# input-only terms appended to the input row (see :func:`input_table`)
+NI = len(IIDX)
+w_sky4, w_v2, w_hb0, w_hb1, w_hb2, w_hb3 = range(NI, NI + 6)
+N_INPUT_TERMS = 6
+"""Columns appended to the step's input row: the sky temperature to the fourth power [K^4]
+(Eq. (3.7)), the speed squared [m^2/s^2] and the four hat-function weights of the speed
+bins of the coolant-loss table (their sum is 1)."""
+
+# member constants (see :func:`_member`)
+(c_iCi, c_iCm, c_iCw, c_iCc, c_iCb, c_iChl, c_iCcat, c_itaus, c_itaumix, c_iEb, c_iVb, c_hlgain, c_ccool,
+ c_iccool, c_rpmW, c_rho, c_icair, c_pencat, c_bhoff, c_radm, c_radw, c_solm, c_inf, c_extv) = range(24)
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _input_terms(U, k):
+    """Input-only terms of step k (the same for every member): ``(T_sky + 273.15)^4``, ``v^2``
+    and the hat weights of the coolant-loss speed bins (``v`` clipped to the bins)."""
+    a = (U[k, u_Tsky] + K0) * (U[k, u_Tsky] + K0)
+    v = U[k, u_v]
+    vv = min(max(v, V0), V3)
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    w3 = 0.0
+    if vv < V1:
+        t = (vv - V0) / (V1 - V0)
+        w0 = 1.0 - t
+        w1 = t
+    elif vv < V2:
+        t = (vv - V1) / (V2 - V1)
+        w1 = 1.0 - t
+        w2 = t
+    else:
+        t = (vv - V2) / (V3 - V2)
+        w2 = 1.0 - t
+        w3 = t
+    return (a * a, v * v, w0, w1, w2, w3)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def input_table(U):
+    """(T, NI + N_INPUT_TERMS) step table of both paths: the input matrix ``U`` (T, NI)
+    followed by the input-only terms of every step (:func:`_input_terms`), computed once
+    per trip instead of once per member and step."""
+    T = U.shape[0]
+    W = np.empty((T, NI + N_INPUT_TERMS))
+    for k in range(T):
+        for i in range(NI):
+            W[k, i] = U[k, i]
+        t = _input_terms(U, k)
+        for i in range(N_INPUT_TERMS):
+            W[k, NI + i] = t[i]
+    return W
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _member(P, b):
+    """Constants of member b's step, computed once per trajectory: the reciprocals of the
+    parameters the step divides by and products of parameters (a step divides only by
+    quantities of the step)."""
+    ccool = P[b, p_mcore] * CPC
+    rho = P[b, p_rho] * 293.15
+    return (1.0 / P[b, p_C_i], 1.0 / P[b, p_C_m], 1.0 / P[b, p_C_w], 1.0 / P[b, p_C_cool], 1.0 / P[b, p_C_batt],
+            1.0 / P[b, p_C_hl], 1.0 / P[b, p_C_cat], 1.0 / P[b, p_tau_s], 1.0 / P[b, p_taumix],
+            1.0 / P[b, p_Ebatt], 1.0 / P[b, p_Vbatt], P[b, p_C_hl] / P[b, p_tauhl], ccool, 1.0 / ccool,
+            P[b, p_rpmkw] / 1000.0, rho, 1.0 / (rho * CPA), P[b, p_kcs] * P[b, p_kcat], P[b, p_Tbh] + P[b, p_bhband],
+            SIGMA * P[b, p_eps_m] * A_MASS, SIGMA * P[b, p_eps_w] * A_SHELL, P[b, p_alpha_m] * P[b, p_tau_g],
+            P[b, p_k_inf] * CPA, P[b, p_h_v] * A_SHELL)
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _flags(F):
+    """The effect switches as a tuple (read once per trajectory, not once per step)."""
+    return (F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8], F[9], F[10], F[11], F[12], F[13], F[14],
+            F[15], F[16], F[17], F[18], F[19], F[20], F[21], F[22], F[23])
+
+
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _interp_uniform(x, xp, fp):
-    """Linear interpolation on a uniform grid ``xp`` (O(1) lookup), clipped at the ends."""
+    """Linear interpolation on a uniform grid ``xp`` (O(1) lookup), clipped at the ends
+    (the reciprocal spacing does not depend on ``x``: no division after ``x`` is known)."""
     n = xp.shape[0]
+    inv_dx = 1.0 / (xp[1] - xp[0])
     if x <= xp[0]:
         return fp[0]
     if x >= xp[n - 1]:
         return fp[n - 1]
-    pos = (x - xp[0]) / (xp[1] - xp[0])
+    pos = (x - xp[0]) * inv_dx
     i = int(pos)
     if i > n - 2:
         i = n - 2
@@ -180,41 +259,35 @@ def _interp_uniform(x, xp, fp):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _eps_counterflow(ntu, cr):
-    if abs(1.0 - cr) < 1e-9:
-        return ntu / (1.0 + ntu)
-    e = math.exp(-ntu * (1.0 - cr))
-    return (1.0 - e) / (1.0 - cr * e)
-
-
-@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _mode_next(mode0, tc, tamb, P, b):
-    """Heating mode of member b for this step (§3.4); the only reader of MODE_RULE_SLOTS."""
+    """Heating mode of member b for this step (§3.4); the only reader of MODE_RULE_SLOTS
+    in a step."""
     return heat_mode_next(int(mode0), tc, tamb, P[b, p_P1], P[b, p_P2], P[b, p_P3], P[b, p_Talone], P[b, p_Tassist])
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
+def _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Phase 1 for one member: derived signals ``d`` of the step and the updated memory.
 
-    ``x`` states, ``m`` memory (tuples in layout order), ``p`` the member's parameter row,
-    ``u`` the step's input row; returns ``(d, m)``, ``d`` in ``DERIVED_NAMES`` order.
+    ``x`` states, ``m`` memory (tuples in layout order), ``P[b]`` the member's parameters
+    and ``c`` its constants (:func:`_member`), ``W[k]`` the step's inputs and input-only
+    terms (:func:`input_table`); returns ``(d, m)``, ``d`` in ``DERIVED_NAMES`` order.
     """
     ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
     mode0, eng_prev, tstart, catstart, lit, cs, bhon, tauoff = m
     if not integrated:
-        d = (U[k, u_first_prescribed + 0], U[k, u_first_prescribed + 1], U[k, u_first_prescribed + 2],
-             U[k, u_first_prescribed + 3], U[k, u_first_prescribed + 4], U[k, u_first_prescribed + 5],
-             U[k, u_first_prescribed + 6], U[k, u_first_prescribed + 7], U[k, u_first_prescribed + 8],
-             U[k, u_first_prescribed + 9], U[k, u_first_prescribed + 10], U[k, u_first_prescribed + 11],
-             U[k, u_first_prescribed + 12], 0.0, 0.0, -1.0, 0.0, thl, 1.0, lit)
+        d = (W[k, u_first_prescribed + 0], W[k, u_first_prescribed + 1], W[k, u_first_prescribed + 2],
+             W[k, u_first_prescribed + 3], W[k, u_first_prescribed + 4], W[k, u_first_prescribed + 5],
+             W[k, u_first_prescribed + 6], W[k, u_first_prescribed + 7], W[k, u_first_prescribed + 8],
+             W[k, u_first_prescribed + 9], W[k, u_first_prescribed + 10], W[k, u_first_prescribed + 11],
+             W[k, u_first_prescribed + 12], 0.0, 0.0, -1.0, 0.0, thl, 1.0, lit)
         return d, m
-    tamb = U[k, u_Tamb]
-    von = U[k, u_von]
+    tamb = W[k, u_Tamb]
+    von = W[k, u_von]
     # heating mode (§3.4)
     mode = _mode_next(mode0, tc, tamb, P, b)
     # automatic blower and supply-temperature demand
-    err = U[k, u_Tset] - ti
+    err = W[k, u_Tset] - ti
     fan = P[b, p_fanmin] + P[b, p_kfan] * abs(err)
     if fan > P[b, p_fanmax]:
         fan = P[b, p_fanmax]
@@ -226,34 +299,44 @@ def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_p
         vflow = _interp_uniform(fan, fan_grid, flow_off)
     t_in = P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb
     # blower volume flow at the inlet air density (ideal gas at p_rho's reference pressure)
-    mdot = P[b, p_rho] * (293.15 / (t_in + K0)) * vflow
-    t_des = U[k, u_Tset] + P[b, p_kpsup] * err
+    mdot = c[c_rho] * vflow / (t_in + K0)
+    t_des = W[k, u_Tset] + P[b, p_kpsup] * err
     if t_des > P[b, p_Tsupmax]:
         t_des = P[b, p_Tsupmax]
     if t_des < P[b, p_Tsupmin]:
         t_des = P[b, p_Tsupmin]
-    q_need = mdot * CPA * (t_des - t_in)
-    # heater core, eps-NTU (§3.6)
+    c_air = mdot * CPA
+    q_need = c_air * (t_des - t_in)
+    # heater core, eps-NTU counterflow (§3.6)
     valve_open = mode == MODE_ENGINE_HEAT or mode == MODE_COAST or mode == MODE_SUPPLEMENT
     t_hc = tc if valve_open else thl
-    c_air = mdot * CPA
-    c_cool = P[b, p_mcore] * CPC
     q_core = 0.0
     q_cool = 0.0
     p_comp = 0.0
     p_heat = 0.0
+    t_sup = t_in
     if c_air > 0.0:
-        c_min = min(c_air, c_cool)
-        c_max = max(c_air, c_cool)
-        eps = _eps_counterflow(P[b, p_UAcore] / c_min, c_min / c_max)
+        # 1 / c_air from the volume flow (the division runs beside the one of mdot)
+        inv_cair = (t_in + K0) * c[c_icair] / vflow
+        if c_air <= c[c_ccool]:
+            c_min = c_air
+            ntu = P[b, p_UAcore] * inv_cair
+            cr = c_air * c[c_iccool]
+        else:
+            c_min = c[c_ccool]
+            ntu = P[b, p_UAcore] * c[c_iccool]
+            cr = c[c_ccool] * inv_cair
+        if abs(1.0 - cr) < 1e-9:
+            eps = ntu / (1.0 + ntu)
+        else:
+            e = math.exp(-ntu * (1.0 - cr))
+            eps = (1.0 - e) / (1.0 - cr * e)
         q_max = eps * c_min * (t_hc - t_in)
         if q_need > 0.0:
             q_core = min(q_need, max(q_max, 0.0))
         elif tamb > 5.0:
             q_cool = min(-q_need, P[b, p_Qcoolmax])
-    t_sup = t_in
-    if c_air > 0.0:
-        t_sup = t_in + (q_core - q_cool) / c_air
+        t_sup = t_in + (q_core - q_cool) * inv_cair
     if q_cool > 0.0:
         t_evap = t_sup - 8.0 + K0
         t_cond = tamb + 15.0 + K0
@@ -263,7 +346,7 @@ def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_p
     # electric heater power (§3.4)
     if von > 0.5:
         if (mode == MODE_COLD_START or mode == MODE_ELECTRIC) and q_need > 0.0:
-            p_heat = q_core + P[b, p_C_hl] * (P[b, p_Thlset] - thl) / P[b, p_tauhl]
+            p_heat = q_core + c[c_hlgain] * (P[b, p_Thlset] - thl)
             if p_heat < 0.0:
                 p_heat = 0.0
             if p_heat > P[b, p_Phmax]:
@@ -273,7 +356,7 @@ def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_p
     h2c = p_heat if valve_open else 0.0
     draw = q_core if valve_open else 0.0
     # engine on for heat or traction (§5.1)
-    p_trac = U[k, u_Ptrac]
+    p_trac = W[k, u_Ptrac]
     if soc <= P[b, p_soccs]:
         cs = 1.0
     heat_req = (mode == MODE_COLD_START or mode == MODE_ENGINE_HEAT) and von > 0.5
@@ -291,34 +374,35 @@ def _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_p
             p_eng = P[b, p_Pemin]
         if p_eng > P[b, p_Pemax]:
             p_eng = P[b, p_Pemax]
-        rpm = P[b, p_rpm0] + P[b, p_rpmkw] * p_eng / 1000.0
+        rpm = P[b, p_rpm0] + c[c_rpmW] * p_eng
         eff = _interp_uniform(p_eng, eng_pw, eng_eff)
         mf = P[b, p_mfidle] + p_eng / (max(eff, 0.05) * LHV)
         if tc < P[b, p_Tcs]:
             pen += P[b, p_kcs]
         if tcat < P[b, p_Tlo]:
-            pen += P[b, p_kcs] * P[b, p_kcat]
+            pen += c[c_pencat]
         mf *= pen
     # battery heater with hysteresis (§3.5)
     if tb < P[b, p_Tbh]:
         bhon = 1.0
-    elif tb >= P[b, p_Tbh] + P[b, p_bhband]:
+    elif tb >= c[c_bhoff]:
         bhon = 0.0
     p_bh = P[b, p_Pbh] if (bhon > 0.5 and von > 0.5) else 0.0
     p_batt = p_trac + p_heat + p_bh + p_comp + P[b, p_Paux12] * von - p_eng * P[b, p_etagen]
     d = (mdot, t_sup, mf, eng, rpm, draw, h2c, 1.0 if p_heat > 0.0 else 0.0, vflow, p_bh,
-         p_batt / P[b, p_Vbatt], p_heat, p_comp, p_eng, p_batt, float(mode), fan, t_hc, pen, lit)
+         p_batt * c[c_iVb], p_heat, p_comp, p_eng, p_batt, float(mode), fan, t_hc, pen, lit)
     return d, (float(mode), eng_prev, tstart, catstart, lit, cs, bhon, tauoff)
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
-    """Phase 2 for one member: heat flows of the switched-on effects plus the external
-    heat flows ``qx`` (per node), then a forward-Euler step; returns ``(x, m)``."""
+def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
+    """Phase 2 for one member: heat flows of the switched-on effects ``F`` (a tuple, see
+    :func:`_flags`) plus the external heat flows ``qx`` (per node), then a forward-Euler
+    step; returns ``(x, m)``."""
     ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
     eng_prev, tstart, catstart, lit, tauoff = m[1], m[2], m[3], m[4], m[7]
-    tamb = U[k, u_Tamb]
-    v = U[k, u_v]
+    tamb = W[k, u_Tamb]
+    v = W[k, u_v]
     qa = qx[0]
     qm = qx[1]
     qw = qx[2]
@@ -340,37 +424,31 @@ def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
     if F[E_RMW]:
         a4 = (tm + K0) * (tm + K0)
         b4 = (tw + K0) * (tw + K0)
-        q = SIGMA * P[b, p_eps_m] * A_MASS * (a4 * a4 - b4 * b4)
+        q = c[c_radm] * (a4 * a4 - b4 * b4)
         qm -= q
         qw += q
     if F[E_RWS]:
         a4 = (tw + K0) * (tw + K0)
-        b4 = (U[k, u_Tsky] + K0) * (U[k, u_Tsky] + K0)
-        qw -= SIGMA * P[b, p_eps_w] * A_SHELL * (a4 * a4 - b4 * b4)
+        qw -= c[c_radw] * (a4 * a4 - W[k, w_sky4])
     if F[E_OCC]:
-        qa += P[b, p_q_occ] * U[k, u_occ]
+        qa += P[b, p_q_occ] * W[k, u_occ]
     if F[E_AUX]:
-        qa += P[b, p_Q_aux] * U[k, u_von]
+        qa += P[b, p_Q_aux] * W[k, u_von]
     if F[E_SSH]:
-        qw += P[b, p_alpha_w] * U[k, u_Swall]
+        qw += P[b, p_alpha_w] * W[k, u_Swall]
     if F[E_SGL]:
-        qm += P[b, p_alpha_m] * P[b, p_tau_g] * U[k, u_Sglass]
+        qm += c[c_solm] * W[k, u_Sglass]
     if F[E_INF]:
-        qa += P[b, p_k_inf] * v * CPA * (tamb - ti)
+        qa += c[c_inf] * v * (tamb - ti)
     if F[E_EXTV]:
-        qw += P[b, p_h_v] * A_SHELL * v * (tamb - tw)
+        qw += c[c_extv] * v * (tamb - tw)
     if F[E_TH]:
-        qa += P[b, p_eta_th] * U[k, u_Pth]
+        qa += P[b, p_eta_th] * W[k, u_Pth]
     if F[E_FUEL]:
         qc += P[b, p_alpha_fuel] * d[d_mf] * LHV
     if F[E_CLOSS]:
-        vv = min(max(v, V0), V3)
-        if vv < V1:
-            ha = P[b, p_hA0] + (vv - V0) / (V1 - V0) * (P[b, p_hA1] - P[b, p_hA0])
-        elif vv < V2:
-            ha = P[b, p_hA1] + (vv - V1) / (V2 - V1) * (P[b, p_hA2] - P[b, p_hA1])
-        else:
-            ha = P[b, p_hA2] + (vv - V2) / (V3 - V2) * (P[b, p_hA3] - P[b, p_hA2])
+        ha = (W[k, w_hb0] * P[b, p_hA0] + W[k, w_hb1] * P[b, p_hA1] + W[k, w_hb2] * P[b, p_hA2]
+              + W[k, w_hb3] * P[b, p_hA3])
         ha = ha * (1.0 - P[b, p_k_hl] * d[d_hon])
         qc += ha * (tamb - tc)
     if F[E_CLBLOW]:
@@ -383,7 +461,7 @@ def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
     if F[E_CATCOOL]:
         qcat += (1.0 - eng) * (P[b, p_hAc0] + P[b, p_hAcv] * v) * (1.0 + P[b, p_kcT] * (tamb - 20.0)) * (tamb - tcat)
     if F[E_CATV2]:
-        qcat += (1.0 - eng) * P[b, p_hAcv2] * v * v * (tamb - tcat)
+        qcat += (1.0 - eng) * P[b, p_hAcv2] * W[k, w_v2] * (tamb - tcat)
     if F[E_BH]:
         qb += d[d_Pbh]
     if F[E_BAMB]:
@@ -391,13 +469,13 @@ def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
     if F[E_BJ]:
         qb += P[b, p_R_b] * d[d_Ibatt] * d[d_Ibatt]
     # Euler step
-    ti1 = ti + h * qa / P[b, p_C_i]
-    tm1 = tm + h * qm / P[b, p_C_m]
-    tw1 = tw + h * qw / P[b, p_C_w]
-    tc1 = tc + h * qc / P[b, p_C_cool]
-    tb1 = tb + h * qb / P[b, p_C_batt]
+    ti1 = ti + h * qa * c[c_iCi]
+    tm1 = tm + h * qm * c[c_iCm]
+    tw1 = tw + h * qw * c[c_iCw]
+    tc1 = tc + h * qc * c[c_iCc]
+    tb1 = tb + h * qb * c[c_iCb]
     if F[E_LAG]:
-        ts1 = ts + h * (ti - ts) / P[b, p_tau_s]
+        ts1 = ts + h * (ti - ts) * c[c_itaus]
     else:
         ts1 = ti1
     thl1 = thl
@@ -410,10 +488,10 @@ def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
             q_core = d[d_msup] * CPA * (d[d_Tsup] - (P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb))
             if q_core < 0.0:
                 q_core = 0.0
-            thl1 = thl + h * (d[d_Ph] - q_core) / P[b, p_C_hl]
+            thl1 = thl + h * (d[d_Ph] - q_core) * c[c_iChl]
         else:
-            thl1 = thl + h * (tc - thl) / P[b, p_taumix]
-        soc1 = soc - h * d[d_Pbatt] / P[b, p_Ebatt]
+            thl1 = thl + h * (tc - thl) * c[c_itaumix]
+        soc1 = soc - h * d[d_Pbatt] * c[c_iEb]
     # catalyst: two-stage heat-up while the engine runs (Eq. (3.22)), else cool-down (3.21)
     if eng > 0.5:
         if eng_prev < 0.5:
@@ -422,7 +500,7 @@ def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
             lit = 1.0 if tcat > P[b, p_Tlo] else 0.0
             tauoff = 0.0
             if lit > 0.5:
-                base = (tcat - P[b, p_C8] - P[b, p_C7] * U[k, u_lam]) / P[b, p_C3]
+                base = (tcat - P[b, p_C8] - P[b, p_C7] * W[k, u_lam]) / P[b, p_C3]
                 if base > 0.0 and P[b, p_C4] > 0.0:
                     tauoff = base ** (1.0 / P[b, p_C4])
         tstart += h
@@ -437,9 +515,9 @@ def _integrate(h, integrated, x, m, d, P, b, U, k, F, qx):
             if catstart <= P[b, p_Tlo]:
                 # light-off transient only after a cold activation stage (Eq. (3.22))
                 tr = P[b, p_C5] * math.exp(-P[b, p_C6] * te) * d[d_rpm]
-            tcat1 = P[b, p_C3] * te ** P[b, p_C4] + tr + P[b, p_C7] * U[k, u_lam] + P[b, p_C8]
+            tcat1 = P[b, p_C3] * te ** P[b, p_C4] + tr + P[b, p_C7] * W[k, u_lam] + P[b, p_C8]
     else:
-        tcat1 = tcat + h * qcat / P[b, p_C_cat]
+        tcat1 = tcat + h * qcat * c[c_iCcat]
     return ((ti1, tm1, tw1, tc1, thl1, tcat1, tb1, soc1, ts1),
             (m[0], eng, tstart, catstart, lit, m[5], m[6], tauoff))
 
@@ -629,33 +707,33 @@ def _record(OUT, c, k, x, d):
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def _run_alone(b, k0, j0, x, m, y, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+def _run_alone(b, c, k0, j0, x, m, y, P, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
                record, OUT, t_warm):
-    """Member b from sub-step j0 of step k0 to the end of the trip (states ``x``, memory
-    ``m`` and summaries ``y`` in local variables); returns the final ``(x, m, y)``."""
+    """Member b (constants ``c``) from sub-step j0 of step k0 to the end of the trip (states
+    ``x``, memory ``m`` and summaries ``y`` in local variables); returns the final ``(x, m, y)``."""
     P = _borrowed(P)
-    U = _borrowed(U)
-    F = _borrowed(F)
+    W = _borrowed(W)
     fan_grid = _borrowed(fan_grid)
     flow_off = _borrowed(flow_off)
     flow_on = _borrowed(flow_on)
     eng_pw = _borrowed(eng_pw)
     eng_eff = _borrowed(eng_eff)
     OUT = _borrowed(OUT)
+    Fl = _flags(F)
     qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for k in range(k0, U.shape[0]):
+    for k in range(k0, W.shape[0]):
         for j in range(j0, n_sub):
-            d, m = _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
+            d, m = _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
                 _record(OUT, b, k, x, d)
             y = _summarise(y, k, h, t_warm, x, m, P, b, d)
-            x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx0)
+            x, m = _integrate(h, integrated, x, m, d, P, b, c, W, k, Fl, qx0)
         j0 = 0
     return x, m, y
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+def _run_unit(members, S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
               record, OUT, Y, t_warm):
     """All steps of a unit of members that start identical (see :func:`_sharing_units`).
 
@@ -663,20 +741,20 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
     §3.4 mode rules give its members different modes, it forks into one branch per mode
     (the others wait on a stack with a copy of the current state and resume from this
     step). Every branch is computed with the parameters of its first member, which equal
-    those of the others outside ``MODE_RULE_SLOTS``, so each member gets exactly the
-    numbers of a run of its own.
+    those of the others outside ``MODE_RULE_SLOTS`` (so do the constants :func:`_member`),
+    so each member gets exactly the numbers of a run of its own.
     """
     P = _borrowed(P)
-    U = _borrowed(U)
-    F = _borrowed(F)
+    W = _borrowed(W)
     fan_grid = _borrowed(fan_grid)
     flow_off = _borrowed(flow_off)
     flow_on = _borrowed(flow_on)
     eng_pw = _borrowed(eng_pw)
     eng_eff = _borrowed(eng_eff)
     OUT = _borrowed(OUT)
+    Fl = _flags(F)
     n = members.shape[0]
-    T = U.shape[0]
+    T = W.shape[0]
     NS = S.shape[1]
     qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     perm = members.copy()
@@ -690,6 +768,7 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
     st_m = np.empty((n, M.shape[1]))
     st_y = np.empty((n, Y.shape[1]))
     r = perm[0]
+    c = _member(P, r)
     Y[r, y_cmin] = 1e9
     Y[r, y_cmax] = -1e9
     st_lo[0] = 0
@@ -712,40 +791,40 @@ def _run_unit(members, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, 
         j = s - k * n_sub
         # shared steps: one trajectory for perm[lo:hi], computed with perm[lo]'s parameters
         while s < n_steps and hi - lo > 1:
-            if integrated and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], U[k, u_Tamb], P):
-                top, hi = _fork(perm, tmp, modes, lo, hi, s, x, m, y, m[m_mode], x[s_Tc], U[k, u_Tamb], P,
+            if integrated and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], W[k, u_Tamb], P):
+                top, hi = _fork(perm, tmp, modes, lo, hi, s, x, m, y, m[m_mode], x[s_Tc], W[k, u_Tamb], P,
                                 st_lo, st_hi, st_s, st_x, st_m, st_y, top)
                 if hi - lo == 1:
                     break
             b = perm[lo]
-            d, m = _controller(integrated, x, m, P, b, U, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
+            d, m = _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
                 for q in range(lo, hi):
                     _record(OUT, perm[q], k, x, d)
             y = _summarise(y, k, h, t_warm, x, m, P, b, d)
-            x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx0)
+            x, m = _integrate(h, integrated, x, m, d, P, b, c, W, k, Fl, qx0)
             s += 1
             j += 1
             if j == n_sub:
                 j = 0
                 k += 1
         if s < n_steps:  # a lone member: the rest of its trip without checks
-            x, m, y = _run_alone(perm[lo], k, j, x, m, y, P, U, F, h, n_sub, integrated, fan_grid, flow_off,
+            x, m, y = _run_alone(perm[lo], c, k, j, x, m, y, P, W, F, h, n_sub, integrated, fan_grid, flow_off,
                                  flow_on, eng_pw, eng_eff, record, OUT, t_warm)
         for q in range(lo, hi):
-            c = perm[q]
-            _put(S, c, x)
-            _put(M, c, m)
-            _put(Y, c, y)
-            Y[c, y_soc] = x[s_soc]
-            Y[c, y_Tc] = x[s_Tc]
+            cq = perm[q]
+            _put(S, cq, x)
+            _put(M, cq, m)
+            _put(Y, cq, y)
+            Y[cq, y_soc] = x[s_soc]
+            Y[cq, y_Tc] = x[s_Tc]
 
 
-def _run_units_py(order, bounds, S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw,
+def _run_units_py(order, bounds, S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw,
                   eng_eff, record, OUT, Y, t_warm):
     """All work units of :func:`_sharing_units`, in parallel."""
     for u in prange(bounds.shape[0] - 1):
-        _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, U, F, h, n_sub, integrated, fan_grid, flow_off,
+        _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off,
                   flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm)
 
 
@@ -767,7 +846,8 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     """
     order, bounds = _sharing_units(S, M, P, Y, numba.get_num_threads())
     h = float(dt) / int(n_sub)
-    args = (S, M, P, U, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+    W = input_table(U)
+    args = (S, M, P, W, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
             bool(record), OUT, Y, float(t_warm))
     if bounds.shape[0] == 2:
         _run_unit(order, *args)
@@ -776,28 +856,32 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def controller_step(k, h, integrated, S, M, P, U, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
+def controller_step(k, h, integrated, S, M, P, W, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Stepping path, phase 1, for the whole batch (serial: one step is too little work
-    to share between threads): the same :func:`_controller` as the fast path."""
+    to share between threads): the same :func:`_controller` as the fast path; ``W`` is
+    :func:`input_table` of the inputs."""
     for b in range(S.shape[0]):
-        d, m = _controller(integrated, _row9(S, b), _row8(M, b), P, b, U, k, fan_grid, flow_off, flow_on,
+        c = _member(P, b)
+        d, m = _controller(integrated, _row9(S, b), _row8(M, b), P, b, c, W, k, fan_grid, flow_off, flow_on,
                            eng_pw, eng_eff)
         _put(D, b, d)
         _put(M, b, m)
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def integrate_step(k, h, integrated, S, M, P, U, D, F, QX, t_warm, Y):
+def integrate_step(k, h, integrated, S, M, P, W, D, F, QX, t_warm, Y):
     """Stepping path, phase 2 (plus summaries), for the whole batch (serial): the same
     :func:`_summarise` and :func:`_integrate` as the fast path, with the external heat
-    flows ``QX`` (B, 7) of the numpy effects."""
+    flows ``QX`` (B, 7) of the numpy effects; ``W`` is :func:`input_table` of the inputs."""
+    Fl = _flags(F)
     for b in range(S.shape[0]):
+        c = _member(P, b)
         x = _row9(S, b)
         m = _row8(M, b)
         d = (D[b, 0], D[b, 1], D[b, 2], D[b, 3], D[b, 4], D[b, 5], D[b, 6], D[b, 7], D[b, 8], D[b, 9],
              D[b, 10], D[b, 11], D[b, 12], D[b, 13], D[b, 14], D[b, 15], D[b, 16], D[b, 17], D[b, 18], D[b, 19])
         qx = (QX[b, 0], QX[b, 1], QX[b, 2], QX[b, 3], QX[b, 4], QX[b, 5], QX[b, 6])
         _put(Y, b, _summarise(_row13(Y, b), k, h, t_warm, x, m, P, b, d))
-        x, m = _integrate(h, integrated, x, m, d, P, b, U, k, F, qx)
+        x, m = _integrate(h, integrated, x, m, d, P, b, c, W, k, Fl, qx)
         _put(S, b, x)
         _put(M, b, m)
