@@ -651,23 +651,70 @@ def _sharing_units(S, M, P, Y, n_threads):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _diverges(perm, lo, hi, mode0, tc, tamb, P):
-    """Whether the §3.4 rules give the members perm[lo:hi] different modes at this step."""
-    mode_b = _mode_next(mode0, tc, tamb, P, perm[lo])
+def _rule_mode(mode0, tc, tamb, R, b):
+    """:func:`_mode_next` of member b from its row of ``R`` (the ``MODE_RULE_SLOTS`` columns
+    of ``P``, contiguous: the sharing checks read nothing else of a member)."""
+    return heat_mode_next(int(mode0), tc, tamb, R[b, 0], R[b, 1], R[b, 2], R[b, 3], R[b, 4])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _rule_bounds(R, perm, lo, hi):
+    """Smallest and largest value of each mode-rule parameter over the members perm[lo:hi]:
+    ``(min_0..min_4, max_0..max_4)``."""
+    a0 = b0 = R[perm[lo], 0]
+    a1 = b1 = R[perm[lo], 1]
+    a2 = b2 = R[perm[lo], 2]
+    a3 = b3 = R[perm[lo], 3]
+    a4 = b4 = R[perm[lo], 4]
     for q in range(lo + 1, hi):
-        if _mode_next(mode0, tc, tamb, P, perm[q]) != mode_b:
+        r = perm[q]
+        a0 = min(a0, R[r, 0])
+        b0 = max(b0, R[r, 0])
+        a1 = min(a1, R[r, 1])
+        b1 = max(b1, R[r, 1])
+        a2 = min(a2, R[r, 2])
+        b2 = max(b2, R[r, 2])
+        a3 = min(a3, R[r, 3])
+        b3 = max(b3, R[r, 3])
+        a4 = min(a4, R[r, 4])
+        b4 = max(b4, R[r, 4])
+    return (a0, a1, a2, a3, a4, b0, b1, b2, b3, b4)
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _rules_agree(tc, tamb, bnd):
+    """True when the §3.4 rules surely give every member of a branch the same mode: the
+    rules read their thresholds only through comparisons with the coolant temperature
+    ``tc`` (P1, P2, P3, heater-alone end) and the ambient ``tamb`` (assist threshold), so
+    members agree when, for every threshold, ``tc`` (or ``tamb``) lies strictly on one side
+    of all the members' values (``bnd`` from :func:`_rule_bounds`). False means "check
+    member by member" (:func:`_diverges`)."""
+    if tamb >= bnd[9]:
+        return True  # ambient at or above every assist threshold: electric only, for all
+    if tamb >= bnd[4]:
+        return False
+    return not (bnd[0] <= tc <= bnd[5] or bnd[1] <= tc <= bnd[6] or bnd[2] <= tc <= bnd[7]
+                or bnd[3] <= tc <= bnd[8])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _diverges(perm, lo, hi, mode0, tc, tamb, R):
+    """Whether the §3.4 rules give the members perm[lo:hi] different modes at this step."""
+    mode_b = _rule_mode(mode0, tc, tamb, R, perm[lo])
+    for q in range(lo + 1, hi):
+        if _rule_mode(mode0, tc, tamb, R, perm[q]) != mode_b:
             return True
     return False
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def _fork(perm, tmp, modes, lo, hi, s, x, m, y, mode0, tc, tamb, P, st_lo, st_hi, st_s, st_x, st_m, st_y, top):
+def _fork(perm, tmp, modes, lo, hi, s, x, m, y, mode0, tc, tamb, R, st_lo, st_hi, st_s, st_x, st_m, st_y, top):
     """Split the branch perm[lo:hi] by the mode each member gets at step s: the members in
     the mode of perm[lo] stay (returned new ``hi``), every other mode's members are pushed
     on the branch stack with a copy of the step's states ``x``, memory ``m`` and summaries
     ``y``; returns ``(top, hi)``."""
     for q in range(lo, hi):
-        modes[q] = _mode_next(mode0, tc, tamb, P, perm[q])
+        modes[q] = _rule_mode(mode0, tc, tamb, R, perm[q])
     mode_b = modes[lo]
     pos = lo
     for q in range(lo, hi):
@@ -733,7 +780,7 @@ def _run_alone(b, c, k0, j0, x, m, y, P, W, F, h, n_sub, integrated, fan_grid, f
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def _run_unit(members, S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
               record, OUT, Y, t_warm):
     """All steps of a unit of members that start identical (see :func:`_sharing_units`).
 
@@ -745,6 +792,7 @@ def _run_unit(members, S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off, 
     so each member gets exactly the numbers of a run of its own.
     """
     P = _borrowed(P)
+    R = _borrowed(R)
     W = _borrowed(W)
     fan_grid = _borrowed(fan_grid)
     flow_off = _borrowed(flow_off)
@@ -789,13 +837,18 @@ def _run_unit(members, S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off, 
         s = st_s[top]
         k = s // n_sub
         j = s - k * n_sub
+        if hi - lo > 1:
+            bnd = _rule_bounds(R, perm, lo, hi)
         # shared steps: one trajectory for perm[lo:hi], computed with perm[lo]'s parameters
         while s < n_steps and hi - lo > 1:
-            if integrated and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], W[k, u_Tamb], P):
-                top, hi = _fork(perm, tmp, modes, lo, hi, s, x, m, y, m[m_mode], x[s_Tc], W[k, u_Tamb], P,
+            tamb = W[k, u_Tamb]
+            if (integrated and not _rules_agree(x[s_Tc], tamb, bnd)
+                    and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], tamb, R)):
+                top, hi = _fork(perm, tmp, modes, lo, hi, s, x, m, y, m[m_mode], x[s_Tc], tamb, R,
                                 st_lo, st_hi, st_s, st_x, st_m, st_y, top)
                 if hi - lo == 1:
                     break
+                bnd = _rule_bounds(R, perm, lo, hi)
             b = perm[lo]
             d, m = _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
@@ -820,11 +873,11 @@ def _run_unit(members, S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off, 
             Y[cq, y_Tc] = x[s_Tc]
 
 
-def _run_units_py(order, bounds, S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw,
+def _run_units_py(order, bounds, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw,
                   eng_eff, record, OUT, Y, t_warm):
     """All work units of :func:`_sharing_units`, in parallel."""
     for u in prange(bounds.shape[0] - 1):
-        _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, W, F, h, n_sub, integrated, fan_grid, flow_off,
+        _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off,
                   flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm)
 
 
@@ -847,7 +900,8 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     order, bounds = _sharing_units(S, M, P, Y, numba.get_num_threads())
     h = float(dt) / int(n_sub)
     W = input_table(U)
-    args = (S, M, P, W, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+    R = np.ascontiguousarray(P[:, list(MODE_RULE_SLOTS)])
+    args = (S, M, P, R, W, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
             bool(record), OUT, Y, float(t_warm))
     if bounds.shape[0] == 2:
         _run_unit(order, *args)
