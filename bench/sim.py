@@ -3,7 +3,8 @@
 Measures, in one run on this machine:
 - one 45-minute MTUDC trip of the full integrated model at 1 s steps (compiled kernel,
   inputs prepared once, as a batch user would);
-- the §5.1 x §5.3 sweep: 1000 P1/P2/P3 sets x 50 ambient temperatures = 50,000 trips;
+- the §5.1 x §5.3 sweep: 1000 P1/P2/P3 sets x 50 ambient temperatures = 50,000 trips,
+  one multi-trip kernel call (inputs of the 50 ambients stacked), best of 3;
 - the same single trip integrated by scipy ``solve_ivp`` (RK45, default tolerances) with
   the same right-hand side (the kernel's two phases called per evaluation).
 Ends with ``trip_ms=…``, ``sweep50k_s=…``, ``vs_solve_ivp=…``.
@@ -57,6 +58,30 @@ class PreparedTrip:
         return Y, OUT
 
 
+class PreparedSweep:
+    """Many prepared trips as one multi-trip batch: inputs stacked (n_trips, T, NI), members
+    stacked trip after trip, ``trip`` the trip index of each member (one kernel call)."""
+
+    def __init__(self, trips: list[PreparedTrip]):
+        self.trips = trips
+        self.U = np.stack([t.U for t in trips])
+        self.P = np.concatenate([t.P for t in trips])
+        self.S0 = np.concatenate([t.S0 for t in trips])
+        self.trip = np.repeat(np.arange(len(trips)), [t.B for t in trips])
+        self.B = self.P.shape[0]
+
+    def run(self):
+        t0 = self.trips[0]
+        S = self.S0.copy()
+        M = np.zeros((self.B, len(MIDX)))
+        M[:, MIDX["heat_mode"]] = -1.0
+        Y = np.zeros((self.B, len(SUMMARY_NAMES)))
+        OUT = np.zeros((1, 1, len(STATE_NAMES) + len(DERIVED_NAMES)))
+        K.run_batch(S, M, self.P, self.U, t0.F, 1.0, 1, True, t0.fg, t0.fo, t0.fn, t0.pw, t0.ef, False, OUT, Y,
+                    900.0, trip=self.trip)
+        return Y
+
+
 def best_of(fn, n):
     best = np.inf
     for _ in range(n):
@@ -107,17 +132,10 @@ def main() -> None:
     grid = p_grid(n=10)  # 1000 sets
     rng = np.random.default_rng(0)
     ambients = rng.normal(0.1, 6.5, 50)  # §5.3: N(0.1 degC, 6.5 degC), 50 samples
-    batches = []
-    for ta in ambients:
-        c = TripConditions(cycle="mtudc", ambient_temp_degC=float(ta))
-        batches.append(PreparedTrip(model, c, grid))
-    batches[0].run()
-
-    def sweep():
-        for b in batches:
-            b.run()
-
-    t_sweep = best_of(sweep, 1)
+    sweep = PreparedSweep([PreparedTrip(model, TripConditions(cycle="mtudc", ambient_temp_degC=float(ta)), grid)
+                           for ta in ambients])
+    sweep.trips[0].run()  # compile / load the kernel outside the timing
+    t_sweep = best_of(sweep.run, 3)
     t_ivp = solve_ivp_trip(single)
     print(f"{'case':<48}{'time':>14}")
     print(f"{'one MTUDC trip, kernel, 1 s steps, recorded':<48}{t_trip * 1e3:>11.3f} ms")

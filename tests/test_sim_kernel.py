@@ -58,11 +58,11 @@ def test_sharing_units_group_members_identical_outside_mode_rules():
     S[4, 0] = 1.0  # differs in its initial state: its own group
     M = np.zeros((B, len(MIDX)))
     Y = np.zeros((B, 13))
-    order, bounds = K._sharing_units(S, M, P, Y, 1)
+    order, bounds = K._sharing_units(S, M, P, Y, np.zeros(B, dtype=np.int64), 1)
     units = [sorted(order[bounds[u]:bounds[u + 1]].tolist()) for u in range(bounds.size - 1)]
     assert sorted(units) == [[0, 1, 2, 5], [3], [4]]
     # with two threads the big group is cut in two units, the singletons stay whole
-    order, bounds = K._sharing_units(S, M, P, Y, 2)
+    order, bounds = K._sharing_units(S, M, P, Y, np.zeros(B, dtype=np.int64), 2)
     sizes = sorted(int(v) for v in np.diff(bounds))
     assert sizes == [1, 1, 2, 2]
     assert sorted(order.tolist()) == list(range(B))

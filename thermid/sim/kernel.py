@@ -77,6 +77,17 @@ def _borrowed(typingctx, arr):
     return arr(arr), codegen
 
 
+@intrinsic
+def _take_next(typingctx, counter):
+    """Atomically ``counter[0] += 1``; returns the value before (a work queue shared by the
+    threads of a parallel region: each takes the next unit when it is done with one)."""
+    def codegen(context, builder, sig, args):
+        a = context.make_array(sig.args[0])(context, builder, value=args[0])
+        ptr = builder.bitcast(a.data, context.get_value_type(types.int64).as_pointer())
+        return builder.atomic_rmw("add", ptr, context.get_constant(types.int64, 1), "monotonic")
+    return types.int64(counter), codegen
+
+
 if (len(STATE_NAMES), len(MEMORY_NAMES), len(SUMMARY_NAMES), len(DIDX), len(NODE_STATE)) != (9, 8, 13, 20, 7):
     raise ImportError(
         "thermid/sim/kernel.py: the tuple helpers (_row9, _row8, _row13, integrate_step) assume 9 states, "
@@ -572,12 +583,13 @@ def _put(A, b, t):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _sharing_units(S, M, P, Y, n_threads):
+def _sharing_units(S, M, P, Y, trip, n_threads):
     """Members that can share a trajectory, as work units.
 
-    Members whose states, memory, summaries and parameters are bit-identical except in
-    ``MODE_RULE_SLOTS`` form a group; a group is cut into at most ``n_threads`` units of
-    consecutive members (so one big group still uses every thread). Returns ``order``
+    Members of the same trip (``trip`` (B,) index into the stacked inputs) whose states,
+    memory, summaries and parameters are bit-identical except in ``MODE_RULE_SLOTS`` form
+    a group; a group is cut into ``n_threads`` units of consecutive members (so one big
+    group still uses every thread), fewer if it has fewer members. Returns ``order``
     (members, unit by unit) and ``bounds`` (unit u is ``order[bounds[u]:bounds[u + 1]]``).
     """
     B = S.shape[0]
@@ -591,7 +603,7 @@ def _sharing_units(S, M, P, Y, n_threads):
         skip[q] = True
     key = np.empty(B, dtype=np.int64)
     for b in range(B):
-        hh = np.int64(1469598103934665603)
+        hh = (np.int64(1469598103934665603) ^ trip[b]) * np.int64(1099511628211)
         for q in range(NP):
             if not skip[q]:
                 hh = (hh ^ Pi[b, q]) * np.int64(1099511628211)
@@ -605,7 +617,6 @@ def _sharing_units(S, M, P, Y, n_threads):
     srt = np.argsort(key, kind="mergesort")
     order = np.empty(B, dtype=np.int64)
     bounds = np.empty(B + 1, dtype=np.int64)
-    cap = max(1, (B + n_threads - 1) // n_threads)
     nu = 0
     pos = 0
     i = 0
@@ -623,7 +634,7 @@ def _sharing_units(S, M, P, Y, n_threads):
                 break
             if used[c]:
                 continue
-            same = True
+            same = trip[c] == trip[r]
             for q in range(NP):
                 if not skip[q] and Pi[c, q] != Pi[r, q]:
                     same = False
@@ -641,7 +652,7 @@ def _sharing_units(S, M, P, Y, n_threads):
                 order[pos] = c
                 pos += 1
         g = pos - start
-        n_cut = (g + cap - 1) // cap
+        n_cut = min(g, n_threads)
         for u in range(n_cut):
             bounds[nu] = start + (u * g) // n_cut
             nu += 1
@@ -873,12 +884,22 @@ def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_of
             Y[cq, y_Tc] = x[s_Tc]
 
 
-def _run_units_py(order, bounds, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw,
-                  eng_eff, record, OUT, Y, t_warm):
-    """All work units of :func:`_sharing_units`, in parallel."""
-    for u in prange(bounds.shape[0] - 1):
-        _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off,
-                  flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm)
+def _run_units_py(order, bounds, trip, n_workers, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off,
+                  flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm):
+    """All work units of :func:`_sharing_units`, in parallel: ``n_workers`` workers (one per
+    thread) take the units one at a time from a shared counter, so a thread that finishes
+    early takes more (units differ in cost by an order of magnitude: a cold ambient forks,
+    a warm one does not). A unit's members share one trip, whose step table is
+    ``W[trip[member]]``; units write disjoint rows, so the result does not depend on which
+    thread ran what."""
+    n_units = bounds.shape[0] - 1
+    counter = np.zeros(1, dtype=np.int64)
+    for _w in prange(n_workers):
+        u = _take_next(counter)
+        while u < n_units:
+            _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, R, W[trip[order[bounds[u]]]], F, h, n_sub,
+                      integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm)
+            u = _take_next(counter)
 
 
 # One compiled variant only: numba's cache keys on the function, so a serial and a
@@ -888,25 +909,51 @@ _run_units = numba.njit(cache=True, parallel=True, fastmath=True, error_model="n
 
 
 def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-              record, OUT, Y, t_warm):
+              record, OUT, Y, t_warm, trip=None):
     """Fast path: all steps of all members, in place.
 
-    S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, U (T, NI) inputs,
-    F (NE,) effect flags, dt step [s] split into n_sub Euler sub-steps; OUT (B, T, NS + ND)
-    filled when ``record``; Y (B, NY) summaries, comfort extremes from ``t_warm`` [s] on.
-    Members that can share a trajectory are simulated once (:func:`_sharing_units`); the
-    work units run in parallel, a lone unit in this thread (no thread start-up to wait for).
+    S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, F (NE,) effect
+    flags, dt step [s] split into n_sub Euler sub-steps; OUT (B, T, NS + ND) filled when
+    ``record``; Y (B, NY) summaries, comfort extremes from ``t_warm`` [s] on.
+
+    Inputs: U (T, NI), one trip for every member; or a stack of trips U (n_trips, T, NI)
+    (same length T) with ``trip`` (B,) the trip index of each member (a multi-trip batch,
+    e.g. the §5.3 sweep: every P-set at every ambient in one call). Members that can share
+    a trajectory are simulated once (:func:`_sharing_units`); the work units of all trips
+    run in one parallel region, taken by the threads one at a time (a thread that is done
+    takes the next unit), a lone unit in this thread (no thread start-up to wait for).
     """
-    order, bounds = _sharing_units(S, M, P, Y, numba.get_num_threads())
+    U = np.asarray(U, dtype=np.float64)
+    B = S.shape[0]
+    if U.ndim == 2:
+        if trip is not None:
+            raise ValueError("run_batch: trip is only for stacked inputs U (n_trips, T, NI); U is (T, NI)")
+        U = U[None]
+        trip = np.zeros(B, dtype=np.int64)
+    elif U.ndim == 3:
+        if trip is None:
+            raise ValueError(f"run_batch: stacked inputs U {U.shape} need trip, the (B,) trip index of each member")
+        trip = np.asarray(trip)
+        if trip.shape != (B,) or trip.dtype.kind not in "iu":
+            raise ValueError(f"run_batch: trip must be a ({B},) integer array, got shape {trip.shape} dtype {trip.dtype}")
+        if B and (trip.min() < 0 or trip.max() >= U.shape[0]):
+            raise ValueError(f"run_batch: trip indices must be in [0, {U.shape[0]}), got {trip.min()}..{trip.max()}")
+        trip = trip.astype(np.int64)
+    else:
+        raise ValueError(f"run_batch: U must be (T, NI) or (n_trips, T, NI), got shape {U.shape}")
+    n_threads = numba.get_num_threads()
+    order, bounds = _sharing_units(S, M, P, Y, trip, n_threads)
     h = float(dt) / int(n_sub)
-    W = input_table(U)
+    W = np.empty((U.shape[0], U.shape[1], NI + N_INPUT_TERMS))
+    for t in range(U.shape[0]):
+        W[t] = input_table(U[t])
     R = np.ascontiguousarray(P[:, list(MODE_RULE_SLOTS)])
     args = (S, M, P, R, W, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
             bool(record), OUT, Y, float(t_warm))
     if bounds.shape[0] == 2:
-        _run_unit(order, *args)
+        _run_unit(order, *args[:4], W[trip[order[0]]], *args[5:])
     else:
-        _run_units(order, bounds, *args)
+        _run_units(order, bounds, trip, min(n_threads, bounds.shape[0] - 1), *args)
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
