@@ -420,8 +420,6 @@ def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
     qc = qx[3]
     qcat = qx[5]
     qb = qx[6]
-    if F[E_SUPPLY]:
-        qa += d[d_msup] * CPA * (d[d_Tsup] - ti)
     if F[E_IM]:
         q = P[b, p_UA_im] * (ti - tm)
         qa -= q
@@ -455,6 +453,8 @@ def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
         qw += c[c_extv] * v * (tamb - tw)
     if F[E_TH]:
         qa += P[b, p_eta_th] * W[k, u_Pth]
+    if F[E_SUPPLY]:  # last: the supply air is the end of the step's longest chain of operations
+        qa += d[d_msup] * CPA * (d[d_Tsup] - ti)
     if F[E_FUEL]:
         qc += P[b, p_alpha_fuel] * d[d_mf] * LHV
     if F[E_CLOSS]:
@@ -480,11 +480,11 @@ def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
     if F[E_BJ]:
         qb += P[b, p_R_b] * d[d_Ibatt] * d[d_Ibatt]
     # Euler step
-    ti1 = ti + h * qa * c[c_iCi]
-    tm1 = tm + h * qm * c[c_iCm]
-    tw1 = tw + h * qw * c[c_iCw]
-    tc1 = tc + h * qc * c[c_iCc]
-    tb1 = tb + h * qb * c[c_iCb]
+    ti1 = ti + qa * (h * c[c_iCi])
+    tm1 = tm + qm * (h * c[c_iCm])
+    tw1 = tw + qw * (h * c[c_iCw])
+    tc1 = tc + qc * (h * c[c_iCc])
+    tb1 = tb + qb * (h * c[c_iCb])
     if F[E_LAG]:
         ts1 = ts + h * (ti - ts) * c[c_itaus]
     else:
