@@ -101,6 +101,10 @@ def heat_mode_next(
     reaches ``t_alone_off`` (60 degC); engine heats until ``p1``; coast on coolant heat
     to ``p2``; heater supplements at reduced power to ``p3``; engine restarts at ``p3``.
     Warm ambient: electric heater only.
+
+    The thresholds are read only through comparisons with the coolant temperature (and
+    ``t_assist`` with the ambient): the batch kernel relies on this to skip comparing a
+    branch's members while all their thresholds lie on one side of the temperatures.
     """
     if ambient_temp_degC >= t_assist:
         return MODE_ELECTRIC

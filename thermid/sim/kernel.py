@@ -10,11 +10,14 @@ evaluated in between without changing the arithmetic:
    computed heat flows ``qx`` and advances the states by forward Euler.
 
 Both work on one member: states, memory and derived signals are tuples in layout order
-(local variables, no arrays written inside a step), parameters and inputs are read from
-the member's row of ``P`` and the step's row of ``U``. The fast path (:func:`run_batch`)
-keeps a member's tuples in locals for the whole trip; :func:`controller_step` and
-:func:`integrate_step` run one phase for the whole batch (the stepping path of
-:mod:`thermid.sim.model`) by calling the same two functions per member.
+(local variables, no arrays written inside a step), parameters are read from the member's
+row of ``P`` and its constants ``c`` (:func:`_member`: reciprocals and products of
+parameters, computed once per trajectory), inputs from the step's row of the step table
+``W`` (:func:`input_table`: the inputs followed by the input-only terms, computed once per
+trip). The fast path (:func:`run_batch`) keeps a member's tuples in locals for the whole
+trip; :func:`controller_step` and :func:`integrate_step` run one phase for the whole batch
+(the stepping path of :mod:`thermid.sim.model`) by calling the same two functions per
+member.
 
 Trajectory sharing (exact): members whose parameters, initial states and memory are
 bit-identical except in the parameters read only by the §3.4 mode rules
@@ -22,7 +25,8 @@ bit-identical except in the parameters read only by the §3.4 mode rules
 simulated as one trajectory for as long as the rules give them the same mode, and fork
 where they do not. A §5.1 calibration grid thus shares the cold start and, above the
 engine-assist ambient, the whole trip, while each member gets exactly the numbers of a
-run of its own.
+run of its own. A multi-trip batch (inputs stacked per trip, a trip index per member)
+runs the units of all its trips in one parallel region.
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from numba import prange
 from numba.core import types
 from numba.extending import intrinsic
 
-from thermid.sim.builtin_effects import A_MASS, A_SHELL, COOLANT_SPEED_BINS_M_S
+from thermid.sim.builtin_effects import A_MASS, A_SHELL, COOLANT_SPEED_BINS_M_S, N_KERNEL_EFFECTS
 from thermid.sim.controls import (
     MODE_COAST,
     MODE_COLD_START,
@@ -88,11 +92,13 @@ def _take_next(typingctx, counter):
     return types.int64(counter), codegen
 
 
-if (len(STATE_NAMES), len(MEMORY_NAMES), len(SUMMARY_NAMES), len(DIDX), len(NODE_STATE)) != (9, 8, 13, 20, 7):
+if (len(STATE_NAMES), len(MEMORY_NAMES), len(SUMMARY_NAMES), len(DIDX), len(NODE_STATE), N_KERNEL_EFFECTS) != (
+        9, 8, 13, 20, 7, 24):
     raise ImportError(
-        "thermid/sim/kernel.py: the tuple helpers (_row9, _row8, _row13, integrate_step) assume 9 states, "
-        "8 memory slots, 13 summaries, 20 derived signals and 7 nodes; thermid/sim/layout.py has "
-        f"{len(STATE_NAMES)}, {len(MEMORY_NAMES)}, {len(SUMMARY_NAMES)}, {len(DIDX)}, {len(NODE_STATE)}"
+        "thermid/sim/kernel.py: the tuple helpers (_row9, _row8, _row13, _flags, integrate_step) assume 9 states, "
+        "8 memory slots, 13 summaries, 20 derived signals, 7 nodes and 24 kernel effects; thermid/sim/layout.py "
+        f"and builtin_effects.py have {len(STATE_NAMES)}, {len(MEMORY_NAMES)}, {len(SUMMARY_NAMES)}, {len(DIDX)}, "
+        f"{len(NODE_STATE)}, {N_KERNEL_EFFECTS}"
     )
 
 SIGMA = STEFAN_BOLTZMANN_W_M2_K4
@@ -925,6 +931,8 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     """
     U = np.asarray(U, dtype=np.float64)
     B = S.shape[0]
+    if F.shape != (N_KERNEL_EFFECTS,):
+        raise ValueError(f"run_batch: F must hold the {N_KERNEL_EFFECTS} kernel effect switches, got shape {F.shape}")
     if U.ndim == 2:
         if trip is not None:
             raise ValueError("run_batch: trip is only for stacked inputs U (n_trips, T, NI); U is (T, NI)")
