@@ -100,15 +100,15 @@ def solve_ivp_trip(pt: PreparedTrip) -> float:
     QX = np.zeros((1, 7))
     Y = np.zeros((1, len(SUMMARY_NAMES)))
     T = pt.U.shape[0]
-    W = K.input_table(pt.U)
+    X = K.input_terms(pt.U)
 
     def rhs(t, x):
         k = min(int(t), T - 1)
         S[0, :] = x
-        K.controller_step(k, 1.0, True, S, M, pt.P[:1], W, D, pt.fg, pt.fo, pt.fn, pt.pw, pt.ef)
+        K.controller_step(k, 1.0, True, S, M, pt.P[:1], pt.U, X, D, pt.fg, pt.fo, pt.fn, pt.pw, pt.ef)
         S1 = S.copy()
         M1 = M.copy()
-        K.integrate_step(k, 1.0, True, S1, M1, pt.P[:1], W, D, pt.F, QX, 900.0, Y)
+        K.integrate_step(k, 1.0, True, S1, M1, pt.P[:1], pt.U, X, D, pt.F, QX, 900.0, Y)
         return S1[0] - x
 
     rhs(0.0, pt.S0[0].copy())  # compile / load the stepping path outside the timing

@@ -183,17 +183,17 @@ def test_rules_agree_only_when_every_member_gets_the_same_mode():
     assert n_claims > 1000  # the shortcut is taken most of the time outside the threshold bands
 
 
-def test_input_table_terms_reproduce_the_coolant_loss_table():
+def test_input_terms_reproduce_the_coolant_loss_table():
     rng = np.random.default_rng(5)
     T = 200
     U = np.zeros((T, len(K.IIDX)))
     U[:, K.u_v] = rng.uniform(-1.0, 35.0, T)
     U[:, K.u_Tsky] = rng.uniform(-40.0, 20.0, T)
-    W = K.input_table(U)
-    np.testing.assert_array_equal(W[:, :len(K.IIDX)], U)
-    np.testing.assert_allclose(W[:, K.w_sky4], (U[:, K.u_Tsky] + 273.15) ** 4, rtol=1e-14)
-    np.testing.assert_allclose(W[:, K.w_v2], U[:, K.u_v] ** 2, rtol=1e-14)
-    hb = W[:, K.w_hb0:K.w_hb3 + 1]
+    X = K.input_terms(U)
+    assert X.shape == (T, K.N_INPUT_TERMS)
+    np.testing.assert_allclose(X[:, K.w_sky4], (U[:, K.u_Tsky] + 273.15) ** 4, rtol=1e-14)
+    np.testing.assert_allclose(X[:, K.w_v2], U[:, K.u_v] ** 2, rtol=1e-14)
+    hb = X[:, K.w_hb0:K.w_hb3 + 1]
     np.testing.assert_allclose(hb.sum(axis=1), 1.0, rtol=1e-14)
     hA = np.array([40.0, 55.0, 61.0, 90.0])
     np.testing.assert_allclose(hb @ hA, np.interp(U[:, K.u_v], K.V_BINS, hA), rtol=1e-13)

@@ -12,9 +12,8 @@ evaluated in between without changing the arithmetic:
 Both work on one member: states, memory and derived signals are tuples in layout order
 (local variables, no arrays written inside a step), parameters are read from the member's
 row of ``P`` and its constants ``c`` (:func:`_member`: reciprocals and products of
-parameters, computed once per trajectory), inputs from the step's row of the step table
-``W`` (:func:`input_table`: the inputs followed by the input-only terms, computed once per
-trip). The fast path (:func:`run_batch`) keeps a member's tuples in locals for the whole
+parameters, computed once per trajectory), inputs from the step's row of ``U`` and of
+``X``, the input-only terms (:func:`input_terms`, computed once per trip). The fast path (:func:`run_batch`) keeps a member's tuples in locals for the whole
 trip; :func:`controller_step` and :func:`integrate_step` run one phase for the whole batch
 (the stepping path of :mod:`thermid.sim.model`) by calling the same two functions per
 member.
@@ -180,11 +179,10 @@ E_SUPPLY, E_IM, E_IW, E_EW, E_RMW, E_RWS, E_OCC, E_AUX, E_SSH, E_SGL, E_INF, E_E
 E_FUEL, E_CLOSS, E_CLBLOW, E_DRAW, E_H2C, E_CATCOOL, E_CATV2, E_BH, E_BAMB, E_BJ, E_LAG = range(13, 24)
 
 
-# input-only terms appended to the input row (see :func:`input_table`)
-NI = len(IIDX)
-w_sky4, w_v2, w_hb0, w_hb1, w_hb2, w_hb3 = range(NI, NI + 6)
+# input-only terms (see :func:`input_terms`)
+w_sky4, w_v2, w_hb0, w_hb1, w_hb2, w_hb3 = range(6)
 N_INPUT_TERMS = 6
-"""Columns appended to the step's input row: the sky temperature to the fourth power [K^4]
+"""Columns of the input-only terms ``X``: the sky temperature to the fourth power [K^4]
 (Eq. (3.7)), the speed squared [m^2/s^2] and the four hat-function weights of the speed
 bins of the coolant-loss table (their sum is 1)."""
 
@@ -220,19 +218,17 @@ def _input_terms(U, k):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def input_table(U):
-    """(T, NI + N_INPUT_TERMS) step table of both paths: the input matrix ``U`` (T, NI)
-    followed by the input-only terms of every step (:func:`_input_terms`), computed once
-    per trip instead of once per member and step."""
+def input_terms(U):
+    """(T, N_INPUT_TERMS) input-only terms of every step of the inputs ``U`` (T, NI)
+    (:func:`_input_terms`), computed once per trip instead of once per member and step;
+    both paths read them as ``X``."""
     T = U.shape[0]
-    W = np.empty((T, NI + N_INPUT_TERMS))
+    X = np.empty((T, N_INPUT_TERMS))
     for k in range(T):
-        for i in range(NI):
-            W[k, i] = U[k, i]
         t = _input_terms(U, k)
         for i in range(N_INPUT_TERMS):
-            W[k, NI + i] = t[i]
-    return W
+            X[k, i] = t[i]
+    return X
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -283,28 +279,28 @@ def _mode_next(mode0, tc, tamb, P, b):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
+def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Phase 1 for one member: derived signals ``d`` of the step and the updated memory.
 
     ``x`` states, ``m`` memory (tuples in layout order), ``P[b]`` the member's parameters
-    and ``c`` its constants (:func:`_member`), ``W[k]`` the step's inputs and input-only
-    terms (:func:`input_table`); returns ``(d, m)``, ``d`` in ``DERIVED_NAMES`` order.
+    and ``c`` its constants (:func:`_member`), ``U[k]`` the step's inputs and ``X[k]`` its
+    input-only terms (:func:`input_terms`); returns ``(d, m)``, ``d`` in ``DERIVED_NAMES`` order.
     """
     ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
     mode0, eng_prev, tstart, catstart, lit, cs, bhon, tauoff = m
     if not integrated:
-        d = (W[k, u_first_prescribed + 0], W[k, u_first_prescribed + 1], W[k, u_first_prescribed + 2],
-             W[k, u_first_prescribed + 3], W[k, u_first_prescribed + 4], W[k, u_first_prescribed + 5],
-             W[k, u_first_prescribed + 6], W[k, u_first_prescribed + 7], W[k, u_first_prescribed + 8],
-             W[k, u_first_prescribed + 9], W[k, u_first_prescribed + 10], W[k, u_first_prescribed + 11],
-             W[k, u_first_prescribed + 12], 0.0, 0.0, -1.0, 0.0, thl, 1.0, lit)
+        d = (U[k, u_first_prescribed + 0], U[k, u_first_prescribed + 1], U[k, u_first_prescribed + 2],
+             U[k, u_first_prescribed + 3], U[k, u_first_prescribed + 4], U[k, u_first_prescribed + 5],
+             U[k, u_first_prescribed + 6], U[k, u_first_prescribed + 7], U[k, u_first_prescribed + 8],
+             U[k, u_first_prescribed + 9], U[k, u_first_prescribed + 10], U[k, u_first_prescribed + 11],
+             U[k, u_first_prescribed + 12], 0.0, 0.0, -1.0, 0.0, thl, 1.0, lit)
         return d, m
-    tamb = W[k, u_Tamb]
-    von = W[k, u_von]
+    tamb = U[k, u_Tamb]
+    von = U[k, u_von]
     # heating mode (§3.4)
     mode = _mode_next(mode0, tc, tamb, P, b)
     # automatic blower and supply-temperature demand
-    err = W[k, u_Tset] - ti
+    err = U[k, u_Tset] - ti
     fan = P[b, p_fanmin] + P[b, p_kfan] * abs(err)
     if fan > P[b, p_fanmax]:
         fan = P[b, p_fanmax]
@@ -317,7 +313,7 @@ def _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, en
     t_in = P[b, p_recirc] * ti + (1.0 - P[b, p_recirc]) * tamb
     # blower volume flow at the inlet air density (ideal gas at p_rho's reference pressure)
     mdot = c[c_rho] * vflow / (t_in + K0)
-    t_des = W[k, u_Tset] + P[b, p_kpsup] * err
+    t_des = U[k, u_Tset] + P[b, p_kpsup] * err
     if t_des > P[b, p_Tsupmax]:
         t_des = P[b, p_Tsupmax]
     if t_des < P[b, p_Tsupmin]:
@@ -373,7 +369,7 @@ def _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, en
     h2c = p_heat if valve_open else 0.0
     draw = q_core if valve_open else 0.0
     # engine on for heat or traction (§5.1)
-    p_trac = W[k, u_Ptrac]
+    p_trac = U[k, u_Ptrac]
     if soc <= P[b, p_soccs]:
         cs = 1.0
     heat_req = (mode == MODE_COLD_START or mode == MODE_ENGINE_HEAT) and von > 0.5
@@ -412,14 +408,14 @@ def _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, en
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
+def _integrate(h, integrated, x, m, d, P, b, c, U, X, k, F, qx):
     """Phase 2 for one member: heat flows of the switched-on effects ``F`` (a tuple, see
     :func:`_flags`) plus the external heat flows ``qx`` (per node), then a forward-Euler
     step; returns ``(x, m)``."""
     ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
     eng_prev, tstart, catstart, lit, tauoff = m[1], m[2], m[3], m[4], m[7]
-    tamb = W[k, u_Tamb]
-    v = W[k, u_v]
+    tamb = U[k, u_Tamb]
+    v = U[k, u_v]
     qa = qx[0]
     qm = qx[1]
     qw = qx[2]
@@ -444,28 +440,28 @@ def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
         qw += q
     if F[E_RWS]:
         a4 = (tw + K0) * (tw + K0)
-        qw -= c[c_radw] * (a4 * a4 - W[k, w_sky4])
+        qw -= c[c_radw] * (a4 * a4 - X[k, w_sky4])
     if F[E_OCC]:
-        qa += P[b, p_q_occ] * W[k, u_occ]
+        qa += P[b, p_q_occ] * U[k, u_occ]
     if F[E_AUX]:
-        qa += P[b, p_Q_aux] * W[k, u_von]
+        qa += P[b, p_Q_aux] * U[k, u_von]
     if F[E_SSH]:
-        qw += P[b, p_alpha_w] * W[k, u_Swall]
+        qw += P[b, p_alpha_w] * U[k, u_Swall]
     if F[E_SGL]:
-        qm += c[c_solm] * W[k, u_Sglass]
+        qm += c[c_solm] * U[k, u_Sglass]
     if F[E_INF]:
         qa += c[c_inf] * v * (tamb - ti)
     if F[E_EXTV]:
         qw += c[c_extv] * v * (tamb - tw)
     if F[E_TH]:
-        qa += P[b, p_eta_th] * W[k, u_Pth]
+        qa += P[b, p_eta_th] * U[k, u_Pth]
     if F[E_SUPPLY]:  # last: the supply air is the end of the step's longest chain of operations
         qa += d[d_msup] * CPA * (d[d_Tsup] - ti)
     if F[E_FUEL]:
         qc += P[b, p_alpha_fuel] * d[d_mf] * LHV
     if F[E_CLOSS]:
-        ha = (W[k, w_hb0] * P[b, p_hA0] + W[k, w_hb1] * P[b, p_hA1] + W[k, w_hb2] * P[b, p_hA2]
-              + W[k, w_hb3] * P[b, p_hA3])
+        ha = (X[k, w_hb0] * P[b, p_hA0] + X[k, w_hb1] * P[b, p_hA1] + X[k, w_hb2] * P[b, p_hA2]
+              + X[k, w_hb3] * P[b, p_hA3])
         ha = ha * (1.0 - P[b, p_k_hl] * d[d_hon])
         qc += ha * (tamb - tc)
     if F[E_CLBLOW]:
@@ -478,7 +474,7 @@ def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
     if F[E_CATCOOL]:
         qcat += (1.0 - eng) * (P[b, p_hAc0] + P[b, p_hAcv] * v) * (1.0 + P[b, p_kcT] * (tamb - 20.0)) * (tamb - tcat)
     if F[E_CATV2]:
-        qcat += (1.0 - eng) * P[b, p_hAcv2] * W[k, w_v2] * (tamb - tcat)
+        qcat += (1.0 - eng) * P[b, p_hAcv2] * X[k, w_v2] * (tamb - tcat)
     if F[E_BH]:
         qb += d[d_Pbh]
     if F[E_BAMB]:
@@ -517,7 +513,7 @@ def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
             lit = 1.0 if tcat > P[b, p_Tlo] else 0.0
             tauoff = 0.0
             if lit > 0.5:
-                base = (tcat - P[b, p_C8] - P[b, p_C7] * W[k, u_lam]) / P[b, p_C3]
+                base = (tcat - P[b, p_C8] - P[b, p_C7] * U[k, u_lam]) / P[b, p_C3]
                 if base > 0.0 and P[b, p_C4] > 0.0:
                     tauoff = base ** (1.0 / P[b, p_C4])
         tstart += h
@@ -532,7 +528,7 @@ def _integrate(h, integrated, x, m, d, P, b, c, W, k, F, qx):
             if catstart <= P[b, p_Tlo]:
                 # light-off transient only after a cold activation stage (Eq. (3.22))
                 tr = P[b, p_C5] * math.exp(-P[b, p_C6] * te) * d[d_rpm]
-            tcat1 = P[b, p_C3] * te ** P[b, p_C4] + tr + P[b, p_C7] * W[k, u_lam] + P[b, p_C8]
+            tcat1 = P[b, p_C3] * te ** P[b, p_C4] + tr + P[b, p_C7] * U[k, u_lam] + P[b, p_C8]
     else:
         tcat1 = tcat + h * qcat * c[c_iCcat]
     return ((ti1, tm1, tw1, tc1, thl1, tcat1, tb1, soc1, ts1),
@@ -771,12 +767,13 @@ def _record(OUT, c, k, x, d):
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def _run_alone(b, c, k0, j0, x, m, y, P, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+def _run_alone(b, c, k0, j0, x, m, y, P, U, X, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
                record, OUT, t_warm):
     """Member b (constants ``c``) from sub-step j0 of step k0 to the end of the trip (states
     ``x``, memory ``m`` and summaries ``y`` in local variables); returns the final ``(x, m, y)``."""
     P = _borrowed(P)
-    W = _borrowed(W)
+    U = _borrowed(U)
+    X = _borrowed(X)
     fan_grid = _borrowed(fan_grid)
     flow_off = _borrowed(flow_off)
     flow_on = _borrowed(flow_on)
@@ -785,19 +782,19 @@ def _run_alone(b, c, k0, j0, x, m, y, P, W, F, h, n_sub, integrated, fan_grid, f
     OUT = _borrowed(OUT)
     Fl = _flags(F)
     qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for k in range(k0, W.shape[0]):
+    for k in range(k0, U.shape[0]):
         for j in range(j0, n_sub):
-            d, m = _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
+            d, m = _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
                 _record(OUT, b, k, x, d)
             y = _summarise(y, k, h, t_warm, x, m, P, b, d)
-            x, m = _integrate(h, integrated, x, m, d, P, b, c, W, k, Fl, qx0)
+            x, m = _integrate(h, integrated, x, m, d, P, b, c, U, X, k, Fl, qx0)
         j0 = 0
     return x, m, y
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+def _run_unit(members, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
               record, OUT, Y, t_warm):
     """All steps of a unit of members that start identical (see :func:`_sharing_units`).
 
@@ -810,7 +807,8 @@ def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_of
     """
     P = _borrowed(P)
     R = _borrowed(R)
-    W = _borrowed(W)
+    U = _borrowed(U)
+    X = _borrowed(X)
     fan_grid = _borrowed(fan_grid)
     flow_off = _borrowed(flow_off)
     flow_on = _borrowed(flow_on)
@@ -819,7 +817,7 @@ def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_of
     OUT = _borrowed(OUT)
     Fl = _flags(F)
     n = members.shape[0]
-    T = W.shape[0]
+    T = U.shape[0]
     NS = S.shape[1]
     qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     perm = members.copy()
@@ -858,7 +856,7 @@ def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_of
             bnd = _rule_bounds(R, perm, lo, hi)
         # shared steps: one trajectory for perm[lo:hi], computed with perm[lo]'s parameters
         while s < n_steps and hi - lo > 1:
-            tamb = W[k, u_Tamb]
+            tamb = U[k, u_Tamb]
             if (integrated and not _rules_agree(x[s_Tc], tamb, bnd)
                     and _diverges(perm, lo, hi, m[m_mode], x[s_Tc], tamb, R)):
                 top, hi = _fork(perm, tmp, modes, lo, hi, s, x, m, y, m[m_mode], x[s_Tc], tamb, R,
@@ -867,19 +865,19 @@ def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_of
                     break
                 bnd = _rule_bounds(R, perm, lo, hi)
             b = perm[lo]
-            d, m = _controller(integrated, x, m, P, b, c, W, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
+            d, m = _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff)
             if j == 0 and record:
                 for q in range(lo, hi):
                     _record(OUT, perm[q], k, x, d)
             y = _summarise(y, k, h, t_warm, x, m, P, b, d)
-            x, m = _integrate(h, integrated, x, m, d, P, b, c, W, k, Fl, qx0)
+            x, m = _integrate(h, integrated, x, m, d, P, b, c, U, X, k, Fl, qx0)
             s += 1
             j += 1
             if j == n_sub:
                 j = 0
                 k += 1
         if s < n_steps:  # a lone member: the rest of its trip without checks
-            x, m, y = _run_alone(perm[lo], c, k, j, x, m, y, P, W, F, h, n_sub, integrated, fan_grid, flow_off,
+            x, m, y = _run_alone(perm[lo], c, k, j, x, m, y, P, U, X, F, h, n_sub, integrated, fan_grid, flow_off,
                                  flow_on, eng_pw, eng_eff, record, OUT, t_warm)
         for q in range(lo, hi):
             cq = perm[q]
@@ -890,20 +888,21 @@ def _run_unit(members, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_of
             Y[cq, y_Tc] = x[s_Tc]
 
 
-def _run_units_py(order, bounds, trip, n_workers, S, M, P, R, W, F, h, n_sub, integrated, fan_grid, flow_off,
+def _run_units_py(order, bounds, trip, n_workers, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow_off,
                   flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm):
     """All work units of :func:`_sharing_units`, in parallel: ``n_workers`` workers (one per
     thread) take the units one at a time from a shared counter, so a thread that finishes
     early takes more (units differ in cost by an order of magnitude: a cold ambient forks,
-    a warm one does not). A unit's members share one trip, whose step table is
-    ``W[trip[member]]``; units write disjoint rows, so the result does not depend on which
+    a warm one does not). A unit's members share one trip, whose inputs are
+    ``U[trip[member]]`` and ``X[trip[member]]``; units write disjoint rows, so the result does not depend on which
     thread ran what."""
     n_units = bounds.shape[0] - 1
     counter = np.zeros(1, dtype=np.int64)
     for _w in prange(n_workers):
         u = _take_next(counter)
         while u < n_units:
-            _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, R, W[trip[order[bounds[u]]]], F, h, n_sub,
+            t = trip[order[bounds[u]]]
+            _run_unit(order[bounds[u]:bounds[u + 1]], S, M, P, R, U[t], X[t], F, h, n_sub,
                       integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff, record, OUT, Y, t_warm)
             u = _take_next(counter)
 
@@ -929,7 +928,7 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     run in one parallel region, taken by the threads one at a time (a thread that is done
     takes the next unit), a lone unit in this thread (no thread start-up to wait for).
     """
-    U = np.asarray(U, dtype=np.float64)
+    U = np.ascontiguousarray(U, dtype=np.float64)
     B = S.shape[0]
     if F.shape != (N_KERNEL_EFFECTS,):
         raise ValueError(f"run_batch: F must hold the {N_KERNEL_EFFECTS} kernel effect switches, got shape {F.shape}")
@@ -952,36 +951,37 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     n_threads = numba.get_num_threads()
     order, bounds = _sharing_units(S, M, P, Y, trip, n_threads)
     h = float(dt) / int(n_sub)
-    W = np.empty((U.shape[0], U.shape[1], NI + N_INPUT_TERMS))
+    X = np.empty((U.shape[0], U.shape[1], N_INPUT_TERMS))
     for t in range(U.shape[0]):
-        W[t] = input_table(U[t])
+        X[t] = input_terms(U[t])
     R = np.ascontiguousarray(P[:, list(MODE_RULE_SLOTS)])
-    args = (S, M, P, R, W, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
+    args = (S, M, P, R, U, X, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
             bool(record), OUT, Y, float(t_warm))
     if bounds.shape[0] == 2:
-        _run_unit(order, *args[:4], W[trip[order[0]]], *args[5:])
+        t = trip[order[0]]
+        _run_unit(order, *args[:4], U[t], X[t], *args[6:])
     else:
         _run_units(order, bounds, trip, min(n_threads, bounds.shape[0] - 1), *args)
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def controller_step(k, h, integrated, S, M, P, W, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
+def controller_step(k, h, integrated, S, M, P, U, X, D, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Stepping path, phase 1, for the whole batch (serial: one step is too little work
-    to share between threads): the same :func:`_controller` as the fast path; ``W`` is
-    :func:`input_table` of the inputs."""
+    to share between threads): the same :func:`_controller` as the fast path; ``X`` is
+    :func:`input_terms` of the inputs ``U``."""
     for b in range(S.shape[0]):
         c = _member(P, b)
-        d, m = _controller(integrated, _row9(S, b), _row8(M, b), P, b, c, W, k, fan_grid, flow_off, flow_on,
+        d, m = _controller(integrated, _row9(S, b), _row8(M, b), P, b, c, U, X, k, fan_grid, flow_off, flow_on,
                            eng_pw, eng_eff)
         _put(D, b, d)
         _put(M, b, m)
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def integrate_step(k, h, integrated, S, M, P, W, D, F, QX, t_warm, Y):
+def integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm, Y):
     """Stepping path, phase 2 (plus summaries), for the whole batch (serial): the same
     :func:`_summarise` and :func:`_integrate` as the fast path, with the external heat
-    flows ``QX`` (B, 7) of the numpy effects; ``W`` is :func:`input_table` of the inputs."""
+    flows ``QX`` (B, 7) of the numpy effects; ``X`` is :func:`input_terms` of the inputs ``U``."""
     Fl = _flags(F)
     for b in range(S.shape[0]):
         c = _member(P, b)
@@ -991,6 +991,6 @@ def integrate_step(k, h, integrated, S, M, P, W, D, F, QX, t_warm, Y):
              D[b, 10], D[b, 11], D[b, 12], D[b, 13], D[b, 14], D[b, 15], D[b, 16], D[b, 17], D[b, 18], D[b, 19])
         qx = (QX[b, 0], QX[b, 1], QX[b, 2], QX[b, 3], QX[b, 4], QX[b, 5], QX[b, 6])
         _put(Y, b, _summarise(_row13(Y, b), k, h, t_warm, x, m, P, b, d))
-        x, m = _integrate(h, integrated, x, m, d, P, b, c, W, k, Fl, qx)
+        x, m = _integrate(h, integrated, x, m, d, P, b, c, U, X, k, Fl, qx)
         _put(S, b, x)
         _put(M, b, m)

@@ -338,10 +338,10 @@ class VehicleModel:
                 pvals[n] = np.broadcast_to(np.asarray(params[n], dtype=np.float64), (B,)).copy()
             else:
                 pvals[n] = np.full(B, self.parameters[n].value)
-        W = K.input_table(U)  # inputs + input-only terms, as the fast path uses them
+        X = K.input_terms(U)  # the input-only terms, as the fast path uses them
         for k in range(U.shape[0]):
             for j in range(n_sub):
-                K.controller_step(k, h, integrated, S, M, P, W, D, fan_grid, flow_off, flow_on, pw, eff)
+                K.controller_step(k, h, integrated, S, M, P, U, X, D, fan_grid, flow_off, flow_on, pw, eff)
                 if j == 0 and record:
                     OUT[:, k, :NS] = S
                     OUT[:, k, NS:] = D
@@ -355,7 +355,7 @@ class VehicleModel:
                 for e in py_heat:
                     for node, q in e.evaluate(pvals, temps, u).items():
                         QX[:, NODES.index(node)] += np.broadcast_to(q, (B,))
-                K.integrate_step(k, h, integrated, S, M, P, W, D, F, QX, t_warm, Y)
+                K.integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm, Y)
         Y[:, SUMMARY_NAMES.index("final_soc_frac")] = S[:, SIDX["soc_frac"]]
         Y[:, SUMMARY_NAMES.index("final_coolant_degC")] = S[:, SIDX["coolant_temp_degC"]]
 
