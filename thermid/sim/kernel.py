@@ -13,10 +13,10 @@ Both work on one member: states, memory and derived signals are tuples in layout
 (local variables, no arrays written inside a step), parameters are read from the member's
 row of ``P`` and its constants ``c`` (:func:`_member`: reciprocals and products of
 parameters, computed once per trajectory), inputs from the step's row of ``U`` and of
-``X``, the input-only terms (:func:`input_terms`, computed once per trip). The fast path (:func:`run_batch`) keeps a member's tuples in locals for the whole
-trip; :func:`controller_step` and :func:`integrate_step` run one phase for the whole batch
-(the stepping path of :mod:`thermid.sim.model`) by calling the same two functions per
-member.
+``X``, the input-only terms (:func:`input_terms`, computed once per trip). The fast path
+(:func:`run_batch`) keeps a member's tuples in locals for the whole trip;
+:func:`controller_step` and :func:`integrate_step` run one phase for the whole batch (the
+stepping path of :mod:`thermid.sim.model`) by calling the same two functions per member.
 
 Trajectory sharing (exact): members whose parameters, initial states and memory are
 bit-identical except in the parameters read only by the §3.4 mode rules
@@ -183,8 +183,8 @@ E_FUEL, E_CLOSS, E_CLBLOW, E_DRAW, E_H2C, E_CATCOOL, E_CATV2, E_BH, E_BAMB, E_BJ
 w_sky4, w_v2, w_hb0, w_hb1, w_hb2, w_hb3 = range(6)
 N_INPUT_TERMS = 6
 """Columns of the input-only terms ``X``: the sky temperature to the fourth power [K^4]
-(Eq. (3.7)), the speed squared [m^2/s^2] and the four hat-function weights of the speed
-bins of the coolant-loss table (their sum is 1)."""
+(Eq. (3.7)), the speed squared [m^2/s^2] (Eq. (3.21), extension) and the four hat-function
+weights of the speed bins of the coolant-loss table hA(v) (Eq. (3.13); their sum is 1)."""
 
 # member constants (see :func:`_member`)
 (c_iCi, c_iCm, c_iCw, c_iCc, c_iCb, c_iChl, c_iCcat, c_itaus, c_itaumix, c_iEb, c_iVb, c_hlgain, c_ccool,
