@@ -130,6 +130,7 @@ p_Phmax, p_Phred, p_Thlset, p_tauhl, p_taumix = (
 MODE_RULE_SLOTS = (p_P1, p_P2, p_P3, p_Talone, p_Tassist)
 """Parameter slots read only by the §3.4 mode rules (:func:`_mode_next`): members that differ
 only in these follow the same trajectory for as long as the rules give them the same mode."""
+_MODE_RULE_COLUMNS = np.array(MODE_RULE_SLOTS)
 p_UAcore, p_mcore, p_kpsup, p_Tsupmax, p_Tsupmin, p_recirc = (
     PIDX[n] for n in ("UA_core_W_K", "m_coolant_core_kg_s", "kp_supply", "T_supply_max_degC", "T_supply_min_degC", "recirc_frac")
 )
@@ -951,10 +952,13 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     n_threads = numba.get_num_threads()
     order, bounds = _sharing_units(S, M, P, Y, trip, n_threads)
     h = float(dt) / int(n_sub)
-    X = np.empty((U.shape[0], U.shape[1], N_INPUT_TERMS))
-    for t in range(U.shape[0]):
-        X[t] = input_terms(U[t])
-    R = np.ascontiguousarray(P[:, list(MODE_RULE_SLOTS)])
+    if U.shape[0] == 1:
+        X = input_terms(U[0])[None]
+    else:
+        X = np.empty((U.shape[0], U.shape[1], N_INPUT_TERMS))
+        for t in range(U.shape[0]):
+            X[t] = input_terms(U[t])
+    R = P.take(_MODE_RULE_COLUMNS, axis=1)
     args = (S, M, P, R, U, X, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
             bool(record), OUT, Y, float(t_warm))
     if bounds.shape[0] == 2:
