@@ -340,16 +340,23 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
             c_min = c[c_ccool]
             ntu = P[b, p_UAcore] * c[c_iccool]
             cr = c[c_ccool] * inv_cair
-        if abs(1.0 - cr) < 1e-9:
-            eps = ntu / (1.0 + ntu)
+        q_ideal = c_min * (t_hc - t_in)
+        eps_low = ntu / (1.0 + ntu)  # eps at cr = 1, the least over cr in [0, 1]
+        if q_need > 0.0 and q_need <= eps_low * q_ideal * (1.0 - 1e-12):
+            # the core can give more than the demand: no need of the exact eps (and
+            # the step's longest chain of operations does not wait for its exp)
+            q_core = q_need
         else:
-            e = math.exp(-ntu * (1.0 - cr))
-            eps = (1.0 - e) / (1.0 - cr * e)
-        q_max = eps * c_min * (t_hc - t_in)
-        if q_need > 0.0:
-            q_core = min(q_need, max(q_max, 0.0))
-        elif tamb > 5.0:
-            q_cool = min(-q_need, P[b, p_Qcoolmax])
+            if abs(1.0 - cr) < 1e-9:
+                eps = eps_low
+            else:
+                e = math.exp(-ntu * (1.0 - cr))
+                eps = (1.0 - e) / (1.0 - cr * e)
+            q_max = eps * q_ideal
+            if q_need > 0.0:
+                q_core = min(q_need, max(q_max, 0.0))
+            elif tamb > 5.0:
+                q_cool = min(-q_need, P[b, p_Qcoolmax])
         t_sup = t_in + (q_core - q_cool) * inv_cair
     if q_cool > 0.0:
         t_evap = t_sup - 8.0 + K0
