@@ -205,3 +205,21 @@ def test_run_batch_rejects_wrong_effect_switches():
     with pytest.raises(ValueError, match="F must hold the 24 kernel effect switches, got shape \\(23,\\)"):
         K.run_batch(S, np.zeros((2, len(MIDX))), P, U, F[:-1], 1.0, 1, True, *tables, False,
                     np.zeros((1, 1, 29)), np.zeros((2, 13)), 900.0)
+
+
+def test_counterflow_effectiveness_is_least_at_equal_capacity_rates():
+    """The heater core skips its exact eps-NTU when the demand is below eps(cr = 1) times
+    the ideal heat flow (less 1e-9) and ntu (1 - cr) >= 1e-6: valid because the counterflow
+    effectiveness falls with cr and its formula is that accurate there (not closer to
+    cr = 1, where it loses digits)."""
+    rng = np.random.default_rng(11)
+    ntu = 10.0 ** rng.uniform(-4.5, 2.0, 200_000)
+    cr = 1.0 - 10.0 ** rng.uniform(-9.0, 0.0, 200_000)
+    x = ntu * (1.0 - cr)
+    e = np.exp(-x)
+    eps = (1.0 - e) / (1.0 - cr * e)
+    eps_low = ntu / (1.0 + ntu)
+    used = x >= 1e-6
+    assert used.mean() > 0.4
+    assert np.all(eps[used] >= eps_low[used] * (1.0 - 1e-9))
+    assert np.all(eps <= 1.0 + 1e-12)

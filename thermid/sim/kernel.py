@@ -341,16 +341,18 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
             ntu = P[b, p_UAcore] * c[c_iccool]
             cr = c[c_ccool] * inv_cair
         q_ideal = c_min * (t_hc - t_in)
-        eps_low = ntu / (1.0 + ntu)  # eps at cr = 1, the least over cr in [0, 1]
-        if q_need > 0.0 and q_need <= eps_low * q_ideal * (1.0 - 1e-12):
-            # the core can give more than the demand: no need of the exact eps (and
-            # the step's longest chain of operations does not wait for its exp)
+        x_ntu = ntu * (1.0 - cr)
+        eps_low = ntu / (1.0 + ntu)  # eps at cr = 1: the counterflow eps falls with cr
+        if q_need > 0.0 and x_ntu >= 1e-6 and q_need <= eps_low * q_ideal * (1.0 - 1e-9):
+            # the demand is below the core's least capacity, so min(q_need, q_max) is
+            # q_need (the formula below is within 1e-9 of eps for ntu (1 - cr) >= 1e-6):
+            # the step's longest chain of operations does not wait for the exp
             q_core = q_need
         else:
             if abs(1.0 - cr) < 1e-9:
                 eps = eps_low
             else:
-                e = math.exp(-ntu * (1.0 - cr))
+                e = math.exp(-x_ntu)
                 eps = (1.0 - e) / (1.0 - cr * e)
             q_max = eps * q_ideal
             if q_need > 0.0:
@@ -860,8 +862,7 @@ def _run_unit(members, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow
         s = st_s[top]
         k = s // n_sub
         j = s - k * n_sub
-        if hi - lo > 1:
-            bnd = _rule_bounds(R, perm, lo, hi)
+        bnd = _rule_bounds(R, perm, lo, hi)
         # shared steps: one trajectory for perm[lo:hi], computed with perm[lo]'s parameters
         while s < n_steps and hi - lo > 1:
             tamb = U[k, u_Tamb]
