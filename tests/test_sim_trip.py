@@ -65,6 +65,41 @@ def test_single_and_batch_agree(cold_trip):
     assert batch["fuel_energy_J"].nunique() == 3
 
 
+def test_simulate_trips_is_one_call_per_trip():
+    """The multi-trip call (all ambients in one kernel call) gives every trip exactly the
+    summaries of its own ``simulate``; ``simulate_trip_batch`` is built on it; trips of
+    different lengths or a wrong number of initial states are refused."""
+    from thermid.errors import ConfigError
+    from thermid.sim.layout import SUMMARY_NAMES
+
+    model = VehicleModel()
+    p = {"P1_degC": np.array([60.0, 65.0, 70.0, 65.0]), "P2_degC": np.array([50.0, 52.0, 55.0, 52.0]),
+         "P3_degC": np.array([45.0, 49.0, 50.0, 47.0])}
+    tables, inits = [], []
+    for ta in (-12.0, 3.0, 12.0):
+        c = TripConditions(cycle="udds", ambient_temp_degC=ta)
+        tables.append(trip_inputs(c).drop(columns=["time_s", "ghi_W_m2"]))
+        inits.append(initial_states(c))
+    many = model.simulate_trips(tables, params=p, initial=inits)
+    assert many.shape == (3, 4, model.simulate(tables[0], params=p, record=False).summary.shape[1])
+    for i in range(3):
+        one = model.simulate(tables[i], params=p, initial=inits[i], record=False).summary
+        np.testing.assert_array_equal(many[i], one)
+    assert not np.array_equal(many[0], many[2])  # the ambients differ
+    batch = simulate_trip_batch(TripConditions(cycle="udds"), params=p, ambient_temps_degC=(-12.0, 3.0, 12.0))
+    fuel = SUMMARY_NAMES.index("fuel_energy_J")
+    np.testing.assert_array_equal(batch["fuel_energy_J"].to_numpy(), many[:, :, fuel].ravel())
+    # numpy-path effects: one simulate per trip, the same summaries
+    slow = VehicleModel(python_effects=("coolant_loss",))
+    short = [t.iloc[:300] for t in tables[:2]]
+    np.testing.assert_allclose(slow.simulate_trips(short, params=p, initial=inits[:2]),
+                               model.simulate_trips(short, params=p, initial=inits[:2]), rtol=1e-9)
+    with pytest.raises(ConfigError, match="the trips must have one length"):
+        model.simulate_trips([tables[0], tables[1].iloc[:600]], params=p)
+    with pytest.raises(ConfigError, match="3 input tables but 2 initial states"):
+        model.simulate_trips(tables, params=p, initial=inits[:2])
+
+
 @pytest.mark.parametrize("name", [e.name for e in BUILTIN_EFFECTS if e.kind == "heat" and e.name in DEFAULT_EFFECTS])
 def test_numpy_path_equals_compiled(name):
     """Every built-in effect's numpy twin gives the compiled result to 1e-9 (contract 1)."""

@@ -263,23 +263,9 @@ class VehicleModel:
         S = self.initial_state(U, initial, B)
         M = np.zeros((B, len(MIDX)))
         M[:, MIDX["heat_mode"]] = -1.0
-        effs = self.effect_objects
-        py = [e for e in effs if e.kernel_code is None or e.name in self.python_effects]
-        py_heat = [e for e in py if e.kind == "heat"]
-        F = np.zeros(N_KERNEL_EFFECTS, dtype=np.bool_)
-        for e in effs:
-            if e.kernel_code is not None and e.name not in self.python_effects:
-                F[e.kernel_code] = True
-        if "sensor_lag" in self.python_effects:
-            raise ConfigError("sensor_lag is a measurement effect; it runs in the kernel only")
+        py_heat, F, (fan_grid, flow_off, flow_on, pw, eff) = self._kernel_setup()
         T = U.shape[0]
         integrated = self.control == "integrated"
-        # blower curve on a uniform fan-setting grid (O(1) lookup in the kernel)
-        settings = np.asarray(self.blower.fan_settings, dtype=np.float64)
-        fan_grid = np.linspace(settings[0], settings[-1], 8 * int(round(settings[-1] - settings[0])) + 1)
-        flow_off = np.interp(fan_grid, settings, self.blower.flows_m3_s["face/engine_off"])
-        flow_on = np.interp(fan_grid, settings, self.blower.flows_m3_s["face/engine_on"])
-        pw, eff = _default_engine_map()
         NO = len(OUTPUT_NAMES)
         OUT = np.zeros((B, T, NO) if record else (1, 1, NO))
         Y = np.zeros((B, len(SUMMARY_NAMES)))
@@ -293,6 +279,82 @@ class VehicleModel:
         if self.compressor_net is not None and record:
             self._apply_compressor_net(OUT, Y, cols, float(dt_s))
         return SimResult(np.arange(T) * float(dt_s), OUT if record else OUT[:0], OUTPUT_NAMES, Y)
+
+    def _kernel_setup(self) -> tuple[list[Effect], np.ndarray, tuple[np.ndarray, ...]]:
+        """The numpy-path heat effects, the kernel's effect switches and its tables (the
+        blower curve on a uniform fan-setting grid for an O(1) lookup, the engine map)."""
+        effs = self.effect_objects
+        py = [e for e in effs if e.kernel_code is None or e.name in self.python_effects]
+        py_heat = [e for e in py if e.kind == "heat"]
+        F = np.zeros(N_KERNEL_EFFECTS, dtype=np.bool_)
+        for e in effs:
+            if e.kernel_code is not None and e.name not in self.python_effects:
+                F[e.kernel_code] = True
+        if "sensor_lag" in self.python_effects:
+            raise ConfigError("sensor_lag is a measurement effect; it runs in the kernel only")
+        settings = np.asarray(self.blower.fan_settings, dtype=np.float64)
+        fan_grid = np.linspace(settings[0], settings[-1], 8 * int(round(settings[-1] - settings[0])) + 1)
+        flow_off = np.interp(fan_grid, settings, self.blower.flows_m3_s["face/engine_off"])
+        flow_on = np.interp(fan_grid, settings, self.blower.flows_m3_s["face/engine_on"])
+        pw, eff = _default_engine_map()
+        return py_heat, F, (fan_grid, flow_off, flow_on, pw, eff)
+
+    def simulate_trips(
+        self,
+        inputs: Sequence[pd.DataFrame | Mapping[str, np.ndarray]],
+        *,
+        dt_s: float = 1.0,
+        n_sub: int = 1,
+        params: Mapping[str, np.ndarray | float] | None = None,
+        initial: Sequence[Mapping[str, float | np.ndarray] | None] | None = None,
+        t_warmup_s: float = 900.0,
+    ) -> np.ndarray:
+        """Summaries of the same parameter sets on several trips of equal length, in one
+        multi-trip kernel call (e.g. the §5.1 P1/P2/P3 grid at every ambient of the §5.3
+        Monte Carlo): the work of all trips is shared by the threads.
+
+        Parameters
+        ----------
+        inputs : one input table per trip (as :meth:`simulate`), all of the same length
+        dt_s, n_sub, t_warmup_s : as :meth:`simulate`
+        params : parameter overrides, scalars or (B,) arrays: the same B sets on every trip
+        initial : initial states per trip (as :meth:`simulate`'s ``initial``), or ``None``
+
+        Returns
+        -------
+        (n_trips, B, len(SUMMARY_NAMES)) summaries, each equal to :meth:`simulate`'s
+        ``summary`` of that trip alone (numpy-path effects: one :meth:`simulate` per trip)
+        """
+        tables = list(inputs)
+        inits = [None] * len(tables) if initial is None else list(initial)
+        if not tables:
+            raise ConfigError("simulate_trips needs at least one trip")
+        if len(inits) != len(tables):
+            raise ConfigError(f"simulate_trips: {len(tables)} input tables but {len(inits)} initial states")
+        if dt_s <= 0 or n_sub < 1:
+            raise ConfigError("dt_s must be > 0 and n_sub >= 1")
+        py_heat, F, tables_k = self._kernel_setup()
+        if py_heat or self.compressor_net is not None:
+            return np.stack([self.simulate(u, dt_s=dt_s, n_sub=n_sub, params=params, initial=i,
+                                           record=False, t_warmup_s=t_warmup_s).summary
+                             for u, i in zip(tables, inits, strict=True)])
+        Us = [self._input_matrix(u)[0] for u in tables]
+        lengths = sorted({U.shape[0] for U in Us})
+        if len(lengths) != 1:
+            raise ConfigError(f"simulate_trips: the trips must have one length, got {lengths} samples")
+        sizes = [np.size(v) for v in dict(params or {}).values() if np.ndim(v) > 0]
+        sizes += [np.size(v) for i in inits for v in dict(i or {}).values() if np.ndim(v) > 0]
+        P = self.parameter_matrix(params, batch=max(sizes) if sizes else None)
+        B, n = P.shape[0], len(Us)
+        S = np.concatenate([self.initial_state(U, i, B) for U, i in zip(Us, inits, strict=True)])
+        M = np.zeros((n * B, len(MIDX)))
+        M[:, MIDX["heat_mode"]] = -1.0
+        Y = np.zeros((n * B, len(SUMMARY_NAMES)))
+        OUT = np.zeros((1, 1, len(OUTPUT_NAMES)))
+        K.run_batch(S, M, np.tile(P, (n, 1)), np.stack(Us), F, float(dt_s), int(n_sub),
+                    self.control == "integrated", *tables_k, False, OUT, Y, float(t_warmup_s),
+                    trip=np.repeat(np.arange(n), B))
+        return Y.reshape(n, B, len(SUMMARY_NAMES))
 
     def _apply_compressor_net(self, OUT: np.ndarray, Y: np.ndarray, cols: Mapping[str, np.ndarray], dt: float) -> None:
         """Replace the compressor map by the trained network where the A/C runs (§3.8).

@@ -3,7 +3,8 @@ power out, with the energy summary of Table 5.2 (§5.1, §5.2).
 
 :func:`simulate_trip` runs one trip; :func:`simulate_trip_batch` runs many parameter
 sets (e.g. the 10x10x10 P1/P2/P3 grid of §5.1) for many ambient temperatures (the Monte
-Carlo of §5.3) in the compiled kernel.
+Carlo of §5.3) in the compiled kernel, all ambients in one multi-trip call
+(:meth:`thermid.sim.model.VehicleModel.simulate_trips`).
 """
 
 from __future__ import annotations
@@ -210,14 +211,18 @@ def simulate_trip_batch(
     n = sizes.pop()
     rows = []
     base = trip_inputs(cond).drop(columns=["time_s", "ghi_W_m2"])
+    tables, inits = [], []
     for ta in temps:
-        c = TripConditions(**{**cond.__dict__, "ambient_temp_degC": float(ta)})
         inp = base.copy()
         inp["ambient_temp_degC"] = float(ta)
         inp["sky_temp_degC"] = sky_temperature_degC(inp["ambient_temp_degC"].to_numpy())
-        res = model.simulate(inp, dt_s=cond.dt_s, params=params, initial=initial_states(c),
-                             record=False, t_warmup_s=t_warmup_s)
-        df = pd.DataFrame(res.summary, columns=list(SUMMARY_NAMES))
+        tables.append(inp)
+        inits.append(initial_states(TripConditions(**{**cond.__dict__, "ambient_temp_degC": float(ta)})))
+    # one multi-trip kernel call: the threads share the work of every ambient
+    summaries = model.simulate_trips(tables, dt_s=cond.dt_s, params=params, initial=inits,
+                                     t_warmup_s=t_warmup_s)
+    for ta, summ in zip(temps, summaries, strict=True):
+        df = pd.DataFrame(summ, columns=list(SUMMARY_NAMES))
         df.insert(0, "set", np.arange(n))
         df.insert(0, "ambient_temp_degC", float(ta))
         for k, v in params.items():
