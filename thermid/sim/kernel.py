@@ -776,20 +776,21 @@ def _record(OUT, c, k, x, d):
         OUT[c, k, NS + i] = d[i]
 
 
+@numba.njit(cache=True, inline="always")
+def _borrowed_tables(P, U, X, fan_grid, flow_off, flow_on, eng_pw, eng_eff, OUT):
+    """:func:`_borrowed` views of the arrays the step loop reads (their null reference
+    counters make the tuple free of reference counting too)."""
+    return (_borrowed(P), _borrowed(U), _borrowed(X), _borrowed(fan_grid), _borrowed(flow_off),
+            _borrowed(flow_on), _borrowed(eng_pw), _borrowed(eng_eff), _borrowed(OUT))
+
+
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
 def _run_alone(b, c, k0, j0, x, m, y, P, U, X, F, h, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
                record, OUT, t_warm):
     """Member b (constants ``c``) from sub-step j0 of step k0 to the end of the trip (states
     ``x``, memory ``m`` and summaries ``y`` in local variables); returns the final ``(x, m, y)``."""
-    P = _borrowed(P)
-    U = _borrowed(U)
-    X = _borrowed(X)
-    fan_grid = _borrowed(fan_grid)
-    flow_off = _borrowed(flow_off)
-    flow_on = _borrowed(flow_on)
-    eng_pw = _borrowed(eng_pw)
-    eng_eff = _borrowed(eng_eff)
-    OUT = _borrowed(OUT)
+    P, U, X, fan_grid, flow_off, flow_on, eng_pw, eng_eff, OUT = _borrowed_tables(
+        P, U, X, fan_grid, flow_off, flow_on, eng_pw, eng_eff, OUT)
     Fl = _flags(F)
     qx0 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for k in range(k0, U.shape[0]):
@@ -815,16 +816,9 @@ def _run_unit(members, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow
     those of the others outside ``MODE_RULE_SLOTS`` (so do the constants :func:`_member`),
     so each member gets exactly the numbers of a run of its own.
     """
-    P = _borrowed(P)
+    P, U, X, fan_grid, flow_off, flow_on, eng_pw, eng_eff, OUT = _borrowed_tables(
+        P, U, X, fan_grid, flow_off, flow_on, eng_pw, eng_eff, OUT)
     R = _borrowed(R)
-    U = _borrowed(U)
-    X = _borrowed(X)
-    fan_grid = _borrowed(fan_grid)
-    flow_off = _borrowed(flow_off)
-    flow_on = _borrowed(flow_on)
-    eng_pw = _borrowed(eng_pw)
-    eng_eff = _borrowed(eng_eff)
-    OUT = _borrowed(OUT)
     Fl = _flags(F)
     n = members.shape[0]
     T = U.shape[0]
