@@ -41,3 +41,14 @@ def days_option(default: str) -> Any:
 def split_list(text: str | None) -> tuple[str, ...]:
     """``"a, b,,c"`` -> ``("a", "b", "c")``; ``None`` or ``""`` -> ``()``."""
     return tuple(s.strip() for s in (text or "").split(",") if s.strip())
+
+
+VehicleName = Annotated[str | None, typer.Option(
+    "--vehicle", help="vehicle model (thermid/vehicles/<name>/vehicle.yaml or a user folder): "
+    "its effects by heater architecture, fixed values [their units], priors, bounds and "
+    "free set; default none (the Volt defaults)")]
+"""``--vehicle`` of the commands that build a model from a vehicle file."""
+
+VehiclesDir = Annotated[Path | None, typer.Option(
+    help="user vehicle folder searched before $THERMID_VEHICLES and the built-in vehicles")]
+"""``--vehicles-dir``: where user vehicles live (:func:`thermid.vehicles.spec.vehicle_search_path`)."""

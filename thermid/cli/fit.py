@@ -14,7 +14,7 @@ import typer
 
 from thermid.cli._checks import checked_lake
 from thermid.cli._errors import thermid_typer
-from thermid.cli._options import Blower, Lake, days_option, split_list
+from thermid.cli._options import Blower, Lake, VehicleName, VehiclesDir, days_option, split_list
 from thermid.cli._ui import report_and_write, working
 from thermid.errors import ConfigError
 
@@ -93,28 +93,44 @@ def fit_cabin_cmd(
                                             "simulator's m_coolant_core_kg_s"),
     capacity_margin_k: float = typer.Option(None, help="core at capacity while the cabin is "
                                             "more than this below its set-point [K]; default 3"),
+    vehicle: VehicleName = None,
+    vehicles_dir: VehiclesDir = None,
+    held_out: str = typer.Option(None, help="comma-separated held-out '<vehicle>/<test_day>' "
+                                 "days or patterns ('*cold_drive_0'): not fitted, their "
+                                 "held-out metrics and baselines go into the fit (instead of "
+                                 "leave-one-day-out) and thermid validate replays them"),
 ) -> None:
-    """Cabin thermal masses and UA terms from characterisation days (§4.1, Table 4.1).
+    """Cabin thermal masses and UA terms from characterisation days (§4.1, Table 4.1), or
+    from every day of a --vehicle's cars.
 
     Precedence: an option given here overrides the --model file, which overrides the
-    defaults."""
-    from thermid.ident.cabin import ThermalMassFitter, fit_cabin, ua_core_from_fit
-    from thermid.ident.model_file import cabin_fitter_keywords
+    --vehicle file (effects by heater architecture, fixed values, priors, bounds, free
+    set), which overrides the defaults."""
+    from thermid.ident.cabin import ThermalMassFitter, fit_cabin, ua_core_from_fit, validate_cabin
+    from thermid.ident.model_file import cabin_fit_plan, cabin_fitter_keywords, record_cabin_fit
+    from thermid.vehicles.spec import load_vehicle
 
     mode = _supply_air_mode(supply_air, ua_core_nominal, heater_core_fit, coolant_flow_kg_s,
                             capacity_margin_k, sensor_tau_s)
+    spec = None if vehicle is None else load_vehicle(vehicle, vehicles_dir)
     structure = cabin_fitter_keywords(model, free=split_list(free), sensor_lag=sensor_lag,
-                                      sensor_tau_s=sensor_tau_s)
+                                      sensor_tau_s=sensor_tau_s, vehicle=spec)
+    plan = cabin_fit_plan(checked_lake(lake), days, structure.pop("effects", None),
+                          vehicle=spec, held_out=split_list(held_out))
+    for note in plan.notes:
+        typer.echo(f"note: {note}")
     fitter = ThermalMassFitter(
-        **structure, step_s=step_s,
+        **structure, effects=plan.effects, step_s=step_s,
         vary_initial_states=vary_initial_states, blower=blower_curve(blower), supply_air=mode,
         **({"initial_state_band_K": None} if free_initial_states else {}),
         ua_core_nominal_W_K=(ua_core_from_fit(heater_core_fit) if heater_core_fit is not None
                              else ua_core_nominal),
         coolant_mass_flow_kg_s=coolant_flow_kg_s, capacity_margin_K=capacity_margin_k)
     with working("fitting the cabin"):
-        res = fit_cabin(checked_lake(lake), days, fitter=fitter, validate=validate, n_jobs=jobs)
-    report_and_write(res, out)
+        res = fit_cabin(lake, list(plan.days), fitter=fitter,
+                        validate=validate and not plan.held_out, n_jobs=jobs)
+        val = validate_cabin(lake, res, list(plan.held_out)) if plan.held_out else None
+    report_and_write(record_cabin_fit(res, plan, vehicle=spec, validation=val), out)
 
 
 @fit_app.command("blower")

@@ -29,6 +29,16 @@ def register(app: typer.Typer) -> None:
                                   "with elapsed time only"),
         scenario: str = typer.Option("drive", help="scenario written to testday.yaml"),
         overwrite: bool = typer.Option(False, help="replace existing day folders"),
+        occupants: int = typer.Option(None, min=0, max=10, help="occupants of every trip [-]; "
+                                      "default absent (the fit leaves the occupant load out)"),
+        setpoint_c: float = typer.Option(None, "--setpoint-c", help="climate-control set-point "
+                                         "of every trip [degC]; default absent (no set-point "
+                                         "baseline)"),
+        site: str = typer.Option(None, help="test site 'LAT,LON[,ALT_M[,NAME]]' [deg, deg, m]; "
+                                 "default absent (no sun position, no solar gain through "
+                                 "the glass)"),
+        heading_deg: float = typer.Option(None, min=0.0, max=360.0, help="vehicle heading "
+                                          "[deg], 0 = north, clockwise; default absent"),
     ) -> None:
         """Lay out trip files as day folders with a testday.yaml (then: thermid ingest)."""
         # imported on use: keeps `thermid --help` fast
@@ -39,7 +49,8 @@ def register(app: typer.Typer) -> None:
         try:
             trips = import_trips(files, mapping, vehicle, out, vehicle_id=vehicle_id,
                                  timezone=timezone, start_local=start, scenario=scenario,
-                                 overwrite=overwrite)
+                                 overwrite=overwrite, occupants=occupants,
+                                 setpoint_degC=setpoint_c, site=site, heading_deg=heading_deg)
         except (ThermidError, FileNotFoundError) as exc:
             _fail(exc)
         con = Console(soft_wrap=True)

@@ -26,8 +26,9 @@ def register(app: typer.Typer) -> None:
         vehicles: str = typer.Option(None, help="comma-separated vehicle ids (default: V01,V02 "
                                      "for the Volt, E01,E02 for the BEV)"),
         scenarios: str = typer.Option("", help="comma-separated scenarios (BEV: days) (default: all)"),
-        effects: str = typer.Option(None, help="comma-separated hidden effects "
-                                    "(default: solar_shell,solar_glass,occupants)"),
+        effects: str = typer.Option(None, "--effects", "--hidden", help="comma-separated "
+                                    "hidden effects (default: solar_shell,solar_glass,occupants "
+                                    "for the Volt, none for the BEV, e.g. infiltration)"),
         all_variants: bool = typer.Option(False, help="every day variant of each scenario"),
         truth: str = typer.Option(None, help="truth structure: model (thermid.sim) or rich "
                                   "(multi-zone cabin; default: rich only for rich hidden effects)"),
@@ -44,7 +45,7 @@ def register(app: typer.Typer) -> None:
         t0 = time.perf_counter()
         if vehicle == BEV_MODEL:
             trips = make_bev_sample(out, seed=seed, vehicles=_split(vehicles) or BEV_FLEET_IDS,
-                                    days=_split(scenarios) or None)
+                                    days=_split(scenarios) or None, hidden=_split(effects))
             table = Table(title=f"{BEV_MODEL} logger exports in {out}")
             for col in ("vehicle", "day", "export", "duration [h]", "held out"):
                 table.add_column(escape(col), no_wrap=True)

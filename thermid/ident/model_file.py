@@ -32,6 +32,8 @@ from __future__ import annotations
 import hashlib
 import shutil
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any, Literal
 
@@ -39,9 +41,16 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from thermid.atomic import atomic_write_text, makedirs
-from thermid.errors import ModelFileError
-from thermid.ident.cabin import THERMAL_MASS_FREE
+from thermid.data_schema.manifest import OPTIONAL_FIELD_CONSEQUENCES
+from thermid.errors import ConfigError, FitError, ModelFileError, VehicleSpecError
+from thermid.ident.cabin import THERMAL_MASS_FREE, THERMAL_MASS_SCENARIO, CabinValidation
+from thermid.ident.days import lake_days, parse_days, report_scenario
+from thermid.ident.results import FitResult
+from thermid.pipelines.lake import list_days, read_day_report
+from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
 from thermid.sim.effects import load_effect_file
+from thermid.sim.model import vehicle_effects
+from thermid.vehicles.spec import VehicleSpec, load_vehicle
 
 SENSOR_LAG_EFFECT = "sensor_lag"
 """The effect ``sensor_lag`` is carried by the ``sensor_lag`` key, not in ``effects``."""
@@ -274,17 +283,104 @@ def load_model_effects(mf: ModelFile, path: str | Path) -> None:
         load_effect_file(f)
 
 
+AIR_HEATER_EFFICIENCY: dict[str, str] = {"ptc_air": "eta_ptc", "heat_pump": "eta_ptc"}
+"""Heater kind -> the efficiency parameter [-] a vehicle's cabin fit frees by default (the
+fraction of the logged electric power that reaches the cabin air, ``ptc_air`` effect)."""
+VEHICLE_SETTINGS = "vehicle"
+"""Key of a fit's settings that records its vehicle (name, file, sha256)."""
+HELDOUT_SETTINGS = "heldout_days"
+"""Key of a fit's settings that lists the days it held out (``--held-out``)."""
+
+
+def vehicle_free(spec: VehicleSpec) -> tuple[str, ...]:
+    """The default free set of a vehicle's cabin fit.
+
+    :data:`~thermid.ident.cabin.THERMAL_MASS_FREE` (``C_i``, ``C_m``, ``C_w`` [J/K],
+    ``UA_ew`` [W/K], Eq. (3.1)-(3.5)), then the efficiency of each heater that heats the
+    air directly (:data:`AIR_HEATER_EFFICIENCY`: ``eta_ptc`` [-] for a PTC air heater or
+    a heat pump), then every prior with ``vary: true``; a prior with ``vary: false`` is
+    taken out.
+    """
+    out = list(THERMAL_MASS_FREE)
+    for kind in spec.heater_kinds():
+        name = AIR_HEATER_EFFICIENCY.get(kind)
+        if name is not None and name not in out:
+            out.append(name)
+    for name, prior in spec.parameters.items():
+        if prior.vary is True and name not in out:
+            out.append(name)
+    return tuple(n for n in out if spec.parameters.get(n) is None
+                 or spec.parameters[n].vary is not False)
+
+
+def vehicle_bounds(spec: VehicleSpec) -> dict[str, tuple[float, float]]:
+    """Bounds (lower, upper) [parameter units] of the priors that give both ``min`` and
+    ``max``; the others keep the simulator's."""
+    return {n: (float(p.min), float(p.max)) for n, p in spec.parameters.items()
+            if p.min is not None and p.max is not None}
+
+
+def vehicle_record(spec: VehicleSpec) -> dict[str, Any]:
+    """What a fit records of its vehicle: ``{"name", "path", "sha256"}`` of its
+    ``vehicle.yaml`` (``path`` and ``sha256`` ``None`` for a spec not read from a file)."""
+    f = spec.folder / "vehicle.yaml" if spec.folder is not None else None
+    return {"name": spec.name, "path": None if f is None else str(f),
+            "sha256": None if f is None else file_sha256(f)}
+
+
+def check_fit_vehicle(settings: Mapping[str, Any], fit_name: str = "the fit",
+                      vehicles_dir: str | Path | None = None) -> VehicleSpec | None:
+    """The vehicle a fit records (:data:`VEHICLE_SETTINGS` of its settings), checked.
+
+    Returns
+    -------
+    the :class:`VehicleSpec`, ``None`` for a fit made without ``--vehicle``
+
+    Raises
+    ------
+    VehicleSpecError
+        The vehicle file changed since the fit (both sha256 named): the rebuilt model
+        would not be the fitted one.
+    """
+    rec = settings.get(VEHICLE_SETTINGS)
+    if not rec:
+        return None
+    spec = load_vehicle(str(rec["name"]), vehicles_dir)
+    have = vehicle_record(spec)
+    if rec.get("sha256") and have["sha256"] != rec["sha256"]:
+        raise VehicleSpecError(f"{fit_name}, settings.{VEHICLE_SETTINGS}: vehicle "
+                               f"{rec['name']!r} ({have['path']}) changed since the fit (sha256 "
+                               f"{rec['sha256']} at the fit, {have['sha256']} now) — restore "
+                               "the file or refit with --vehicle")
+    return spec
+
+
+def vehicle_fitter_keywords(spec: VehicleSpec) -> dict[str, Any]:
+    """The :class:`~thermid.ident.cabin.ThermalMassFitter` structure keywords of a
+    vehicle: its cabin effects (heat paths by heater architecture,
+    :func:`thermid.sim.model.vehicle_effects`), its fixed values (geometry areas, loads and
+    priors, :meth:`VehicleSpec.parameter_values`, also the start values of the free ones),
+    its bounds (:func:`vehicle_bounds`) and its default free set (:func:`vehicle_free`)."""
+    return {"effects": vehicle_effects(spec, cabin_only=True), "free": vehicle_free(spec),
+            "fixed_values": dict(spec.parameter_values()),
+            "bounds": vehicle_bounds(spec) or None, "sensor_lag": False}
+
+
 def cabin_fitter_keywords(path: str | Path | None, *, free: Sequence[str] = (),
                           sensor_lag: bool | None = None,
-                          sensor_tau_s: float | None = None) -> dict[str, Any]:
+                          sensor_tau_s: float | None = None,
+                          vehicle: str | VehicleSpec | None = None,
+                          vehicles_dir: str | Path | None = None) -> dict[str, Any]:
     """The structure keywords of :class:`~thermid.ident.cabin.ThermalMassFitter` from a
-    model file and the command line (``thermid fit cabin``).
+    vehicle, a model file and the command line (``thermid fit cabin``).
 
     Precedence: an option given (``free`` non-empty, ``sensor_lag`` not ``None``,
     ``sensor_tau_s`` not ``None``) overrides the model file at ``path``, which overrides
-    the fitter's defaults (:data:`~thermid.ident.cabin.THERMAL_MASS_FREE`, no sensor lag).
-    A ``sensor_tau_s`` [s] switches the lag on and holds tau at that value unless
-    ``tau_sensor_s`` is free. The model file's plug-in effects are registered.
+    the vehicle (:func:`vehicle_fitter_keywords`; the model file's values and bounds are
+    laid over the vehicle's), which overrides the fitter's defaults
+    (:data:`~thermid.ident.cabin.THERMAL_MASS_FREE`, no sensor lag). A ``sensor_tau_s``
+    [s] switches the lag on and holds tau at that value unless ``tau_sensor_s`` is free.
+    The model file's plug-in effects are registered.
 
     Parameters
     ----------
@@ -292,13 +388,31 @@ def cabin_fitter_keywords(path: str | Path | None, *, free: Sequence[str] = (),
     free : free parameters given on the command line (empty: not given)
     sensor_lag : ``--sensor-lag/--no-sensor-lag`` (``None``: not given)
     sensor_tau_s : ``--sensor-tau-s`` [s] (``None``: not given)
+    vehicle : vehicle name (``--vehicle``) or its spec, ``None`` for none
+    vehicles_dir : user vehicle folder (``--vehicles-dir``) searched before
+        ``$THERMID_VEHICLES`` and the built-in vehicles
+
+    Examples
+    --------
+    >>> kw = cabin_fitter_keywords(None, vehicle="bev_compact")
+    >>> kw["free"], "ptc_air" in kw["effects"], kw["bounds"]["eta_ptc"]
+    (('C_i', 'C_m', 'C_w', 'UA_ew', 'eta_ptc'), True, (0.3, 1.2))
     """
-    if path is None:
-        kw: dict[str, Any] = {"free": THERMAL_MASS_FREE, "sensor_lag": False}
-    else:
+    kw: dict[str, Any] = {"free": THERMAL_MASS_FREE, "sensor_lag": False}
+    if vehicle is not None:
+        spec = vehicle if isinstance(vehicle, VehicleSpec) else load_vehicle(vehicle, vehicles_dir)
+        kw = vehicle_fitter_keywords(spec)
+    if path is not None:
         mf = read_model_file(path)
         load_model_effects(mf, path)
-        kw = fitter_keywords(mf)
+        file_kw = fitter_keywords(mf)
+        if vehicle is not None:
+            file_kw["fixed_values"] = {**(kw.get("fixed_values") or {}),
+                                       **(file_kw.get("fixed_values") or {})} or None
+            file_kw["bounds"] = {**(kw.get("bounds") or {}), **(file_kw.get("bounds") or {})} or None
+            if not file_kw["free"]:
+                file_kw["free"] = kw["free"]
+        kw = file_kw
     if free:
         kw["free"] = tuple(free)
     if sensor_lag is not None:
@@ -307,3 +421,191 @@ def cabin_fitter_keywords(path: str | Path | None, *, free: Sequence[str] = (),
         kw["sensor_lag"] = True
         kw["fixed_values"] = {**(kw.get("fixed_values") or {}), SENSOR_TAU: float(sensor_tau_s)}
     return {k: v for k, v in kw.items() if v is not None}
+
+
+# ----------------------------------------------------------------------------- fit days
+FIELD_EFFECTS: dict[str, tuple[str, ...]] = {
+    "occupants": ("occupants",),
+    "site": ("solar_glass",),
+}
+"""Optional manifest field -> the cabin effects that need it (Eq. (3.8) occupant load;
+Eq. (3.10) solar gain through the glass needs the sun position). Left out of a fit when
+no fitted day gives the field (:func:`absent_field_effects`)."""
+
+
+IMPORT_OPTIONS: dict[str, str] = {"site": "--site", "heading_deg": "--heading-deg",
+                                  "occupants": "--occupants", "setpoint_degC": "--setpoint-c"}
+"""Optional manifest field -> the ``thermid import`` option that writes it."""
+
+
+def _manifest(report: Mapping[str, Any]) -> Mapping[str, Any]:
+    m = report.get("manifest", report)
+    return m if isinstance(m, Mapping) else {}
+
+
+def vehicle_days(reports: Mapping[str, Mapping[str, Any]], vehicle: str,
+                 held_out: Sequence[str] = ()) -> tuple[list[str], list[str]]:
+    """The fit and held-out days of a vehicle model's cars.
+
+    Parameters
+    ----------
+    reports : day id ``"<vehicle>/<test_day>"`` -> its lake day report (or manifest)
+    vehicle : vehicle model (the manifests' ``vehicle_model``)
+    held_out : day ids or ``fnmatch`` patterns of them (``"*cold_drive_0"``) held out
+
+    Returns
+    -------
+    (fit days, held-out days), each sorted: every day of a car of that model that is
+    not a flow-bench day, split by ``held_out``
+
+    Raises
+    ------
+    ConfigError
+        No day of that vehicle model, or a held-out pattern that matches none of them.
+    """
+    mine = sorted(d for d, r in reports.items()
+                  if _manifest(r).get("vehicle_model") == vehicle
+                  and _manifest(r).get("scenario") != "flow_bench")
+    if not mine:
+        models = sorted({str(_manifest(r).get("vehicle_model")) for r in reports.values()})
+        raise ConfigError(f"no lake day of vehicle model {vehicle!r} (the lake's days are of "
+                          f"{', '.join(models) or 'no vehicle'}); ingest its days or pass --days")
+    held: list[str] = []
+    for pat in held_out:
+        got = [d for d in mine if fnmatchcase(d, pat)]
+        if not got:
+            raise ConfigError(f"--held-out {pat!r} matches no day of vehicle model {vehicle!r} "
+                              f"(days: {', '.join(mine)})")
+        held += [d for d in got if d not in held]
+    return [d for d in mine if d not in held], sorted(held)
+
+
+def absent_field_effects(reports: Mapping[str, Mapping[str, Any]], effects: Sequence[str]
+                         ) -> tuple[tuple[str, ...], list[str]]:
+    """Leave out the effects whose manifest field no fitted day gives, and say so.
+
+    Parameters
+    ----------
+    reports : fitted day id -> lake day report (or manifest)
+    effects : the model's cabin effects
+
+    Returns
+    -------
+    (effects kept, notes): one note per optional field (``site``, ``heading_deg``,
+    ``occupants``, ``setpoint_degC``, :data:`~thermid.data_schema.manifest.OPTIONAL_FIELD_CONSEQUENCES`)
+    that some fitted day lacks, naming the days and what the fit leaves out for it. An
+    effect of :data:`FIELD_EFFECTS` is taken out only when every fitted day lacks its
+    field (on the other days the effect's input is zero there).
+    """
+    kept = list(effects)
+    notes: list[str] = []
+    days = sorted(reports)
+    for field, consequence in OPTIONAL_FIELD_CONSEQUENCES.items():
+        lack = [d for d in days if _manifest(reports[d]).get(field) is None]
+        if not lack:
+            continue
+        where = "every fitted day" if len(lack) == len(days) else ", ".join(lack)
+        drop = [e for e in FIELD_EFFECTS.get(field, ()) if e in kept] if len(lack) == len(days) else []
+        kept = [e for e in kept if e not in drop]
+        off = f" (effect{'s' if len(drop) > 1 else ''} {', '.join(drop)} off)" if drop else ""
+        notes.append(f"testday.yaml {field} missing on {where}: {consequence}{off}; "
+                     f"give it with thermid import {IMPORT_OPTIONS[field]}")
+    return tuple(kept), notes
+
+
+@dataclass(frozen=True)
+class CabinFitPlan:
+    """Which days a cabin fit uses and holds out, and the effects it keeps.
+
+    Attributes
+    ----------
+    days : fit days ``"<vehicle>/<test_day>"``
+    held_out : held-out days (validated, not fitted)
+    effects : the cabin effects after :func:`absent_field_effects`
+    notes : what the fit leaves out for missing manifest fields (one line each)
+    """
+
+    days: tuple[str, ...]
+    held_out: tuple[str, ...]
+    effects: tuple[str, ...]
+    notes: tuple[str, ...]
+
+
+def cabin_fit_plan(lake: str | Path, days: str | Sequence[str] | None,
+                   effects: Sequence[str] | None = None,
+                   *, vehicle: VehicleSpec | None = None,
+                   held_out: Sequence[str] = ()) -> CabinFitPlan:
+    """The days and effects of ``thermid fit cabin`` (see :class:`CabinFitPlan`).
+
+    Days: ``days`` if given (minus the held-out ones); else, with a ``vehicle``, its
+    model's characterisation (``thermal_mass``) days if the lake has any, otherwise every
+    day of that vehicle model's cars (:func:`vehicle_days`); without a vehicle, every
+    characterisation day. ``effects``: the model's cabin effects (default
+    :data:`~thermid.sim.builtin_effects.CABIN_EFFECTS_DEFAULT`). ``held_out`` are day ids or ``fnmatch`` patterns
+    (``"*cold_drive_0"``).
+
+    Raises
+    ------
+    FitError
+        No day to fit.
+    ConfigError
+        See :func:`vehicle_days`.
+    """
+    reports: dict[str, Mapping[str, Any]] = {}
+    for key in list_days(lake):
+        try:
+            reports[f"{key.vehicle}/{key.test_day}"] = read_day_report(lake, key.vehicle, key.test_day)
+        except FileNotFoundError:
+            reports[f"{key.vehicle}/{key.test_day}"] = {}
+    keys = parse_days(days)
+    if keys is not None:
+        chosen = {f"{v}/{t}": reports.get(f"{v}/{t}", {}) for v, t in keys}
+        pool = sorted(chosen)
+        held = sorted({d for p in held_out for d in reports if fnmatchcase(d, p)})
+        fit = [d for d in pool if d not in held]
+    elif vehicle is not None:
+        char = {d: r for d, r in reports.items() if report_scenario(r) == THERMAL_MASS_SCENARIO
+                and _manifest(r).get("vehicle_model") == vehicle.name}
+        fit, held = vehicle_days(char or reports, vehicle.name, held_out)
+    else:
+        fit = [f"{v}/{t}" for v, t in lake_days(lake, (THERMAL_MASS_SCENARIO,))]
+        held = sorted({d for p in held_out for d in reports if fnmatchcase(d, p)})
+        fit = [d for d in fit if d not in held]
+    if not fit:
+        raise FitError(f"no day to fit in {lake} (no characterisation day "
+                       f"{'of ' + vehicle.name + ' ' if vehicle else ''}and no --days, or every "
+                       "day held out); pass --days or --vehicle")
+    kept, notes = absent_field_effects({d: reports.get(d, {}) for d in fit},
+                                       CABIN_EFFECTS_DEFAULT if effects is None else effects)
+    return CabinFitPlan(tuple(fit), tuple(held), kept, tuple(notes))
+
+
+def record_cabin_fit(res: FitResult, plan: CabinFitPlan, *, vehicle: VehicleSpec | None = None,
+                     validation: CabinValidation | None = None) -> FitResult:
+    """The fit result with its plan recorded, so that ``validate``, ``diagnose``,
+    ``compare``, ``extend`` and the report rebuild the same model.
+
+    Adds (only when there is something to add, so other fits keep their bytes): the
+    vehicle under ``settings["vehicle"]`` (:func:`vehicle_record`), the held-out days
+    under ``settings["heldout_days"]``, the notes of :func:`absent_field_effects` to the
+    warnings, and the held-out days' metrics and naive baselines
+    (:func:`~thermid.ident.cabin.validate_cabin`) as ``heldout_metrics`` and
+    ``heldout_baselines``.
+    """
+    settings = dict(res.settings)
+    if vehicle is not None:
+        settings[VEHICLE_SETTINGS] = vehicle_record(vehicle)
+    if plan.held_out:
+        settings[HELDOUT_SETTINGS] = list(plan.held_out)
+    out = replace(res, settings=settings,
+                  warnings=list(res.warnings) + [n for n in plan.notes if n not in res.warnings])
+    if validation is not None:
+        out = replace(out, heldout_metrics=validation.metrics,
+                      heldout_baselines=validation.baselines)
+    return out
+
+
+def fit_heldout_days(settings: Mapping[str, Any]) -> list[str]:
+    """The held-out days a cabin fit recorded (``thermid fit cabin --held-out``), ``[]``
+    if none (``thermid validate`` replays them by default)."""
+    return [str(d) for d in settings.get(HELDOUT_SETTINGS) or ()]

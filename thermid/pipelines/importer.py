@@ -5,15 +5,16 @@ each trip out as ``<out>/<vehicle_id>/<test_day>/`` with the file (byte-identica
 in ``mapped/``, the mapping beside it (``mapped/<stem>.mapping.yaml``) and a
 ``testday.yaml`` naming it; :func:`thermid.pipelines.ingest.ingest_all` then ingests the
 folders like any other day. Manifest fields a trip file cannot tell (site, heading,
-set-point, occupants) are left out; see :mod:`thermid.data_schema.manifest` for what a fit
-must then leave out.
+set-point, occupants) are written when the caller gives them (``thermid import --site
+--heading-deg --setpoint-c --occupants``) and left out otherwise; see
+:mod:`thermid.data_schema.manifest` for what a fit must then leave out.
 """
 
 from __future__ import annotations
 
 import re
 import shutil
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +27,7 @@ from thermid.data_schema.manifest import TestDayManifest, load_manifest
 from thermid.errors import ConfigError
 from thermid.pipelines.readers.mapped import MAPPING_SUFFIX, load_mapping, read_mapped
 
-__all__ = ["ImportedTrip", "import_trips", "trip_day_name"]
+__all__ = ["ImportedTrip", "import_trips", "parse_site", "trip_day_name"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,33 @@ def trip_day_name(start_local: pd.Timestamp, stem: str) -> str:
     return f"{start_local:%Y-%m-%d_%H%M}_{safe}"
 
 
+def parse_site(text: str) -> dict[str, Any]:
+    """A site from ``"LAT,LON[,ALT_M[,NAME]]"`` (latitude and longitude [deg], north and
+    east positive; altitude above sea level [m], default 0; name default
+    ``"LAT,LON"``).
+
+    >>> parse_site("52.52,13.40,34,Berlin")
+    {'name': 'Berlin', 'latitude_deg': 52.52, 'longitude_deg': 13.4, 'altitude_m': 34.0}
+
+    Raises
+    ------
+    ConfigError
+        Not two to four comma-separated fields, or a number that does not parse.
+    """
+    parts = [x.strip() for x in str(text).split(",")]
+    if not 2 <= len(parts) <= 4:
+        raise ConfigError(f"--site {text!r}: give 'LAT,LON[,ALT_M[,NAME]]' (degrees, metres), "
+                          "e.g. '52.52,13.40,34,Berlin'")
+    try:
+        lat, lon = float(parts[0]), float(parts[1])
+        alt = float(parts[2]) if len(parts) > 2 and parts[2] else 0.0
+    except ValueError:
+        raise ConfigError(f"--site {text!r}: latitude, longitude and altitude must be numbers "
+                          "(degrees, degrees, metres), e.g. '52.52,13.40,34,Berlin'") from None
+    name = parts[3] if len(parts) > 3 and parts[3] else f"{parts[0]},{parts[1]}"
+    return {"name": name, "latitude_deg": lat, "longitude_deg": lon, "altitude_m": alt}
+
+
 def _atomic_text(path: Path, text: str) -> None:
     atomic.atomic_write_text(path, text)  # the user's umask, fsynced
 
@@ -74,7 +102,9 @@ def _atomic_copy(src: Path, dst: Path) -> None:
 def import_trips(files: Sequence[str | Path], mapping: str | Path, vehicle: str, out: str | Path,
                  *, vehicle_id: str | None = None, timezone: str | None = None,
                  start_local: str | None = None, scenario: str = "drive",
-                 overwrite: bool = False) -> list[ImportedTrip]:
+                 overwrite: bool = False, occupants: int | None = None,
+                 setpoint_degC: float | None = None, site: str | Mapping[str, Any] | None = None,
+                 heading_deg: float | None = None) -> list[ImportedTrip]:
     """Lay out trip files as raw day folders with a ``testday.yaml`` each.
 
     Parameters
@@ -90,6 +120,14 @@ def import_trips(files: Sequence[str | Path], mapping: str | Path, vehicle: str,
     scenario : the manifest's scenario
     overwrite : replace an existing day folder's files (else an existing folder whose
         ``testday.yaml`` differs is an error)
+    occupants : number of occupants of every trip [-]; ``None`` (default): absent from
+        the manifests (a fit leaves the occupant load out and says so)
+    setpoint_degC : climate-control set-point of every trip [degC]; ``None``: absent (no
+        set-point baseline)
+    site : test site, ``"LAT,LON[,ALT_M[,NAME]]"`` [deg, deg, m] (:func:`parse_site`) or a
+        mapping of :class:`~thermid.data_schema.manifest.Site` fields; ``None``: absent
+        (no sun position)
+    heading_deg : vehicle heading [deg], 0 = north, clockwise; ``None``: absent
 
     Returns
     -------
@@ -105,6 +143,14 @@ def import_trips(files: Sequence[str | Path], mapping: str | Path, vehicle: str,
     """
     m, msrc = load_mapping(mapping)
     vid = vehicle_id or vehicle
+    known = {k: v for k, v in (("site", parse_site(site) if isinstance(site, str) else site),
+                               ("heading_deg", heading_deg), ("occupants", occupants),
+                               ("setpoint_degC", setpoint_degC)) if v is not None}
+    if isinstance(known.get("site"), Mapping):
+        known["site"] = dict(known["site"])
+    unknown = [label for k, label in (("site", "site"), ("heading_deg", "heading"),
+                                      ("setpoint_degC", "set-point"), ("occupants", "occupants"))
+               if k not in known]
     tz = timezone or m.time.tz or "UTC"
     out = Path(out)
     plans: list[tuple[Path, dict[str, Any], ImportedTrip]] = []
@@ -136,9 +182,10 @@ def import_trips(files: Sequence[str | Path], mapping: str | Path, vehicle: str,
         manifest = {
             "schema_version": 1, "vehicle_id": vid, "vehicle_model": vehicle,
             "test_day": test_day, "date": first_local.date().isoformat(), "timezone": tz,
+            **known,
             "scenario": scenario, "mappings": {rel_file: entry},
-            "notes": f"imported from {p.name} with mapping {Path(msrc).name}; site, heading, "
-                     "set-point and occupants unknown",
+            "notes": f"imported from {p.name} with mapping {Path(msrc).name}"
+                     + (f"; {', '.join(unknown)} unknown" if unknown else ""),
         }
         TestDayManifest.model_validate(manifest)  # fails here, before anything is written
         chans = tuple(c for c in df.columns if c not in ("time_s", "time_utc"))

@@ -20,6 +20,11 @@ sensor with a 10 degC floor, spikes). The heater power is a signal of the vehicl
 the logger's CAN input decodes and writes as the column ``Heizleistung [kW]`` (the vehicle
 has no DBC of its own).
 
+Library hidden effects of the simulator kinds (:data:`BEV_HIDDEN_KINDS`, e.g.
+``infiltration``) can be switched on in the truth (``hidden=``, ``thermid testbench
+make-sample --vehicle bev_compact --hidden infiltration``): the vehicle file's model does
+not have them, so a fit misses them and the diagnosis should name them.
+
 Units: temperatures [degC], powers [W], time [s].
 """
 
@@ -39,13 +44,14 @@ from thermid.errors import ConfigError
 from thermid.sim.cycles import load_cycle
 from thermid.sim.geometry import CP_AIR_J_KG_K
 from thermid.sim.model import VehicleModel, vehicle_effects
+from thermid.testbench.hidden_effects import HIDDEN_EFFECTS, get_hidden_effect
 from thermid.testbench.truth import FleetVehicle
 from thermid.testbench.writers.logger_csv import write_logger_csv
 from thermid.testbench.writers.manifest import write_truth
 from thermid.vehicles.spec import VehicleSpec, load_vehicle
 
-__all__ = ["BEV_DAYS", "BEV_FLEET_IDS", "BEV_HELD_OUT", "BEV_MODEL", "BevDay", "BevTrip",
-           "bev_day", "bev_truth_parameters", "heater_schedule", "make_bev_sample"]
+__all__ = ["BEV_DAYS", "BEV_FLEET_IDS", "BEV_HELD_OUT", "BEV_HIDDEN_KINDS", "BEV_MODEL", "BevDay",
+           "BevTrip", "bev_day", "bev_hidden_truth", "bev_truth_parameters", "heater_schedule", "make_bev_sample"]
 
 BEV_MODEL = "bev_compact"
 """The built-in battery-electric vehicle."""
@@ -178,8 +184,43 @@ class BevDay:
     meta: dict[str, Any]
 
 
+BEV_HIDDEN_KINDS: tuple[str, ...] = ("sim", "parameter")
+"""Kinds of library hidden effects (:data:`~thermid.testbench.hidden_effects.HIDDEN_EFFECTS`)
+the battery-electric truth can carry: extra simulator effects and scaled parameters (the
+logger's sensors and the rich multi-zone truth are the Volt fleet's)."""
+
+
+def bev_hidden_truth(hidden: Sequence[str]) -> tuple[tuple[str, ...], dict[str, float],
+                                                     dict[str, float]]:
+    """(extra truth effects, truth parameter values [their units], parameter multipliers
+    [-]) of library hidden effects on the BEV truth.
+
+    Raises
+    ------
+    ConfigError
+        An unknown hidden effect, or one of a kind the BEV truth cannot carry
+        (:data:`BEV_HIDDEN_KINDS`), named with the ones it can.
+    """
+    effs: list[str] = []
+    values: dict[str, float] = {}
+    scale: dict[str, float] = {}
+    for n in dict.fromkeys(hidden):
+        h = get_hidden_effect(n)
+        if not set(h.kinds) <= set(BEV_HIDDEN_KINDS):
+            ok = sorted(e.name for e in HIDDEN_EFFECTS.values()
+                        if set(e.kinds) <= set(BEV_HIDDEN_KINDS) and e.family == "cabin")
+            raise ConfigError(f"hidden effect {n!r} is of kind {'+'.join(h.kinds)}, which the "
+                              f"{BEV_MODEL} truth cannot carry; use one of {', '.join(ok)}")
+        effs += [e for e in h.sim_effects if e not in effs]
+        values.update(h.parameters)
+        for k, f in h.parameter_scale.items():
+            scale[k] = scale.get(k, 1.0) * f
+    return tuple(effs), values, scale
+
+
 def bev_day(name: str, vehicle_id: str = "E01", *, fleet_seed: int = 0, seed: int = 0,
-            duration_s: int | None = None, tz: str = "Europe/Berlin") -> BevDay:
+            duration_s: int | None = None, tz: str = "Europe/Berlin",
+            hidden: Sequence[str] = ()) -> BevDay:
     """Simulate one day of the battery-electric fleet.
 
     Parameters
@@ -190,6 +231,8 @@ def bev_day(name: str, vehicle_id: str = "E01", *, fleet_seed: int = 0, seed: in
     seed : seed of the sensor-position deviations [-]
     duration_s : truncate the day to this length [s] (tests)
     tz : zone of the local start time
+    hidden : library hidden effects in the truth (:func:`bev_hidden_truth`, e.g.
+        ``("infiltration",)``); the fitted vehicle model does not have them
     """
     if name not in BEV_DAYS:
         raise ConfigError(f"unknown BEV day {name!r}; known: {list(BEV_DAYS)}")
@@ -205,8 +248,15 @@ def bev_day(name: str, vehicle_id: str = "E01", *, fleet_seed: int = 0, seed: in
     initial = {"cabin_air_temp_degC": t0, "interior_mass_temp_degC": t0, "walls_temp_degC": t0,
                "hv_battery_temp_degC": float(amb[0]) + 8.0}
     params = bev_truth_parameters(vehicle_id, fleet_seed, spec)
+    extra, hidden_values, hidden_scale = bev_hidden_truth(hidden)
+    params.update(hidden_values)
     effects = vehicle_effects(spec, cabin_only=True)
+    effects = effects + tuple(e for e in extra if e not in effects)
     model = VehicleModel.for_vehicle(spec, effects=effects, control="prescribed").with_parameters(**params)
+    if hidden_scale:
+        base = model.parameters.values()
+        params.update({k: float(base[k]) * f for k, f in hidden_scale.items()})
+        model = model.with_parameters(**params)
     p_max = float(next(h.max_power_W for h in spec.heaters if h.kind == "ptc_air") or 5500.0)
     setpoint = 22.0
     if drive:
@@ -248,6 +298,7 @@ def bev_day(name: str, vehicle_id: str = "E01", *, fleet_seed: int = 0, seed: in
                   "parameters": {k: float(x) for k, x in model.parameters.values().items()}},
         "truth_parameters": params, "initial": initial, "setpoint_degC": setpoint,
         "duration_s": float(n), "held_out": name in BEV_HELD_OUT,
+        "hidden_effects": list(dict.fromkeys(hidden)),
         "heater_energy_J": float(power.sum()),
     }
     return BevDay(name, vehicle_id, truth, meta)
@@ -277,7 +328,7 @@ class BevTrip:
 
 def make_bev_sample(out: str | Path, seed: int = 0, vehicles: Sequence[str] = BEV_FLEET_IDS,
                     days: Sequence[str] | None = None, *, duration_s: int | None = None,
-                    fleet_seed: int = 0) -> list[BevTrip]:
+                    fleet_seed: int = 0, hidden: Sequence[str] = ()) -> list[BevTrip]:
     """Write the battery-electric fleet as logger exports, one per trip.
 
     Layout: ``<out>/<vehicle_id>/Fahrt_<day>.csv`` with ``Fahrt_<day>.mapping.yaml`` beside
@@ -294,8 +345,10 @@ def make_bev_sample(out: str | Path, seed: int = 0, vehicles: Sequence[str] = BE
     days : day names (default all of :data:`BEV_DAYS`)
     duration_s : truncate every day to this length [s] (tests)
     fleet_seed : seed of the vehicles' parameters [-]
+    hidden : library hidden effects on every day's truth (:func:`bev_day`)
     """
     out = Path(out)
+    bev_hidden_truth(hidden)  # an unknown or unsupported effect fails before any file
     names = list(days) if days is not None else list(BEV_DAYS)
     unknown = [d for d in names if d not in BEV_DAYS]
     if unknown:
@@ -303,7 +356,8 @@ def make_bev_sample(out: str | Path, seed: int = 0, vehicles: Sequence[str] = BE
     trips = []
     for vid in vehicles:
         for name in names:
-            day = bev_day(name, vid, fleet_seed=fleet_seed, seed=seed, duration_s=duration_s)
+            day = bev_day(name, vid, fleet_seed=fleet_seed, seed=seed, duration_s=duration_s,
+                          hidden=hidden)
             s = (int(seed) * 1_000_003 + zlib.crc32(f"{vid}/{name}".encode())) % (2**31 - 1)
             w = write_logger_csv(out / vid / f"Fahrt_{name}.csv", day.truth, seed=s)
             tp = out / "_truth" / vid / f"{name}.parquet"
