@@ -14,7 +14,25 @@ import typer
 
 from thermid.cli._checks import checked_lake
 from thermid.cli._errors import thermid_typer
-from thermid.cli._options import Blower, Lake, VehicleName, VehiclesDir, days_option, split_list
+from thermid.cli._options import (
+    Blower,
+    CapacityMargin,
+    CoolantFlow,
+    Free,
+    FreeInitialStates,
+    HeaterCoreFit,
+    HeldOut,
+    Lake,
+    SensorLag,
+    SensorTau,
+    UaCoreNominal,
+    VaryInitialStates,
+    VehicleName,
+    VehiclesDir,
+    days_option,
+    out_option,
+    split_list,
+)
 from thermid.cli._ui import report_and_write, working
 from thermid.errors import ConfigError
 
@@ -53,25 +71,17 @@ def _supply_air_mode(supply_air: str, ua_core_nominal: float | None, heater_core
 def fit_cabin_cmd(
     lake: Lake = Path("lake"),
     days: str = days_option("every characterisation (thermal_mass) day in the lake"),
-    out: Path = typer.Option(Path("results/fits/cabin.json"), help="fit result JSON"),
+    out: Path = out_option("results/fits/cabin.json", "fit result JSON"),
     step_s: float = typer.Option(10.0, help="fit step [s] (1 Hz data averaged to it)"),
     model: Path = typer.Option(None, dir_okay=False,
                                help="model file (models/cabin.yaml): effects on, parameters "
                                "free or fixed with values and bounds, sensor lag, plug-in "
                                "effect files; the options below override it"),
-    free: str = typer.Option(None, help="comma-separated free parameters; default the model "
-                             "file's, else C_i,C_m,C_w,UA_ew"),
-    sensor_lag: bool = typer.Option(None, "--sensor-lag/--no-sensor-lag",
-                                    help="fit through a first-order sensor lag; default the "
-                                    "model file's, else off"),
-    sensor_tau_s: float = typer.Option(None, help="time constant of that lag [s], held fixed "
-                                       "(implies --sensor-lag; list tau_sensor_s in --free to "
-                                       "fit it from this start); e.g. 20 for the EasyLog probes"),
-    vary_initial_states: bool = typer.Option(False, help="interior-mass and wall start "
-                                             "temperatures [degC] free per day (a car that was "
-                                             "not soaked); default T_m0 = T_w0 = T_i0"),
-    free_initial_states: bool = typer.Option(False, help="initial states not bounded to +-3 K "
-                                             "[K] of the first measurement"),
+    free: Free = None,
+    sensor_lag: SensorLag = None,
+    sensor_tau_s: SensorTau = None,
+    vary_initial_states: VaryInitialStates = False,
+    free_initial_states: FreeInitialStates = False,
     blower: Blower = None,
     validate: bool = typer.Option(True, "--validate/--no-validate", help="leave-one-day-out "
                                   "held-out metrics when fitting several days"),
@@ -82,23 +92,13 @@ def fit_cabin_cmd(
                                    "while the core runs at capacity, and the input "
                                    "core_heat_nominal_W [W] of the heater_core_fouling "
                                    "candidate)"),
-    ua_core_nominal: float = typer.Option(None, help="nominal heater-core UA [W/K] for "
-                                          "--supply-air heater-core; default the simulator's "
-                                          "UA_core_W_K (260 W/K)"),
-    heater_core_fit: Path = typer.Option(None, exists=True, dir_okay=False,
-                                         help="heater-core fit JSON (thermid fit "
-                                         "heater-core) whose UA [W/K] is the nominal one"),
-    coolant_flow_kg_s: float = typer.Option(None, help="coolant mass flow through the core "
-                                            "[kg/s] for --supply-air heater-core; default the "
-                                            "simulator's m_coolant_core_kg_s"),
-    capacity_margin_k: float = typer.Option(None, help="core at capacity while the cabin is "
-                                            "more than this below its set-point [K]; default 3"),
+    ua_core_nominal: UaCoreNominal = None,
+    heater_core_fit: HeaterCoreFit = None,
+    coolant_flow_kg_s: CoolantFlow = None,
+    capacity_margin_k: CapacityMargin = None,
     vehicle: VehicleName = None,
     vehicles_dir: VehiclesDir = None,
-    held_out: str = typer.Option(None, help="comma-separated held-out '<vehicle>/<test_day>' "
-                                 "days or patterns ('*cold_drive_0'): not fitted, their "
-                                 "held-out metrics and baselines go into the fit (instead of "
-                                 "leave-one-day-out) and thermid validate replays them"),
+    held_out: HeldOut = None,
 ) -> None:
     """Cabin thermal masses and UA terms from characterisation days (§4.1, Table 4.1), or
     from every day of a --vehicle's cars.
@@ -137,7 +137,7 @@ def fit_cabin_cmd(
 def fit_blower_cmd(
     lake: Lake = Path("lake"),
     days: str = days_option("every flow-bench day (a day with a flow-bench table)"),
-    out: Path = typer.Option(Path("results/fits/blower.json"), help="blower fit JSON"),
+    out: Path = out_option("results/fits/blower.json", "blower fit JSON"),
 ) -> None:
     """Blower volume flow per fan setting from flow-bench days (§2.4, §4.2, Fig. 4.2)."""
     from thermid.ident.lake_fits import fit_blower_from_lake
@@ -151,12 +151,11 @@ def fit_blower_cmd(
 def fit_heater_core_cmd(
     lake: Lake = Path("lake"),
     days: str = days_option("every day with supply-air and heater-core inlet temperatures"),
-    out: Path = typer.Option(Path("results/fits/heater_core.json"), help="heater-core fit JSON"),
+    out: Path = out_option("results/fits/heater_core.json", "heater-core fit JSON"),
     blower: Path = typer.Option(None, exists=True, dir_okay=False,
                                 help="blower fit JSON for every vehicle; default: each "
                                 "vehicle's flow-bench days in the lake, else the default curve"),
-    coolant_flow_kg_s: float = typer.Option(None, help="coolant mass flow through the core "
-                                            "[kg/s]; default the simulator's m_coolant_core_kg_s"),
+    coolant_flow_kg_s: CoolantFlow = None,
 ) -> None:
     """Heater-core UA and effectiveness from supply-air and coolant temperatures (§3.6)."""
     from thermid.ident.lake_fits import fit_heater_core_from_lake

@@ -18,13 +18,16 @@ from pathlib import Path
 import typer
 
 from thermid.cli._deferred import CATALYST_SENSOR_TAU_S
+from thermid.cli._options import (
+    FitVehicles,
+    HoldoutDays,
+    Lake,
+    Pooled,
+    days_option,
+    holdout_option,
+    out_option,
+)
 from thermid.errors import ThermidError
-
-_VEHICLE_HELP = ("comma-separated vehicle ids to fit; default: each vehicle in the lake "
-                 "separately")
-_POOLED_HELP = "fit every selected vehicle together as one parameter set (fleet average)"
-_HOLD_DAYS_HELP = ("comma-separated held-out test days, '<test_day>' (every vehicle that has "
-                   "it) or '<vehicle>/<test_day>'; overrides --holdout")
 
 
 def _fail(exc: Exception) -> None:
@@ -59,15 +62,13 @@ def _fit_vehicles(fitter, lake, days, scenarios, out, *, split, model, reference
 
 
 def fit_coolant_cmd(
-    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
-    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
-                             "coolant_cruise and cold_mtudc day"),
-    out: Path = typer.Option(Path("results/fits/coolant.json"), help="per-vehicle fit JSON"),
-    vehicle: str = typer.Option(None, help=_VEHICLE_HELP),
-    pooled: bool = typer.Option(False, "--pooled", help=_POOLED_HELP),
-    holdout: int = typer.Option(1, help="per vehicle: the last N cold_mtudc days (test-day "
-                                "order) held out for validation"),
-    holdout_days: str = typer.Option(None, help=_HOLD_DAYS_HELP),
+    lake: Lake = Path("lake"),
+    days: str = days_option("every coolant_cruise and cold_mtudc day"),
+    out: Path = out_option("results/fits/coolant.json", "per-vehicle fit JSON"),
+    vehicle: FitVehicles = None,
+    pooled: Pooled = False,
+    holdout: int = holdout_option(1, "cold_mtudc days (test-day order), for validation"),
+    holdout_days: HoldoutDays = None,
     effect: str = typer.Option(None, help="comma-separated optional effects, e.g. coolant_loss_blower"),
 ) -> None:
     """Coolant model, Eq. (3.13): alpha and the heat-loss lookup tables (§3.3, §4.4), per vehicle."""
@@ -81,15 +82,14 @@ def fit_coolant_cmd(
 
 
 def fit_catalyst_cmd(
-    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
-    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
-                             "catalyst day"),
-    out: Path = typer.Option(Path("results/fits/catalyst.json"), help="per-vehicle fit JSON"),
-    vehicle: str = typer.Option(None, help=_VEHICLE_HELP),
-    pooled: bool = typer.Option(False, "--pooled", help=_POOLED_HELP),
-    holdout: int = typer.Option(2, help="per vehicle: the last N catalyst days (test-day order) "
-                                "held out (two operating conditions, §4.5)"),
-    holdout_days: str = typer.Option(None, help=_HOLD_DAYS_HELP),
+    lake: Lake = Path("lake"),
+    days: str = days_option("every catalyst day"),
+    out: Path = out_option("results/fits/catalyst.json", "per-vehicle fit JSON"),
+    vehicle: FitVehicles = None,
+    pooled: Pooled = False,
+    holdout: int = holdout_option(2, "catalyst days (test-day order; two operating "
+                                  "conditions, §4.5)"),
+    holdout_days: HoldoutDays = None,
     sensor_tau_s: float = typer.Option(CATALYST_SENSOR_TAU_S, help="catalyst thermocouple time constant [s] "
                                        "(the model predicts the lagged reading; 0 = no lag)"),
 ) -> None:
@@ -110,15 +110,13 @@ def fit_catalyst_cmd(
 
 
 def fit_heater_cmd(
-    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
-    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
-                             "cold_mtudc day"),
-    out: Path = typer.Option(Path("results/fits/heater.json"), help="per-vehicle heater rules JSON"),
-    vehicle: str = typer.Option(None, help=_VEHICLE_HELP),
-    pooled: bool = typer.Option(False, "--pooled", help=_POOLED_HELP),
-    holdout: int = typer.Option(1, help="per vehicle: the last N cold_mtudc days (test-day order) "
-                                "held out for the energy check"),
-    holdout_days: str = typer.Option(None, help=_HOLD_DAYS_HELP),
+    lake: Lake = Path("lake"),
+    days: str = days_option("every cold_mtudc day"),
+    out: Path = out_option("results/fits/heater.json", "per-vehicle heater rules JSON"),
+    vehicle: FitVehicles = None,
+    pooled: Pooled = False,
+    holdout: int = holdout_option(1, "cold_mtudc days (test-day order), for the energy check"),
+    holdout_days: HoldoutDays = None,
     coolant_fit: Path = typer.Option(None, help="per-vehicle coolant fit JSON (thermid fit coolant): "
                                      "each held-out drive is predicted with its vehicle's coolant "
                                      "parameters; default: the simulator defaults"),
@@ -147,10 +145,9 @@ def fit_heater_cmd(
 
 
 def fit_compressor_cmd(
-    lake: Path = typer.Option(Path("lake"), help="lake root folder"),
-    days: str = typer.Option(None, help="comma-separated '<vehicle>/<test_day>'; default: every "
-                             "hot_ac and anl_dyno day"),
-    out: Path = typer.Option(Path("results/fits/compressor.json"), help="identification JSON"),
+    lake: Lake = Path("lake"),
+    days: str = days_option("every hot_ac and anl_dyno day"),
+    out: Path = out_option("results/fits/compressor.json", "identification JSON"),
     network: Path = typer.Option(Path("results/fits/compressor_net.npz"),
                                  help="saved network (.npz + .json) for thermid.sim"),
     holdout: int = typer.Option(1, help="last N selected days held out for the energy check"),

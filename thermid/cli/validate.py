@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from thermid.cli._checks import checked_lake
-from thermid.cli._options import Blower, Lake, days_option
+from thermid.cli._options import Blower, Lake, VehiclesDir, days_option
 from thermid.cli._ui import report_and_write, working
 from thermid.cli.fit import blower_curve
 
@@ -16,18 +16,25 @@ def validate_cmd(
     lake: Lake = Path("lake"),
     fit: Path = typer.Option(Path("results/fits/cabin.json"), exists=True, dir_okay=False,
                              help="cabin fit result JSON"),
-    days: str = days_option("every cold-drive and soak day (not thermal_mass, not flow_bench)"),
+    days: str = days_option("the fit's held-out days (thermid fit cabin --held-out), else "
+                            "every cold-drive and soak day (not thermal_mass, not flow_bench)"),
     out: Path = typer.Option(Path("results/validation/cabin.json"), help="validation JSON"),
     blower: Blower = None,
+    vehicles_dir: VehiclesDir = None,
 ) -> None:
     """Held-out cabin metrics: the fitted model run on days with their measured inputs
     (Fig. 4.4 heat-up/cool-down, Fig. 4.5 solar soak)."""
     from thermid.ident.cabin import validate_cabin
+    from thermid.ident.model_file import check_fit_vehicle, fit_heldout_days
     from thermid.ident.provenance import load_fit_file_effects
+    from thermid.ident.results import FitResult
 
+    settings = FitResult.from_json(fit).settings
+    check_fit_vehicle(settings, str(fit), vehicles_dir)  # the vehicle file is unchanged
     with working("validating the cabin fit"):
         load_fit_file_effects(fit)  # the fit's plug-in effect files, content hash checked
-        res = validate_cabin(checked_lake(lake, fit), fit, days, blower=blower_curve(blower))
+        res = validate_cabin(checked_lake(lake, fit), fit, days or fit_heldout_days(settings) or None,
+                             blower=blower_curve(blower))
     report_and_write(res, out)
 
 
