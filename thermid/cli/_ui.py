@@ -55,6 +55,31 @@ def progress(description: str, total: int, *,
 
 
 @contextmanager
+def progress_callback(description: str) -> Iterator[Callable[[int, int], None]]:
+    """A progress bar on stderr (only in a terminal) driven by a library's
+    ``progress(done, total)`` callback (:func:`thermid.ident.vehicle_fits.fit_per_vehicle`,
+    the leave-one-day-out folds); a spinner with the elapsed time until the first call
+    gives the total.
+
+    Yields
+    ------
+    report(done, total)
+        Pass it as the library's ``progress``.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn(description), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console(stderr=True), disable=not sys.stderr.isatty(),
+                  transient=True) as bar:
+        task = bar.add_task(description, total=None)
+
+        def report(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        yield report
+
+
+@contextmanager
 def working(description: str) -> Iterator[None]:
     """A spinner with the elapsed time on stderr while one long call runs (a fit, a
     diagnosis); nothing when stderr is not a terminal."""

@@ -101,13 +101,17 @@ def diagnose_cmd(
     """Localise the model error, rank the missing effects three ways and explain the unknown
     heat flow by every logged channel."""
     from thermid.ident.diagnose.workflow import diagnose_fit
+    from thermid.ident.model_file import fit_settings, vehicle_scope_note
     from thermid.ident.results import write_json_atomic
 
+    scope = vehicle_scope_note(fit_settings(fit))  # a BEV fit: the cabin only
     with working("diagnosing"):
         res = diagnose_fit(checked_lake(lake, fit), fit, days, vehicle, window_s=window_s,
                            effect_files=effect_file or (),
                            heldout=None if heldout == "none" else heldout, also=also or ())
     con = console()
+    if scope is not None:
+        con.print(scope, markup=False)
     con.print("worst segments (fit and held-out days, every model and vehicle looked at)",
               style="bold")
     for s in res.segments:

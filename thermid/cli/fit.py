@@ -33,7 +33,7 @@ from thermid.cli._options import (
     out_option,
     split_list,
 )
-from thermid.cli._ui import report_and_write, working
+from thermid.cli._ui import progress_callback, report_and_write, working
 from thermid.errors import ConfigError
 
 fit_app = thermid_typer(
@@ -126,9 +126,9 @@ def fit_cabin_cmd(
         ua_core_nominal_W_K=(ua_core_from_fit(heater_core_fit) if heater_core_fit is not None
                              else ua_core_nominal),
         coolant_mass_flow_kg_s=coolant_flow_kg_s, capacity_margin_K=capacity_margin_k)
-    with working("fitting the cabin"):
+    with progress_callback("fitting the cabin (all days, then one fold per day)") as tick:
         res = fit_cabin(lake, list(plan.days), fitter=fitter,
-                        validate=validate and not plan.held_out, n_jobs=jobs)
+                        validate=validate and not plan.held_out, n_jobs=jobs, progress=tick)
         val = validate_cabin(lake, res, list(plan.held_out)) if plan.held_out else None
     report_and_write(record_cabin_fit(res, plan, vehicle=spec, validation=val), out)
 

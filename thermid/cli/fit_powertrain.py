@@ -43,6 +43,7 @@ def _fit_vehicles(fitter, lake, days, scenarios, out, *, split, model, reference
                   summary, configure=None):
     """Split the lake days, run :func:`thermid.ident.vehicle_fits.fit_per_vehicle`, print
     each vehicle's report and ``summary(document, groups, rule)``'s lines, write ``out``."""
+    from thermid.cli._ui import progress_callback
     from thermid.ident.results import write_json_atomic
     from thermid.ident.vehicle_fits import fit_per_vehicle, lake_split
 
@@ -52,8 +53,10 @@ def _fit_vehicles(fitter, lake, days, scenarios, out, *, split, model, reference
                                        pooled=pooled, holdout=holdout,
                                        holdout_days=_names(holdout_days),
                                        holdout_scenarios=holdout_scenarios)
-        fits = fit_per_vehicle(fitter, sel, groups, model=model, reference=reference, rule=rule,
-                               channel=channel, configure=configure)
+        with progress_callback(f"fitting the {model} per vehicle") as tick:
+            fits = fit_per_vehicle(fitter, sel, groups, model=model, reference=reference,
+                                   rule=rule, channel=channel, configure=configure,
+                                   progress=tick)
     except (ThermidError, FileNotFoundError) as exc:
         _fail(exc)
     typer.echo("\n".join([*fits.texts.values(), *summary(fits.document, groups, rule)]))

@@ -25,11 +25,10 @@ def validate_cmd(
     """Held-out cabin metrics: the fitted model run on days with their measured inputs
     (Fig. 4.4 heat-up/cool-down, Fig. 4.5 solar soak)."""
     from thermid.ident.cabin import validate_cabin
-    from thermid.ident.model_file import check_fit_vehicle, fit_heldout_days
+    from thermid.ident.model_file import check_fit_vehicle, fit_heldout_days, fit_settings
     from thermid.ident.provenance import load_fit_file_effects
-    from thermid.ident.results import FitResult
 
-    settings = FitResult.from_json(fit).settings
+    settings = fit_settings(fit)
     check_fit_vehicle(settings, str(fit), vehicles_dir)  # the vehicle file is unchanged
     with working("validating the cabin fit"):
         load_fit_file_effects(fit)  # the fit's plug-in effect files, content hash checked

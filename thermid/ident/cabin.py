@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -333,13 +333,15 @@ class ThermalMassFitter(Fitter):
         self.params_ = {p.name: p.value for p in self.result_.parameters.items_}
         return self
 
-    def leave_one_day_out(self, problems: Sequence[SimDayProblem], *, n_jobs: int = 1
+    def leave_one_day_out(self, problems: Sequence[SimDayProblem], *, n_jobs: int = 1,
+                          progress: Callable[[int, int], None] | None = None
                           ) -> ValidationResult:
-        """Leave-one-day-out validation (:func:`thermid.ident.validate.leave_one_day_out`);
-        also sets ``result_`` to the all-days fit with ``heldout_metrics`` filled in."""
+        """Leave-one-day-out validation (:func:`thermid.ident.validate.leave_one_day_out`,
+        ``progress(done, total)`` after each fit); also sets ``result_`` to the all-days
+        fit with ``heldout_metrics`` filled in."""
         problems = list(problems)
         fitter = self._grey_box(self.parameter_set(problems[0]))
-        vr = leave_one_day_out(fitter, problems, n_jobs=n_jobs)
+        vr = leave_one_day_out(fitter, problems, n_jobs=n_jobs, progress=progress)
         full = replace(vr.fit, model_structure=self.model_structure(problems[0]),
                        settings={**vr.fit.settings, "cabin": self.settings(),
                                  "validation": "leave_one_day_out"})
@@ -444,6 +446,7 @@ def fit_cabin(
     fitter: ThermalMassFitter | None = None,
     validate: bool = True,
     n_jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
 ) -> FitResult:
     """Fit the cabin thermal masses and UA terms on lake days (§4.1, Table 4.1).
 
@@ -455,6 +458,8 @@ def fit_cabin(
     fitter : configured :class:`ThermalMassFitter` (default settings if ``None``)
     validate : with >= 2 days, leave-one-day-out held-out metrics in the result
     n_jobs : worker processes of the leave-one-day-out folds
+    progress : ``progress(done, total)`` after the all-days fit and each fold
+        (:func:`thermid.ident.validate.leave_one_day_out`; not called without folds)
 
     Returns
     -------
@@ -469,7 +474,7 @@ def fit_cabin(
     fitter = fitter or ThermalMassFitter()
     probs = lake_problems(fitter, lake, keys)
     if validate and len(probs) >= 2:
-        return fitter.leave_one_day_out(probs, n_jobs=n_jobs).fit
+        return fitter.leave_one_day_out(probs, n_jobs=n_jobs, progress=progress).fit
     return fitter.fit(probs).result_
 
 

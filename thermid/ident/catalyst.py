@@ -66,6 +66,7 @@ from scipy import optimize
 
 from thermid.errors import ConfigError, FitError, IdentifiabilityWarning
 from thermid.ident.base import Fitter
+from thermid.ident.baselines import baselines_from_series
 from thermid.ident.coolant import (
     PowertrainDayProblem,
     day_time_s,
@@ -487,7 +488,8 @@ class CatalystFitter(Fitter):
 
     def validate(self, problems: Sequence[Day]) -> CatalystFitter:
         """Replay held-out days with every fitted parameter; fills
-        ``result_.heldout_metrics`` and ``result_.heldout_series``."""
+        ``result_.heldout_metrics``, ``result_.heldout_series`` and the naive baselines of
+        the whole-day replays ``result_.heldout_baselines`` (no set-point)."""
         self._check_fitted("validate")
         ch = CATALYST_OUTPUT
         metrics, series = {}, {}
@@ -500,7 +502,8 @@ class CatalystFitter(Fitter):
                                  f"{ch}_cooldown": channel_metrics(y[~on], yh[~on])}
             series[d.day_id] = {"time_s": prob.time_s, "measured": y, "predicted": yh,
                                 "engine_on": on.astype(float)}
-        self.result_ = replace(self.result_, heldout_metrics=metrics, heldout_series=series)
+        self.result_ = replace(self.result_, heldout_metrics=metrics, heldout_series=series,
+                               heldout_baselines=baselines_from_series(series, ch))
         return self
 
     def report(self) -> str:

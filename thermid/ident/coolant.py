@@ -58,6 +58,7 @@ import pandas as pd
 
 from thermid.errors import ConfigError, FitError
 from thermid.ident.base import Fitter
+from thermid.ident.baselines import baselines_from_series
 from thermid.ident.days import Day
 from thermid.ident.greybox import GreyBoxFitter, predict_day
 from thermid.ident.results import FitResult
@@ -428,13 +429,15 @@ class CoolantFitter(Fitter):
 
     def validate(self, problems: Sequence[PowertrainDayProblem | Day]) -> CoolantFitter:
         """Predict held-out days with the fitted parameters (initial state from the first
-        samples); fills ``result_.heldout_metrics`` and ``result_.heldout_series``."""
+        samples); fills ``result_.heldout_metrics``, ``result_.heldout_series`` and the
+        naive baselines ``result_.heldout_baselines`` (no set-point for the coolant)."""
         self._check_fitted("validate")
         problems = [self.problem(p) for p in problems]
         m, preds = heldout_metrics(self.result_, problems, self.parameters_)
         series = {p.day_id: {"time_s": p.time_s, "measured": p.measured[:, 0],
                              "predicted": preds[p.day_id][:, 0]} for p in problems}
-        self.result_ = replace(self.result_, heldout_metrics=m, heldout_series=series)
+        self.result_ = replace(self.result_, heldout_metrics=m, heldout_series=series,
+                               heldout_baselines=baselines_from_series(series, COOLANT_OUTPUT))
         return self
 
     def predict(self, problem: PowertrainDayProblem | Day) -> np.ndarray:

@@ -30,6 +30,7 @@ File layout (YAML; unknown keys are errors)::
 from __future__ import annotations
 
 import hashlib
+import json
 import shutil
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -609,3 +610,48 @@ def fit_heldout_days(settings: Mapping[str, Any]) -> list[str]:
     """The held-out days a cabin fit recorded (``thermid fit cabin --held-out``), ``[]``
     if none (``thermid validate`` replays them by default)."""
     return [str(d) for d in settings.get(HELDOUT_SETTINGS) or ()]
+
+
+def vehicle_scope_note(settings: Mapping[str, Any]) -> str | None:
+    """One line saying which model families a fit's vehicle has no nodes for (``None``
+    for a fit without a vehicle, or a vehicle with an engine coolant loop and a
+    catalyst): a diagnosis of a battery-electric car looks at the cabin only.
+
+    >>> vehicle_scope_note({"vehicle": {"name": "bev_compact"}})
+    'vehicle bev_compact (bev) has no engine coolant loop and no catalyst: no coolant or catalyst model to diagnose, the diagnosis looks at the cabin only'
+    """
+    rec = settings.get(VEHICLE_SETTINGS)
+    if not rec:
+        return None
+    try:
+        spec = load_vehicle(str(rec["name"]))
+    except ConfigError:
+        return None
+    missing = [(what, fam) for what, fam, has in (
+        ("engine coolant loop", "coolant", spec.nodes.engine_coolant),
+        ("catalyst", "catalyst", spec.nodes.catalyst)) if not has]
+    if not missing:
+        return None
+    return (f"vehicle {spec.name} ({spec.powertrain}) has "
+            + " and ".join(f"no {w}" for w, _ in missing)
+            + ": no " + " or ".join(f for _, f in missing)
+            + " model to diagnose, the diagnosis looks at the cabin only")
+
+
+def fit_settings(fit: str | Path) -> dict[str, Any]:
+    """The top-level ``settings`` of a fit result file (``{}`` for a per-vehicle file or
+    a file without them).
+
+    Raises
+    ------
+    ConfigError
+        The file is not JSON (names the file and the line).
+    """
+    p = Path(fit)
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{p}, line {exc.lineno}: not a fit result (invalid JSON: {exc.msg}) "
+                          "— give a file written by thermid fit") from None
+    s = doc.get("settings") if isinstance(doc, Mapping) else None
+    return dict(s) if isinstance(s, Mapping) else {}

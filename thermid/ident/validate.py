@@ -19,7 +19,7 @@ scored on the same samples beside it.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -187,7 +187,8 @@ def _fold_star(args):
 
 
 def leave_one_day_out(fitter: GreyBoxFitter, problems: Sequence[DayProblem], *,
-                      n_jobs: int = 1) -> ValidationResult:
+                      n_jobs: int = 1,
+                      progress: Callable[[int, int], None] | None = None) -> ValidationResult:
     """Leave-one-day-out cross-validation.
 
     Parameters
@@ -196,6 +197,9 @@ def leave_one_day_out(fitter: GreyBoxFitter, problems: Sequence[DayProblem], *,
     problems : at least two days
     n_jobs : worker processes; 1 (default) runs serially. Results are identical and in
         day order either way (problems must be picklable for ``n_jobs > 1``).
+    progress : called as ``progress(done, total)`` once before the first fit (``done =
+        0``) and after the all-days fit and each fold (``total`` = number of days + 1),
+        e.g. to draw a progress bar
 
     Returns
     -------
@@ -204,13 +208,26 @@ def leave_one_day_out(fitter: GreyBoxFitter, problems: Sequence[DayProblem], *,
     problems = list(problems)
     if len(problems) < 2:
         raise ConfigError("leave_one_day_out needs at least two days")
+    total = len(problems) + 1
+
+    def tick(done: int) -> None:
+        if progress is not None:
+            progress(done, total)
+
+    tick(0)
     full = fitter.fit(problems)
+    tick(1)
     args = [(fitter, problems, i, full) for i in range(len(problems))]
+    outs = []
     if n_jobs == 1:
-        outs = [_fold_star(a) for a in args]
+        for a in args:
+            outs.append(_fold_star(a))
+            tick(1 + len(outs))
     else:
         with ProcessPoolExecutor(max_workers=n_jobs) as ex:
-            outs = list(ex.map(_fold_star, args))
+            for out in ex.map(_fold_star, args):  # in day order, as each fold finishes
+                outs.append(out)
+                tick(1 + len(outs))
     folds, preds, starts, strat, held_m, held_b = {}, {}, {}, {}, {}, {}
     pooled: dict[str, tuple[list, list]] = {}
     for prob, (fold, pred, start, how) in zip(problems, outs, strict=True):

@@ -28,9 +28,17 @@ JSON layout (``kind = "thermid.vehicle_fits"``, :func:`vehicle_fits_dict`)::
       "vehicles": {"V01": <that vehicle's result, e.g. a thermid.fit_result without series>},
       "metrics": {"fit": {day: {channel: {...}}}, "heldout": {day: {...}},
                   "heldout_by_vehicle": {"V01": {channel: {"mae", "rmse", "n", "days"}}},
-                  "heldout_pooled": {channel: {"mae", "rmse", "n", "days"}}},
+                  "heldout_pooled": {channel: {"mae", "rmse", "n", "days"}},
+                  "heldout_baselines": {day: {channel: {hold_first_mae, setpoint_mae, skill, ...}}},
+                  "heldout_baselines_by_vehicle": {"V01": {channel: <pooled baselines>}},
+                  "heldout_baselines_pooled": {channel: <pooled baselines>}},
       "series": {day: {"time_s", "output_names", "predicted", "residual"}}  # fit + held-out
     }
+
+The baselines (:mod:`thermid.ident.baselines`: the first measured value held, the
+set-point) are those each family's ``validate`` scores beside its held-out metrics
+(``FitResult.heldout_baselines``), pooled per vehicle and over the fleet
+(:func:`~thermid.ident.baselines.pooled_baselines`); the heater rules have none.
 
 Day ids are ``"<vehicle>/<test_day>"`` (segments ``"...#off<k>"``) everywhere, so the
 merged ``metrics`` and ``series`` keep every vehicle's days apart.
@@ -50,6 +58,7 @@ import numpy as np
 
 from thermid.errors import ConfigError, FitError
 from thermid.ident.base import Fitter, clone
+from thermid.ident.baselines import baseline_text, pooled_baselines
 from thermid.ident.days import Day, lake_days, parse_days, read_days
 from thermid.ident.results import SCHEMA_VERSION, code_version, to_jsonable
 
@@ -197,6 +206,7 @@ def vehicle_fits_dict(
     fit_metrics: Mapping[str, Any] | None = None,
     heldout_metrics: Mapping[str, Any] | None = None,
     series: Mapping[str, Mapping[str, Any]] | None = None,
+    heldout_baselines: Mapping[str, Mapping[str, Mapping[str, Any]]] | None = None,
 ) -> dict[str, Any]:
     """The per-vehicle JSON (layout in the module docstring).
 
@@ -209,9 +219,22 @@ def vehicle_fits_dict(
     rule : :func:`split_rule` text
     fit_metrics, heldout_metrics : day -> channel -> metric dict, every group merged
     series : day -> ``{time_s, output_names, predicted, residual}``, fit and held-out days
+    heldout_baselines : day -> channel -> naive baselines
+        (:func:`~thermid.ident.baselines.baseline_metrics`), every group merged; the
+        ``heldout_baselines*`` keys are written only when given
     """
     held = dict(heldout_metrics or {})
     by, pooled = pooled_metrics(held, groups)
+    base = dict(heldout_baselines or {})
+    extra = {}
+    if base:
+        chans = sorted({c for m in base.values() for c in m})
+        extra = {"heldout_baselines": base,
+                 "heldout_baselines_by_vehicle": {
+                     g.group: {c: pooled_baselines({d: m for d, m in base.items()
+                                                    if d.split("#", 1)[0] in g.heldout}, c)
+                               for c in chans} for g in groups},
+                 "heldout_baselines_pooled": {c: pooled_baselines(base, c) for c in chans}}
     return to_jsonable({
         "schema_version": SCHEMA_VERSION, "kind": KIND, "model": model, "reference": reference,
         "code_version": code_version(),
@@ -219,7 +242,7 @@ def vehicle_fits_dict(
                                              for g in groups}},
         "vehicles": {g.group: results[g.group] for g in groups},
         "metrics": {"fit": dict(fit_metrics or {}), "heldout": held,
-                    "heldout_by_vehicle": by, "heldout_pooled": pooled},
+                    "heldout_by_vehicle": by, "heldout_pooled": pooled, **extra},
         "series": dict(series or {}),
     })
 
@@ -235,8 +258,16 @@ def series_entry(time_s: np.ndarray, measured: np.ndarray, predicted: np.ndarray
 
 def heldout_lines(d: Mapping[str, Any], channel: str, unit: str = "degC", key: str = "mae",
                   label: str = "MAE") -> list[str]:
-    """Text lines: the held-out ``label`` of each vehicle and pooled over the fleet."""
+    """Text lines: the held-out ``label`` of each vehicle and pooled over the fleet, each
+    followed by the naive baselines of the same samples (``MAE: model 0.39 degC |
+    hold-first 12 | set-point none | skill x31``, :func:`~thermid.ident.baselines.baseline_text`)
+    when the document has them for ``channel``."""
     m = d.get("metrics") or {}
+    by_b = m.get("heldout_baselines_by_vehicle") or {}
+
+    def baselines(b: Mapping[str, Any] | None) -> list[str]:
+        return [f"        MAE: {baseline_text(b, unit)}"] if b and b.get("n") else []
+
     out = [f"[[Held-out {label}, {channel}]] ({(d.get('split') or {}).get('rule', '')})"]
     for g, chans in sorted((m.get("heldout_by_vehicle") or {}).items()):
         x = chans.get(channel)
@@ -244,12 +275,14 @@ def heldout_lines(d: Mapping[str, Any], channel: str, unit: str = "degC", key: s
         if x:
             out.append(f"    {g}: {label} = {x[key]:.3f} {unit} over {x['days']} day(s) "
                        f"({', '.join(held)})")
+            out += baselines((by_b.get(g) or {}).get(channel))
         else:
             out.append(f"    {g}: no held-out day")
     x = (m.get("heldout_pooled") or {}).get(channel)
     if x:
         out.append(f"    pooled: {label} = {x[key]:.3f} {unit} over {x['days']} day(s), "
                    f"sample-weighted")
+        out += baselines((m.get("heldout_baselines_pooled") or {}).get(channel))
     return out
 
 
@@ -349,6 +382,7 @@ def fit_per_vehicle(
     rule: str,
     channel: str,
     configure: Callable[[Fitter, VehicleSplit], Fitter] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> VehicleFits:
     """Split -> fit -> validate -> series for every vehicle, one JSON for the fleet.
 
@@ -370,14 +404,20 @@ def fit_per_vehicle(
     rule : :func:`split_rule` text
     channel : the series' channel (``"coolant_temp_degC"``, ...)
     configure : per-group settings hook
+    progress : called as ``progress(done, total)`` with ``done = 0`` first and after
+        each group's fit and validation (``total`` = number of groups), e.g. to draw a
+        progress bar
     """
     results: dict[str, Any] = {}
     fit_m: dict[str, Any] = {}
     held_m: dict[str, Any] = {}
     series: dict[str, Any] = {}
+    base: dict[str, Any] = {}
     fitters: dict[str, Fitter] = {}
     texts: dict[str, str] = {}
-    for g in groups:
+    if progress is not None:
+        progress(0, len(groups))
+    for i, g in enumerate(groups, 1):
         f = clone(fitter)
         if configure is not None:
             f = configure(f, g)
@@ -390,6 +430,7 @@ def fit_per_vehicle(
         results[g.group] = f.result_dict()
         fit_m.update(res.metrics)
         held_m.update(res.heldout_metrics)
+        base.update(res.heldout_baselines)
         for d in res.predictions:
             series[d] = series_entry(res.time_s[d], res.predictions[d] - res.residuals[d],
                                      res.predictions[d], channel)
@@ -397,8 +438,10 @@ def fit_per_vehicle(
             series[d] = series_entry(s["time_s"], s["measured"], s["predicted"], channel)
         fitters[g.group] = f
         texts[g.group] = f"==== {g.group}: fit on {', '.join(g.fit)}\n{f.report()}"
+        if progress is not None:
+            progress(i, len(groups))
     doc = vehicle_fits_dict(model, reference, groups, results, rule=rule, fit_metrics=fit_m,
-                            heldout_metrics=held_m, series=series)
+                            heldout_metrics=held_m, series=series, heldout_baselines=base)
     return VehicleFits(doc, fitters, texts)
 
 
