@@ -18,9 +18,9 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _fleets import fleet
 from typer.testing import CliRunner
 
-from _fleets import fleet
 from thermid.cli import app
 from thermid.ident.baselines import baselines_from_series, pooled_baselines
 from thermid.ident.model_file import absent_field_effects, cabin_fitter_keywords

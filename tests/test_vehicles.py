@@ -256,13 +256,12 @@ def bev_lake(tmp_path_factory):
     trips = make_bev_sample(root / "export", seed=1, vehicles=("E01",),
                             days=("cold_drive_m10", "ready_soak_m5"), duration_s=1500)
     out = _cli("import", *[t.csv_path for t in trips], "--mapping", trips[0].mapping_path,
-               "--vehicle", BEV_MODEL, "--vehicle-id", "E01", "--out", root / "raw")
+               "--vehicle", BEV_MODEL, "--vehicle-id", "E01", "--out", root / "raw",
+               "--occupants", 1)  # the driver: what the user knows about the trip
     assert "(1500 rows" in out
     keys = []
     for d in sorted((root / "raw" / "E01").iterdir()):
-        m = yaml.safe_load((d / "testday.yaml").read_text())
-        m["occupants"] = 1  # the driver: what the user knows about the trip
-        (d / "testday.yaml").write_text(yaml.safe_dump(m, sort_keys=False))
+        assert yaml.safe_load((d / "testday.yaml").read_text())["occupants"] == 1
         assert "1 ingested, 0 skipped, 0 rejected" in _cli("ingest", d, "--lake", root / "lake")
         keys.append(("E01", d.name))
     return root, trips, keys
@@ -272,12 +271,15 @@ def test_bev_logger_trips_fit_the_ptc_efficiency(bev_lake):
     import json
 
     from thermid.ident.cabin import ThermalMassFitter, lake_problems
+    from thermid.ident.model_file import cabin_fitter_keywords
 
     root, trips, keys = bev_lake
     spec = load_vehicle(BEV_MODEL)
-    fitter = ThermalMassFitter(free=("C_i", "C_m", "C_w", "UA_ew", "eta_ptc"), vary_initial_states=True,
-                               fixed_values=spec.parameter_values(),
-                               effects=vehicle_effects(spec, cabin_only=True), sky_temp="swinbank")
+    kw = cabin_fitter_keywords(None, vehicle=spec)  # what `thermid fit cabin --vehicle` uses
+    assert kw["free"] == ("C_i", "C_m", "C_w", "UA_ew", "eta_ptc")
+    assert kw["effects"] == vehicle_effects(spec, cabin_only=True)
+    assert kw["fixed_values"] == spec.parameter_values()
+    fitter = ThermalMassFitter(**kw, vary_initial_states=True, sky_temp="swinbank")
     probs = lake_problems(fitter, root / "lake", keys)
     assert probs[0].inputs["heater_power_W"].max() == 5500.0  # the 40 kW spike is masked
     with pytest.warns(Warning):  # T_m0 and T_w0 of a day are strongly correlated (flagged)
