@@ -369,3 +369,35 @@ def test_shipped_logger_mapping_matches_the_testbench_writer():
     shipped, _ = load_mapping("tb_logger")
     written, _ = load_mapping(logger_mapping())
     assert shipped == written
+
+
+# ----------------------------------------------------------------------------- through the CLI
+@pytest.mark.parametrize("case,words", [
+    ("unknown key", ["key 'columns[4].scael'", "unknown key 'scael'", "did you mean 'scale'?"]),
+    ("wrong encoding", ["'csv.encoding'", "trip.csv is not 'utf-8'", "latin-1"]),
+    ("missing column", ["column 'T_cabin  '", "missing from trip.csv", "whitespace counts"]),
+    ("ambiguous column", ["column 'Temp. Innen [°C]'", "ambiguous", "occurrence: 1..2"]),
+])
+def test_thermid_import_gives_one_line_naming_the_mapping_the_key_and_the_fix(tmp_path, case, words):
+    from typer.testing import CliRunner
+
+    from thermid.cli import app
+
+    m = _mapping()
+    if case == "unknown key":
+        m["columns"][4] = {"column": 7, "channel": "hv_battery_current_A", "unit": "A", "scael": -1}
+    elif case == "wrong encoding":
+        m["csv"] = {**m["csv"], "encoding": "utf-8"}
+    elif case == "missing column":
+        m["columns"] = [{"name": "T_cabin  ", "channel": "cabin_ip_temp_degC", "unit": "degC"}]
+    else:
+        m["columns"] = [{"name": "Temp. Innen [°C]", "channel": "cabin_ip_temp_degC",
+                         "unit": "degC"}]
+    data, mp = _write(tmp_path, m)
+    r = CliRunner().invoke(app, ["import", str(data), "--mapping", str(mp), "--vehicle",
+                                 "bev_compact", "--out", str(tmp_path / "raw")])
+    assert r.exit_code == 1, (r.output, r.exception)
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), r.output
+    _one_line_naming(lines[0], mp, *words)
+    assert not (tmp_path / "raw").exists()  # nothing is written before the mapping is right

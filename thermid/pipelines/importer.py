@@ -161,7 +161,9 @@ def import_trips(files: Sequence[str | Path], mapping: str | Path, vehicle: str,
         if start_local is not None:
             t0 = pd.Timestamp(start_local)
             start = (t0.tz_localize(tz) if t0.tzinfo is None else t0).tz_convert("UTC")
-        df, meta = read_mapped(p, m, tz=tz, start_utc=start)
+        # by its file, so that an error in reading names the mapping file (a parsed
+        # Mapping is only '<mapping>' to the reader)
+        df, meta = read_mapped(p, msrc if Path(msrc).is_file() else m, tz=tz, start_utc=start)
         if "time_utc" not in df:
             raise ConfigError(f"{p}: its time column {m.time.label()} is elapsed time without "
                               "an origin; give start_local ('YYYY-MM-DD HH:MM:SS', --start) or "
