@@ -538,7 +538,7 @@ def cabin_fit_plan(lake: str | Path, days: str | Sequence[str] | None,
                    held_out: Sequence[str] = ()) -> CabinFitPlan:
     """The days and effects of ``thermid fit cabin`` (see :class:`CabinFitPlan`).
 
-    Days: ``days`` if given (minus the held-out ones); else, with a ``vehicle``, its
+    Days: ``days`` if given, in the order given (minus the held-out ones); else, with a ``vehicle``, its
     model's characterisation (``thermal_mass``) days if the lake has any, otherwise every
     day of that vehicle model's cars (:func:`vehicle_days`); without a vehicle, every
     characterisation day. ``effects``: the model's cabin effects (default
@@ -560,8 +560,7 @@ def cabin_fit_plan(lake: str | Path, days: str | Sequence[str] | None,
             reports[f"{key.vehicle}/{key.test_day}"] = {}
     keys = parse_days(days)
     if keys is not None:
-        chosen = {f"{v}/{t}": reports.get(f"{v}/{t}", {}) for v, t in keys}
-        pool = sorted(chosen)
+        pool = list(dict.fromkeys(f"{v}/{t}" for v, t in keys))  # the order given
         held = sorted({d for p in held_out for d in reports if fnmatchcase(d, p)})
         fit = [d for d in pool if d not in held]
     elif vehicle is not None:
