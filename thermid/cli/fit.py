@@ -117,8 +117,6 @@ def fit_cabin_cmd(
                                       sensor_tau_s=sensor_tau_s, vehicle=spec)
     plan = cabin_fit_plan(checked_lake(lake), days, structure.pop("effects", None),
                           vehicle=spec, held_out=split_list(held_out))
-    for note in plan.notes:
-        typer.echo(f"note: {note}")
     fitter = ThermalMassFitter(
         **structure, effects=plan.effects, step_s=step_s,
         vary_initial_states=vary_initial_states, blower=blower_curve(blower), supply_air=mode,

@@ -492,7 +492,7 @@ def absent_field_effects(reports: Mapping[str, Mapping[str, Any]], effects: Sequ
 
     Returns
     -------
-    (effects kept, notes): one note per optional field (``site``, ``heading_deg``,
+    (effects kept, notes): nothing without a report; one note per optional field (``site``, ``heading_deg``,
     ``occupants``, ``setpoint_degC``, :data:`~thermid.data_schema.manifest.OPTIONAL_FIELD_CONSEQUENCES`)
     that some fitted day lacks, naming the days and what the fit leaves out for it. An
     effect of :data:`FIELD_EFFECTS` is taken out only when every fitted day lacks its
@@ -501,6 +501,8 @@ def absent_field_effects(reports: Mapping[str, Mapping[str, Any]], effects: Sequ
     kept = list(effects)
     notes: list[str] = []
     days = sorted(reports)
+    if not days:
+        return tuple(kept), notes
     for field, consequence in OPTIONAL_FIELD_CONSEQUENCES.items():
         lack = [d for d in days if _manifest(reports[d]).get(field) is None]
         if not lack:
@@ -575,7 +577,7 @@ def cabin_fit_plan(lake: str | Path, days: str | Sequence[str] | None,
         raise FitError(f"no day to fit in {lake} (no characterisation day "
                        f"{'of ' + vehicle.name + ' ' if vehicle else ''}and no --days, or every "
                        "day held out); pass --days or --vehicle")
-    kept, notes = absent_field_effects({d: reports.get(d, {}) for d in fit},
+    kept, notes = absent_field_effects({d: reports[d] for d in fit if d in reports},
                                        CABIN_EFFECTS_DEFAULT if effects is None else effects)
     return CabinFitPlan(tuple(fit), tuple(held), kept, tuple(notes))
 
