@@ -61,7 +61,7 @@ def _fit_validate_diagnose(lake: Path, out: Path) -> dict:
     texts["validate"] = _cli("validate", "--lake", lake, "--fit", fit, "--out", out / "val.json")
     texts["diagnose"] = _cli("diagnose", "--lake", lake, "--fit", fit,
                              "--out", out / "diagnosis.json")
-    return {"texts": texts, "fit": json.loads(fit.read_text()),
+    return {"texts": texts, "path": fit, "fit": json.loads(fit.read_text()),
             "validation": json.loads((out / "val.json").read_text()),
             "diagnosis": json.loads((out / "diagnosis.json").read_text())}
 
@@ -158,6 +158,26 @@ def test_validate_replays_the_heldout_trips_with_baselines(bev_run):
 
 
 @pytest.mark.slow  # the module fleet: make-sample, import, ingest, fit, diagnose
+def test_diagnose_rebuilds_the_fitted_vehicle_model_exactly(bev_run):
+    import numpy as np
+
+    from thermid.ident.diagnose.lakefit import fit_days, load_fit
+    from thermid.ident.diagnose.vehicle_problem import param_arrays
+
+    root, run = bev_run
+    res = load_fit(run["path"])
+    fd = fit_days(root / "lake", run["path"])
+    assert sorted(res.residuals) == sorted(p.day_id for p in fd.problems)
+    assert "ptc_air" in fd.effects and "supply_air" not in fd.effects
+    for p in fd.problems:
+        pred = p.simulate(param_arrays(fd.values, fd.template, p.day_id))[0]
+        fitted = p.measured + np.asarray(res.residuals[p.day_id], float)
+        ok = np.isfinite(fitted)
+        assert ok.sum() > 100
+        np.testing.assert_allclose(pred[ok], fitted[ok], rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow  # the module fleet: make-sample, import, ingest, fit, diagnose
 def test_diagnosis_of_the_clean_fleet_looks_at_the_cabin_only_and_finds_nothing(bev_run):
     _, run = bev_run
     out = run["texts"]["diagnose"]
@@ -240,3 +260,29 @@ def test_baselines_from_series_is_one_call_per_family():
     b = baselines_from_series(series, "coolant_temp_degC")["V01/b"]["coolant_temp_degC"]
     assert (b["hold_first_mae"], b["model_mae"], b["setpoint_mae"], b["n"]) == (3.0, 0.5, None, 4)
     assert b["skill"] == 6.0
+
+
+def test_a_user_vehicle_is_found_recorded_and_checked(tmp_path, monkeypatch):
+    from thermid.errors import VehicleSpecError
+    from thermid.ident.model_file import check_fit_vehicle, vehicle_record
+
+    src = load_vehicle(BEV_MODEL).folder / "vehicle.yaml"
+    mine = tmp_path / "vehicles" / "my_bev" / "vehicle.yaml"
+    mine.parent.mkdir(parents=True)
+    mine.write_text(src.read_text().replace("name: bev_compact", "name: my_bev")
+                    .replace("auxiliary_W: 250.0", "auxiliary_W: 180.0"))
+    kw = cabin_fitter_keywords(None, vehicle="my_bev", vehicles_dir=tmp_path / "vehicles")
+    assert kw["fixed_values"]["Q_aux_W"] == 180.0
+    monkeypatch.setenv("THERMID_VEHICLES", str(tmp_path / "vehicles"))
+    spec = load_vehicle("my_bev")
+    rec = vehicle_record(spec)
+    assert rec == {"name": "my_bev", "path": str(mine),
+                   "sha256": hashlib.sha256(mine.read_bytes()).hexdigest()}
+    assert check_fit_vehicle({"vehicle": rec}) == spec
+    mine.write_text(mine.read_text().replace("auxiliary_W: 180.0", "auxiliary_W: 190.0"))
+    with pytest.raises(VehicleSpecError, match=r"the fit, settings.vehicle: vehicle 'my_bev' .* "
+                                               r"changed since the fit \(sha256 [0-9a-f]{64} at the "
+                                               r"fit, [0-9a-f]{64} now\) — restore the file or "
+                                               r"refit with --vehicle"):
+        check_fit_vehicle({"vehicle": rec})
+    assert check_fit_vehicle({}) is None
