@@ -292,3 +292,35 @@ def test_bev_logger_trips_fit_the_ptc_efficiency(bev_lake):
     assert eta.value == pytest.approx(truth["truth_parameters"]["eta_ptc"], rel=3e-3)
     c_i = fitter.result_.parameters["C_i"].value
     assert c_i == pytest.approx(truth["truth_parameters"]["C_i"], rel=0.01)
+
+
+def test_import_writes_site_and_heading_when_given(tmp_path):
+    import yaml
+
+    trips = make_bev_sample(tmp_path / "export", seed=4, vehicles=("E01",), days=("cold_drive_0",),
+                            duration_s=120)
+    args = ["import", trips[0].csv_path, "--mapping", trips[0].mapping_path, "--vehicle",
+            BEV_MODEL, "--vehicle-id", "E01", "--out", tmp_path / "raw"]
+    _cli(*args, "--site", "52.52,13.40,34,Berlin", "--heading-deg", 90)
+    m = yaml.safe_load(next((tmp_path / "raw" / "E01").glob("*/testday.yaml")).read_text())
+    assert m["site"] == {"name": "Berlin", "latitude_deg": 52.52, "longitude_deg": 13.4,
+                         "altitude_m": 34.0}
+    assert m["heading_deg"] == 90.0 and "occupants" not in m
+    assert m["notes"].endswith("; set-point, occupants unknown")
+    r = CliRunner().invoke(app, [str(a) for a in args] + ["--site", "Berlin", "--overwrite"])
+    assert r.exit_code == 1
+    assert r.output.strip() == ("error: --site 'Berlin': give 'LAT,LON[,ALT_M[,NAME]]' (degrees, "
+                                "metres), e.g. '52.52,13.40,34,Berlin'")
+
+
+def test_bev_truth_takes_simulator_hidden_effects_only():
+    d = bev_day("cold_drive_0", "E01", duration_s=300, hidden=("infiltration",))
+    base = bev_day("cold_drive_0", "E01", duration_s=300)
+    assert d.meta["hidden_effects"] == ["infiltration"] and "infiltration" in d.meta["model"]["effects"]
+    assert d.meta["truth_parameters"]["k_inf_kg_m"] == 0.002
+    # more heat lost at speed in the cold: the controller heats more for the same cabin
+    assert d.truth["heater_power_W"].sum() > base.truth["heater_power_W"].sum()
+    with pytest.raises(ConfigError, match="hidden effect 'thermocouple_lag' is of kind sensor, "
+                                          "which the bev_compact truth cannot carry; use one of "
+                                          ".*infiltration"):
+        make_bev_sample("unused", hidden=("thermocouple_lag",))

@@ -9,8 +9,15 @@ extension into it (:func:`accept_extension`), so ``dvc repro`` refits the extend
 
 Precedence when fitting: an option given on the command line (``--free``,
 ``--sensor-lag/--no-sensor-lag``, ``--sensor-tau-s``) overrides the model file, which
-overrides the fitter's defaults. Fit settings (step, held-out days, starts) stay in
-``params.yaml``.
+overrides the vehicle file (``--vehicle``: :func:`vehicle_fitter_keywords`, the heat paths
+of its heater architecture, its geometry, loads and priors as fixed values, its bounds and
+free set), which overrides the fitter's defaults. Fit settings (step, held-out days,
+starts) stay in ``params.yaml``.
+
+A fit with a vehicle (``thermid fit cabin --vehicle``, :func:`cabin_fit_plan`,
+:func:`record_cabin_fit`) records it (name, ``vehicle.yaml`` path and sha256) and its
+held-out days in its settings, and leaves out the effects whose manifest field (site,
+occupants) no fitted day gives, saying so in its warnings (:func:`absent_field_effects`).
 
 File layout (YAML; unknown keys are errors)::
 
