@@ -108,10 +108,10 @@ def _take_next(typingctx, counter):
 
 
 if (len(STATE_NAMES), len(MEMORY_NAMES), len(SUMMARY_NAMES), len(DIDX), len(NODE_STATE), N_KERNEL_EFFECTS) != (
-        9, 8, 13, 20, 7, 25):
+        9, 9, 13, 20, 7, 25):
     raise ImportError(
-        "thermid/sim/kernel.py: the tuple helpers (_row9, _row8, _row13, _flags, integrate_step) assume 9 states, "
-        "8 memory slots, 13 summaries, 20 derived signals, 7 nodes and 25 kernel effects; thermid/sim/layout.py "
+        "thermid/sim/kernel.py: the tuple helpers (_row9, _row13, _flags, integrate_step) assume 9 states, "
+        "9 memory slots, 13 summaries, 20 derived signals, 7 nodes and 25 kernel effects; thermid/sim/layout.py "
         f"and builtin_effects.py have {len(STATE_NAMES)}, {len(MEMORY_NAMES)}, {len(SUMMARY_NAMES)}, {len(DIDX)}, "
         f"{len(NODE_STATE)}, {N_KERNEL_EFFECTS}"
     )
@@ -167,6 +167,9 @@ p_Pbh, p_Tbh, p_bhband, p_rho = (
     PIDX[n] for n in ("P_battery_heater_W", "T_battery_heater_on_degC", "battery_heater_band_K", "air_density_kg_m3")
 )
 p_C1, p_C2, p_C3, p_C4, p_C5, p_C6, p_C7, p_C8 = (PIDX[f"C{i}"] for i in range(1, 9))
+p_kwmode, p_kwoff, p_kwband, p_kwwin = (
+    PIDX[n] for n in ("engine_keep_warm_mode", "T_keep_warm_off_degC", "keep_warm_band_K", "soc_keep_warm_window")
+)
 
 # inputs
 u_Tamb, u_Tsky, u_Swall, u_Sglass, u_v, u_occ, u_von, u_Pth, u_Tset, u_Ptrac, u_lam = (
@@ -185,9 +188,9 @@ N_DERIVED = len(DIDX)
 # states
 s_Ti, s_Tm, s_Tw, s_Tc, s_Thl, s_Tcat, s_Tb, s_soc, s_Ts = range(9)
 # memory
-m_mode, m_engprev, m_tstart, m_catstart, m_lit, m_cs, m_bhon, m_tauoff = (
+m_mode, m_engprev, m_tstart, m_catstart, m_lit, m_cs, m_bhon, m_tauoff, m_kw = (
     MIDX[n] for n in ("heat_mode", "engine_on_prev", "t_since_start_s", "catalyst_start_degC", "catalyst_lit",
-                      "cs_mode", "battery_heater_on", "tau_offset_s")
+                      "cs_mode", "battery_heater_on", "tau_offset_s", "keep_warm_state")
 )
 # summaries
 y_Eh, y_Ef, y_Eb, y_Ec, y_Ebh, y_nev, y_ton, y_cmin, y_cmax, y_soc, y_Tc, y_pcs, y_pcat = range(13)
@@ -297,6 +300,35 @@ def _mode_next(mode0, tc, tamb, P, b):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _keep_warm(kw_mode, state, tc, tcat, soc, cs, von, t_cs, t_off, t_lo, band, soc_cs, window):
+    """§5.2 engine keep-warm command of one member (both paths; selects, no branches):
+    ``(request, state)``, the request as a bool and the new ``keep_warm_state``.
+
+    Acts in charge-depleting operation with the vehicle on, at any ambient (the §3.4
+    assist rules act only below 35 degF). ``kw_mode`` (``engine_keep_warm_mode``): 1
+    coolant: a run starts when the coolant ``tc`` [degC] reaches the cold-start threshold
+    ``t_cs`` and lasts until ``t_off`` (no engine start ever sees a cold coolant); 2
+    catalyst: one run once ``soc`` <= ``soc_cs`` + ``window`` while the catalyst ``tcat``
+    is below light-off ``t_lo``, until ``t_lo`` + ``band`` (the coolant may go cold: a
+    cold-start penalty); 3 pre-CS: one run in the same window until the coolant is
+    ``band`` [K] above ``t_cs``; 0 off (no request, state kept). ``state`` 0 idle, 1 run
+    on, 2 the pre-CS run done; a run also ends at the CS switch (``cs``) or key-off.
+    """
+    cd = (von > 0.5) & (cs < 0.5)
+    running = state == 1.0
+    idle = state == 0.0
+    pre = soc <= soc_cs + window
+    on1 = (tc < t_off) if running else (tc <= t_cs)
+    on2 = (tcat < t_lo + band) if running else (idle & pre & (tcat < t_lo))
+    on3 = (tc < t_cs + band) if running else (idle & pre & (tc < t_cs + band))
+    on = on1 if kw_mode == 1.0 else (on2 if kw_mode == 2.0 else (on3 & (kw_mode == 3.0)))
+    on = on & cd
+    ended = 2.0 if kw_mode >= 2.0 else 0.0
+    new = 1.0 if on else (ended if running else state)
+    return on, new
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
 def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on, eng_pw, eng_eff):
     """Phase 1 for one member: derived signals ``d`` of the step and the updated memory.
 
@@ -305,7 +337,7 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
     input-only terms (:func:`input_terms`); returns ``(d, m)``, ``d`` in ``DERIVED_NAMES`` order.
     """
     ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
-    mode0, eng_prev, tstart, catstart, lit, cs, bhon, tauoff = m
+    mode0, eng_prev, tstart, catstart, lit, cs, bhon, tauoff, kw = m
     if not integrated:
         d = (U[k, u_first_prescribed + 0], U[k, u_first_prescribed + 1], U[k, u_first_prescribed + 2],
              U[k, u_first_prescribed + 3], U[k, u_first_prescribed + 4], U[k, u_first_prescribed + 5],
@@ -401,7 +433,9 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
         cs = 1.0
     heat_req = (mode == MODE_COLD_START or mode == MODE_ENGINE_HEAT) and von > 0.5
     trac_req = p_trac > P[b, p_Pevmax] or (cs > 0.5 and (p_trac > 3000.0 or soc < P[b, p_soccs] - 0.005))
-    eng = 1.0 if (heat_req or trac_req) and von > 0.5 else 0.0
+    kw_req, kw = _keep_warm(P[b, p_kwmode], kw, tc, tcat, soc, cs, von, P[b, p_Tcs], P[b, p_kwoff], P[b, p_Tlo],
+                            P[b, p_kwband], P[b, p_soccs], P[b, p_kwwin])
+    eng = 1.0 if (heat_req or trac_req or kw_req) and von > 0.5 else 0.0
     p_eng = 0.0
     rpm = 0.0
     mf = 0.0
@@ -431,7 +465,7 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
     p_batt = p_trac + p_heat + p_bh + p_comp + P[b, p_Paux12] * von - p_eng * P[b, p_etagen]
     d = (mdot, t_sup, mf, eng, rpm, draw, h2c, 1.0 if p_heat > 0.0 else 0.0, vflow, p_bh,
          p_batt * c[c_iVb], p_heat, p_comp, p_eng, p_batt, float(mode), fan, t_hc, pen, lit)
-    return d, (float(mode), eng_prev, tstart, catstart, lit, cs, bhon, tauoff)
+    return d, (float(mode), eng_prev, tstart, catstart, lit, cs, bhon, tauoff, kw)
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -561,7 +595,7 @@ def _integrate(h, integrated, x, m, d, P, b, c, U, X, k, F, qx):
     else:
         tcat1 = tcat + h * qcat * c[c_iCcat]
     return ((ti1, tm1, tw1, tc1, thl1, tcat1, tb1, soc1, ts1),
-            (m[0], eng, tstart, catstart, lit, m[5], m[6], tauoff))
+            (m[0], eng, tstart, catstart, lit, m[5], m[6], tauoff, m[8]))
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -596,9 +630,6 @@ def _row9(A, b):
     return (A[b, 0], A[b, 1], A[b, 2], A[b, 3], A[b, 4], A[b, 5], A[b, 6], A[b, 7], A[b, 8])
 
 
-@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _row8(A, b):
-    return (A[b, 0], A[b, 1], A[b, 2], A[b, 3], A[b, 4], A[b, 5], A[b, 6], A[b, 7])
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -861,7 +892,7 @@ def _run_unit(members, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow
     st_hi[0] = n
     st_s[0] = 0
     _put(st_x, 0, _row9(S, r))
-    _put(st_m, 0, _row8(M, r))
+    _put(st_m, 0, _row9(M, r))
     _put(st_y, 0, _row13(Y, r))
     top = 1
     n_steps = T * n_sub
@@ -870,7 +901,7 @@ def _run_unit(members, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow
         lo = st_lo[top]
         hi = st_hi[top]
         x = _row9(st_x, top)
-        m = _row8(st_m, top)
+        m = _row9(st_m, top)
         y = _row13(st_y, top)
         s = st_s[top]
         k = s // n_sub
@@ -922,8 +953,8 @@ N_PARAM = len(PIDX)
 R_P = 0  # parameters, N_PARAM rows in PIDX order
 R_C = N_PARAM  # member constants (:func:`_member`), 24 rows
 R_X = R_C + 24  # states, 9 rows
-R_M = R_X + 9  # memory, 8 rows
-R_Y = R_M + 8  # summaries, 13 rows
+R_M = R_X + 9  # memory, 9 rows
+R_Y = R_M + 9  # summaries, 13 rows
 R_T = R_Y + 13  # step temporaries, from here on
 (t_fan, t_vflow, t_tin, t_mdot, t_qneed, t_thc, t_icair, t_cr, t_qideal, t_xntu, t_epslow, t_case, t_exp,
  t_tsup, t_pcomp, t_pheat, t_h2c, t_draw, t_eng, t_peng, t_eff, t_rpm, t_tcool, t_ncat) = range(R_T, R_T + 24)
@@ -1103,7 +1134,10 @@ def _lane_controller_c(W, n, tamb, von, p_trac):
         cs = 1.0 if soc <= soccs else cs0
         heat_req = ((mode == 0.0) | (mode == 1.0)) & (von > 0.5)
         trac_req = (p_trac > W[_w(R_P + p_Pevmax, i)]) | ((cs > 0.5) & ((p_trac > 3000.0) | (soc < soccs - 0.005)))
-        eng = 1.0 if (heat_req | trac_req) & (von > 0.5) else 0.0
+        kw_req, kw = _keep_warm(W[_w(R_P + p_kwmode, i)], W[_w(R_M + m_kw, i)], W[_w(R_X + s_Tc, i)],
+                                W[_w(R_X + s_Tcat, i)], soc, cs, von, W[_w(R_P + p_Tcs, i)], W[_w(R_P + p_kwoff, i)],
+                                W[_w(R_P + p_Tlo, i)], W[_w(R_P + p_kwband, i)], soccs, W[_w(R_P + p_kwwin, i)])
+        eng = 1.0 if (heat_req | trac_req | kw_req) & (von > 0.5) else 0.0
         p_eng = p_trac if p_trac > 0.0 else 0.0
         paux = W[_w(R_P + p_Paux12, i)]
         p_eng = p_eng + (p_heat + p_comp + paux) if cs > 0.5 else p_eng
@@ -1118,6 +1152,7 @@ def _lane_controller_c(W, n, tamb, von, p_trac):
         W[_w(t_h2c, i)] = p_heat if valve_open else 0.0
         W[_w(t_draw, i)] = q_core if valve_open else 0.0
         W[_w(R_M + m_cs, i)] = cs
+        W[_w(R_M + m_kw, i)] = kw
         W[_w(t_eng, i)] = eng
         W[_w(t_peng, i)] = p_eng
 
@@ -1431,7 +1466,7 @@ def _run_lanes(mem, S, M, P, U, X, F, h, n_sub, fan_grid, flow_off, flow_on, eng
             W[_w(R_C + q, i)] = c[q]
         for q in range(9):
             W[_w(R_X + q, i)] = S[b, q]
-        for q in range(8):
+        for q in range(9):
             W[_w(R_M + q, i)] = M[b, q]
         for q in range(13):
             W[_w(R_Y + q, i)] = Y[b, q]
@@ -1461,7 +1496,7 @@ def _run_lanes(mem, S, M, P, U, X, F, h, n_sub, fan_grid, flow_off, flow_on, eng
         b = mem[i]
         for q in range(9):
             S[b, q] = W[_w(R_X + q, i)]
-        for q in range(8):
+        for q in range(9):
             M[b, q] = W[_w(R_M + q, i)]
         for q in range(13):
             Y[b, q] = W[_w(R_Y + q, i)]
@@ -1594,7 +1629,7 @@ def controller_step(k, h, integrated, S, M, P, U, X, D, fan_grid, flow_off, flow
     :func:`input_terms` of the inputs ``U``."""
     for b in range(S.shape[0]):
         c = _member(P, b)
-        d, m = _controller(integrated, _row9(S, b), _row8(M, b), P, b, c, U, X, k, fan_grid, flow_off, flow_on,
+        d, m = _controller(integrated, _row9(S, b), _row9(M, b), P, b, c, U, X, k, fan_grid, flow_off, flow_on,
                            eng_pw, eng_eff)
         _put(D, b, d)
         _put(M, b, m)
@@ -1609,7 +1644,7 @@ def integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm, Y):
     for b in range(S.shape[0]):
         c = _member(P, b)
         x = _row9(S, b)
-        m = _row8(M, b)
+        m = _row9(M, b)
         d = (D[b, 0], D[b, 1], D[b, 2], D[b, 3], D[b, 4], D[b, 5], D[b, 6], D[b, 7], D[b, 8], D[b, 9],
              D[b, 10], D[b, 11], D[b, 12], D[b, 13], D[b, 14], D[b, 15], D[b, 16], D[b, 17], D[b, 18], D[b, 19])
         qx = (QX[b, 0], QX[b, 1], QX[b, 2], QX[b, 3], QX[b, 4], QX[b, 5], QX[b, 6])

@@ -5,13 +5,40 @@ from __future__ import annotations
 
 from thermid.sim.builtin_effects import BUILTIN_EFFECTS, NODE_CAPACITIES
 from thermid.sim.controls import CATALYST_HEATUP_PARAMETERS, CONTROL_PARAMETERS
-from thermid.sim.parameters import ParameterSet
+from thermid.sim.parameters import Parameter, ParameterSet
+
+KEEP_WARM_OFF, KEEP_WARM_COOLANT, KEEP_WARM_CATALYST, KEEP_WARM_PRE_CS = 0.0, 1.0, 2.0, 3.0
+KEEP_WARM_MODE_NAMES = ("off", "coolant", "catalyst", "pre_cs")
+"""Values of ``engine_keep_warm_mode`` (§5.2 engine keep-warm command, kernel ``_keep_warm``):
+off (the §3.4 rules alone); coolant (a run starts at the cold-start threshold
+``T_cold_start_degC`` and ends at ``T_keep_warm_off_degC``: no cold start, Table 5.3
+Baseline); catalyst (one run in the window before the charge-sustaining switch while the
+catalyst is below light-off, ending once it is ``keep_warm_band_K`` above it: the coolant
+may fall below the cold-start threshold, Table 5.3 Improved); pre_cs (one run in that
+window ending with the coolant ``keep_warm_band_K`` above the cold-start threshold: the
+coolant just above its threshold before CS starts)."""
+
+KEEP_WARM_PARAMETERS: tuple[Parameter, ...] = (
+    Parameter("engine_keep_warm_mode", KEEP_WARM_OFF, "-", 0.0, 3.0, vary=False,
+              description="engine keep-warm command (§5.2): 0 off, 1 coolant, 2 catalyst, 3 pre-CS coolant "
+                          "(KEEP_WARM_MODE_NAMES); runs at any ambient, in CD mode, vehicle on"),
+    Parameter("T_keep_warm_off_degC", 65.0, "degC", 20.0, 120.0, vary=False,
+              description="coolant temperature ending a coolant-rule keep-warm run (mode 1; P1 of Table 5.1)"),
+    Parameter("keep_warm_band_K", 2.0, "K", 0.0, 50.0, vary=False,
+              description="margin above light-off (mode 2) or above the cold-start threshold (mode 3) "
+                          "ending a pre-CS keep-warm run"),
+    Parameter("soc_keep_warm_window", 0.02, "-", 0.0, 1.0, vary=False,
+              description="modes 2 and 3: the pre-CS run may start once SOC <= soc_cs + this"),
+)
+"""Parameters of the §5.2 engine keep-warm command (after every other slot: the existing
+slot numbers do not move; the default mode 0 leaves every result bit-identical)."""
 
 _all = list(NODE_CAPACITIES)
 for _e in BUILTIN_EFFECTS:
     _all.extend(p for p in _e.parameters if p not in _all)  # an area may serve two effects
 _all.extend(CONTROL_PARAMETERS)
 _all.extend(CATALYST_HEATUP_PARAMETERS)
+_all.extend(KEEP_WARM_PARAMETERS)
 ALL_PARAMETERS = ParameterSet(tuple(_all))
 """Every built-in parameter with its default (truth-like) value, in kernel slot order."""
 PARAM_NAMES: tuple[str, ...] = tuple(ALL_PARAMETERS)
@@ -80,8 +107,10 @@ NODE_STATE = {
 # controller memory (per batch member)
 MEMORY_NAMES: tuple[str, ...] = (
     "heat_mode", "engine_on_prev", "t_since_start_s", "catalyst_start_degC", "catalyst_lit",
-    "cs_mode", "battery_heater_on", "tau_offset_s",
+    "cs_mode", "battery_heater_on", "tau_offset_s", "keep_warm_state",
 )
+"""``keep_warm_state``: 0 no keep-warm run, 1 a run is on, 2 the one pre-CS run is done
+(modes 2 and 3 of ``engine_keep_warm_mode``)."""
 MIDX = {n: i for i, n in enumerate(MEMORY_NAMES)}
 
 OUTPUT_NAMES: tuple[str, ...] = STATE_NAMES + DERIVED_NAMES
