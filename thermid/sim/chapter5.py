@@ -1,6 +1,6 @@
 """The Chapter 5 result documents that ``thermid optimize`` and ``thermid montecarlo`` write
-and the report reads (it computes nothing): Tables 5.2 and 5.4, the series of Figs. 5.4,
-5.5, 5.7 and 5.8, promised vs delivered savings, and the §5.3 distributions.
+and the report reads (it computes nothing): Tables 5.2, 5.3 and 5.4, the series of Figs.
+5.4-5.8, promised vs delivered savings, and the §5.3 distributions.
 
 Every number a document holds comes from :mod:`thermid.sim.calibration` and
 :mod:`thermid.sim.montecarlo`; the thesis's own figures sit beside them under
@@ -21,6 +21,7 @@ from thermid.sim.calibration import (
     optimise,
     promised_vs_delivered,
 )
+from thermid.sim.layout import KEEP_WARM_CATALYST, KEEP_WARM_COOLANT, KEEP_WARM_MODE_NAMES, KEEP_WARM_PRE_CS
 from thermid.sim.model import VehicleModel
 from thermid.sim.montecarlo import MonteCarloResult
 from thermid.sim.trip import TripConditions, simulate_trip
@@ -32,12 +33,37 @@ THESIS_REFERENCE: dict = {
     "table_5_2": {"Baseline": {"heater_MJ": 3.8, "fuel_MJ": 29.9, "hvac_MJ": 33.7, "engine_on_events": 4},
                   "Optimal": {"heater_MJ": 4.2, "fuel_MJ": 24.8, "hvac_MJ": 29.0, "engine_on_events": 1,
                               "delta_hvac_percent": -14.0}},
+    "table_5_3": {"Baseline": {"fuel_MJ": 13.8, "engine_on_events": 3, "fuel_penalties": 0},
+                  "Improved": {"fuel_MJ": 12.2, "engine_on_events": 2, "fuel_penalties": 1,
+                               "delta_fuel_percent_printed": -1.2, "delta_fuel_percent_from_MJ": -11.6}},
     "table_5_4": {"delta_total_percent": -24.3},
     "section_5_3": {"integrated_mean_total_saving_percent": 3.0, "integrated_max_total_saving_percent": 9.0,
                     "integrated_mean_hvac_saving_percent": 6.0, "integrated_max_hvac_saving_percent": 16.0,
                     "coordinated_mean_total_saving_percent": 14.0},
 }
-"""Numbers quoted from the thesis text (Tables 5.2, 5.4 and §5.3) [MJ, %, events]."""
+"""Numbers quoted from the thesis text (Tables 5.2-5.4 and §5.3) [MJ, %, events]. Table 5.3
+prints -1.2 % beside 13.8 -> 12.2 MJ; the MJ give (12.2 - 13.8) / 13.8 = -11.6 %, so the
+printed figure has lost a digit (``delta_fuel_percent_from_MJ`` is the reference)."""
+
+TABLE_5_3_CONDITIONS = TripConditions(ambient_temp_degC=22.0, warm_start=True, warm_powertrain=True,
+                                      initial_soc=0.91, duration_s=7800.0)
+"""The §5.2 example of Fig. 5.6 / Table 5.3: warm ambient 22 degC, warmed-up vehicle (cabin at
+the set-point, coolant 70 degC, catalyst 350 degC), full battery (SOC 0.91, the thesis's
+full charge of §5.2.1), repeated MTUDC of 7,800 s: charge-depleting until the SOC reaches
+``soc_cs`` at about 7,100 s, charge-sustaining for the rest (CS before the trip ends)."""
+
+TABLE_5_3_CASES: tuple[tuple[str, float, str], ...] = (
+    ("Baseline", KEEP_WARM_COOLANT, "engine on as the coolant comes down to the cold-start threshold "
+                 "(49 degC + 2 K) until 65 degC: no cold start"),
+    ("Improved", KEEP_WARM_CATALYST, "catalyst light-off primary: one run before CS, coolant allowed below 49 degC"),
+    ("Pre-CS", KEEP_WARM_PRE_CS, "one run before CS leaving the coolant just above 49 degC"),
+)
+"""Cases of Table 5.3: name, ``engine_keep_warm_mode`` and description (the third is the
+thesis's closing remark, "engine coolant just above its lower temperature threshold before
+the start of CS mode")."""
+
+FIG_5_6_CHANNELS = ("engine_on", "coolant_temp_degC", "catalyst_temp_degC", "soc_frac", "fuel_penalty_factor")
+"""Channels of Fig. 5.6 (engine status, coolant and catalyst temperatures, SOC)."""
 
 SERIES_CHANNELS = ("cabin_air_temp_degC", "coolant_temp_degC", "catalyst_temp_degC", "heater_power_W",
                    "engine_on", "fuel_penalty_factor")
@@ -49,11 +75,82 @@ def trip_series(model: VehicleModel, cond: TripConditions, P: Mapping[str, float
     """Decimated time series of one trip with thresholds ``P`` [degC]: ``time_s`` [s] and
     :data:`SERIES_CHANNELS` (units in the names; ``engine_on`` 0/1)."""
     tab = simulate_trip(cond, model=model, params=dict(P)).table
-    step = max(1, int(round(every_s / cond.dt_s)))
+    return _decimate(tab, SERIES_CHANNELS, max(1, int(round(every_s / cond.dt_s))))
+
+
+def _decimate(tab, channels: Sequence[str], step: int) -> dict[str, list[float]]:
+    """Every ``step``-th row of ``time_s`` and ``channels`` of a trip table, as lists."""
     out = {"time_s": [float(x) for x in tab["time_s"].to_numpy()[::step]]}
-    for c in SERIES_CHANNELS:
+    for c in channels:
         out[c] = [float(x) for x in np.asarray(tab[c].to_numpy()[::step], dtype=float)]
     return out
+
+
+def engine_starts(engine_on: np.ndarray) -> np.ndarray:
+    """Sample indices where the engine starts (0/1 status ``engine_on``; a trip that begins
+    with the engine on starts at 0)."""
+    e = np.asarray(engine_on, dtype=float) > 0.5
+    return np.flatnonzero(e & ~np.r_[False, e[:-1]])
+
+
+def keep_warm_case(model: VehicleModel, cond: TripConditions, mode: float, P: Mapping[str, float] = BASELINE_P,
+                   every_s: float = 10.0) -> tuple[dict, dict[str, list[float]]]:
+    """One Table 5.3 row and its Fig. 5.6 series: the trip ``cond`` with the §5.2 keep-warm
+    command ``mode`` (``engine_keep_warm_mode``) and thresholds ``P`` [degC].
+
+    The row counts engine starts before the CD -> CS switch (the first sample with SOC at
+    or below ``soc_cs``; thermal conditioning, since CD needs no engine for traction here),
+    the thesis-style count (those plus one for the CS operation, which the thesis counts
+    as one engine-on), and the starts that incur the cold-start (coolant below
+    ``T_cold_start_degC``) or light-off (catalyst below ``T_light_off_degC``) penalty.
+    Fuel [MJ] (LHV), total vehicle energy [MJ], penalty times [s]."""
+    res = simulate_trip(cond, model=model, params={**dict(P), "engine_keep_warm_mode": float(mode)})
+    tab = res.table
+    par = model.parameters
+    soc = tab["soc_frac"].to_numpy()
+    below = np.flatnonzero(soc <= par["soc_cs"].value)
+    k_cs = int(below[0]) if below.size else len(soc)
+    on = tab["engine_on"].to_numpy() > 0.5
+    tc = tab["coolant_temp_degC"].to_numpy()
+    tcat = tab["catalyst_temp_degC"].to_numpy()
+    starts = engine_starts(on)
+    cold = tc[starts] < par["T_cold_start_degC"].value
+    unlit = tcat[starts] < par["T_light_off_degC"].value
+    cd = starts < k_cs
+    cs_reached = k_cs < len(soc)
+    e = res.energy
+    row = {"keep_warm_mode": KEEP_WARM_MODE_NAMES[int(mode)], "fuel_MJ": e["fuel_MJ"], "total_MJ": e["total_MJ"],
+           "cd_engine_starts": int(cd.sum()), "engine_on_events_thesis_count": int(cd.sum()) + int(cs_reached),
+           "engine_on_events": int(e["engine_on_events"]), "cs_start_s": float(tab["time_s"].to_numpy()[k_cs])
+           if cs_reached else None,
+           "cold_start_penalty_starts": int(cold.sum()), "cd_cold_start_penalty_starts": int((cold & cd).sum()),
+           "light_off_penalty_starts": int(unlit.sum()),
+           "cold_start_penalty_s": float(cond.dt_s * np.sum(on & (tc < par["T_cold_start_degC"].value))),
+           "light_off_penalty_s": float(cond.dt_s * np.sum(on & (tcat < par["T_light_off_degC"].value))),
+           "engine_on_time_s": e["engine_on_time_s"], "cabin_min_after_warmup_degC": e["cabin_min_after_warmup_degC"],
+           "cabin_max_after_warmup_degC": e["cabin_max_after_warmup_degC"]}
+    return row, _decimate(tab, FIG_5_6_CHANNELS, max(1, int(round(every_s / cond.dt_s))))
+
+
+def table_5_3(model: VehicleModel | None = None, cond: TripConditions | None = None,
+              P: Mapping[str, float] = BASELINE_P, every_s: float = 10.0) -> dict:
+    """Table 5.3 and the series of Fig. 5.6 (§5.2): the warm-ambient example run with each
+    keep-warm command of :data:`TABLE_5_3_CASES` on ``cond`` (default
+    :data:`TABLE_5_3_CONDITIONS`). Returns ``{"case", "rows", "series", "thesis"}``; each
+    row has the case's :func:`keep_warm_case` figures and ``delta_fuel_percent`` against the
+    Baseline [%]."""
+    model = model or VehicleModel()
+    cond = cond or TABLE_5_3_CONDITIONS
+    rows, series = [], {}
+    for name, mode, desc in TABLE_5_3_CASES:
+        row, ser = keep_warm_case(model, cond, mode, P, every_s)
+        rows.append({"case": name, "description": desc, **row})
+        series[name] = ser
+    base = rows[0]["fuel_MJ"]
+    for r in rows:
+        r["delta_fuel_percent"] = 100.0 * (r["fuel_MJ"] - base) / base
+    return {"case": _case(cond), "rows": rows, "series": series, "thesis": THESIS_REFERENCE["table_5_3"],
+            "soc_cs": model.parameters["soc_cs"].value}
 
 
 def _case(cond: TripConditions) -> dict:
@@ -81,7 +178,8 @@ def optimize_document(
     grid_n: int = 10,
     seed: int = 0,
 ) -> dict:
-    """§5.1 and §5.2 on one vehicle model: Table 5.2 (§5.1.1 trip), Table 5.4 (§5.2.1
+    """§5.1 and §5.2 on one vehicle model: Table 5.2 (§5.1.1 trip), Table 5.3 and Fig. 5.6
+    (the §5.2 warm-ambient keep-warm example, :func:`table_5_3`), Table 5.4 (§5.2.1
     Cases A/B), the series of Figs. 5.4/5.5/5.7/5.8, and with ``truth_model`` the
     promised vs delivered savings of each recommendation. JSON-ready."""
     c51 = cond_integrated or TripConditions()
@@ -102,6 +200,7 @@ def optimize_document(
                         "series": {"case_a": trip_series(model, c52, BASELINE_P),
                                    "case_b": trip_series(model, c52, cc.case_b.best_P)}},
     }
+    doc["warm_example"] = table_5_3(model)
     if truth_model is not None:
         checks = [promised_vs_delivered(r51, c51, truth_model, case="§5.1.1 integrated"),
                   promised_vs_delivered(cc.integrated, c52, truth_model, case="§5.2.1 integrated"),
@@ -135,5 +234,6 @@ def spec_conditions(base: TripConditions, **changes) -> TripConditions:
     return replace(base, **{k: v for k, v in changes.items() if v is not None})
 
 
-__all__ = ["KIND_MONTECARLO", "KIND_OPTIMIZE", "SERIES_CHANNELS", "THESIS_REFERENCE", "montecarlo_document",
-           "optimize_document", "promise_rows", "spec_conditions", "trip_series"]
+__all__ = ["FIG_5_6_CHANNELS", "KIND_MONTECARLO", "KIND_OPTIMIZE", "SERIES_CHANNELS", "TABLE_5_3_CASES",
+           "TABLE_5_3_CONDITIONS", "THESIS_REFERENCE", "engine_starts", "keep_warm_case", "montecarlo_document",
+           "optimize_document", "promise_rows", "spec_conditions", "table_5_3", "trip_series"]

@@ -306,8 +306,9 @@ def _keep_warm(kw_mode, state, tc, tcat, soc, cs, von, t_cs, t_off, t_lo, band, 
 
     Acts in charge-depleting operation with the vehicle on, at any ambient (the §3.4
     assist rules act only below 35 degF). ``kw_mode`` (``engine_keep_warm_mode``): 1
-    coolant: a run starts when the coolant ``tc`` [degC] reaches the cold-start threshold
-    ``t_cs`` and lasts until ``t_off`` (no engine start ever sees a cold coolant); 2
+    coolant: a run starts when the coolant ``tc`` [degC] comes down to ``band`` [K] above
+    the cold-start threshold ``t_cs`` and lasts until ``t_off`` (no engine start sees a
+    coolant below ``t_cs``); 2
     catalyst: one run once ``soc`` <= ``soc_cs`` + ``window`` while the catalyst ``tcat``
     is below light-off ``t_lo``, until ``t_lo`` + ``band`` (the coolant may go cold: a
     cold-start penalty); 3 pre-CS: one run in the same window until the coolant is
@@ -318,7 +319,7 @@ def _keep_warm(kw_mode, state, tc, tcat, soc, cs, von, t_cs, t_off, t_lo, band, 
     running = state == 1.0
     idle = state == 0.0
     pre = soc <= soc_cs + window
-    on1 = (tc < t_off) if running else (tc <= t_cs)
+    on1 = (tc < t_off) if running else (tc <= t_cs + band)
     on2 = (tcat < t_lo + band) if running else (idle & pre & (tcat < t_lo))
     on3 = (tc < t_cs + band) if running else (idle & pre & (tc < t_cs + band))
     on = on1 if kw_mode == 1.0 else (on2 if kw_mode == 2.0 else (on3 & (kw_mode == 3.0)))

@@ -11,7 +11,7 @@ KEEP_WARM_OFF, KEEP_WARM_COOLANT, KEEP_WARM_CATALYST, KEEP_WARM_PRE_CS = 0.0, 1.
 KEEP_WARM_MODE_NAMES = ("off", "coolant", "catalyst", "pre_cs")
 """Values of ``engine_keep_warm_mode`` (§5.2 engine keep-warm command, kernel ``_keep_warm``):
 off (the §3.4 rules alone); coolant (a run starts at the cold-start threshold
-``T_cold_start_degC`` and ends at ``T_keep_warm_off_degC``: no cold start, Table 5.3
+``T_cold_start_degC`` + ``keep_warm_band_K`` and ends at ``T_keep_warm_off_degC``: no cold start, Table 5.3
 Baseline); catalyst (one run in the window before the charge-sustaining switch while the
 catalyst is below light-off, ending once it is ``keep_warm_band_K`` above it: the coolant
 may fall below the cold-start threshold, Table 5.3 Improved); pre_cs (one run in that
@@ -25,8 +25,8 @@ KEEP_WARM_PARAMETERS: tuple[Parameter, ...] = (
     Parameter("T_keep_warm_off_degC", 65.0, "degC", 20.0, 120.0, vary=False,
               description="coolant temperature ending a coolant-rule keep-warm run (mode 1; P1 of Table 5.1)"),
     Parameter("keep_warm_band_K", 2.0, "K", 0.0, 50.0, vary=False,
-              description="margin above light-off (mode 2) or above the cold-start threshold (mode 3) "
-                          "ending a pre-CS keep-warm run"),
+              description="margin above the cold-start threshold where a coolant-rule run starts (mode 1) "
+                          "or a pre-CS run ends (mode 3), above light-off where a catalyst run ends (mode 2)"),
     Parameter("soc_keep_warm_window", 0.02, "-", 0.0, 1.0, vary=False,
               description="modes 2 and 3: the pre-CS run may start once SOC <= soc_cs + this"),
 )
