@@ -88,7 +88,8 @@ stages:
         - results/diagnosis/${key}.json:
             cache: false
   optimize:
-    # §5.1 / §5.2 on every vehicle's fitted model; recommendations replayed on the truth vehicle
+    # §5.1 / §5.2 on every vehicle's fitted model (Tables 5.2, 5.3, 5.4; Figs. 5.4-5.8);
+    # recommendations replayed on the truth vehicle
     cmd: thermid optimize --fits results/fits --out results/chapter5/optimize.json ${optimize}
     deps:
       - results/fits

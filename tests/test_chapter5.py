@@ -201,6 +201,7 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--out", str(tmp_path / "c5" / "optimize.json")])
     assert r.exit_code == 0, r.output
     assert "V07 §5.1.1: P1/P2/P3" in r.output and "(thesis -14 %)" in r.output
+    out_opt = r.output
     r = run.invoke(app, ["montecarlo", "--n", "4", "--grid-n", "3", "--fits", str(fits), "--vehicle", "V07",
                          "--chunk-size", "2", "--out", str(tmp_path / "c5" / "montecarlo.json")])
     assert r.exit_code == 0, r.output
@@ -218,8 +219,11 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     assert sec["table54_thesis"] == "-24.3" and len(sec["promise"]) == 3
     assert [m["strategy"] for m in sec["mc"]] == ["integrated", "coordinated"]
     figs = rc5.figures(inp)
-    assert [f.thesis for f in figs] == ["Fig. 5.4", "Fig. 5.5", "Fig. 5.7", "Fig. 5.8", "Fig. 5.10", "Fig. 5.11",
-                                        "Fig. 5.12"]
+    assert [f.thesis for f in figs] == ["Fig. 5.4", "Fig. 5.5", "Fig. 5.6", "Fig. 5.7", "Fig. 5.8", "Fig. 5.10",
+                                        "Fig. 5.11", "Fig. 5.12"]
+    assert [r["case"] for r in sec["table53"]] == ["Baseline", "Improved", "Pre-CS"]
+    assert sec["table53"][0]["fuel_t"] == "13.8" and sec["table53"][1]["dfuel_t"] == "-11.6"
+    assert "§5.2 Table 5.3 (22 degC keep-warm example): fuel" in out_opt and "(thesis 3 -> 2)" in out_opt
     assert all(f.caption.startswith("Regenerates Fig. 5.") for f in figs)
     assert figs[0].svg() == rc5.fig_5_4(v).svg()  # deterministic
     assert rc5.section(ReportInputs(results=tmp_path, lake=tmp_path))["present"] is False

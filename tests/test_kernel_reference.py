@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from thermid.sim import kernel as K
-from thermid.sim.layout import SUMMARY_NAMES
+from thermid.sim.layout import MIDX, SUMMARY_NAMES
 from thermid.sim.model import VehicleModel
 from thermid.sim.trip import (
     TripConditions,
@@ -64,7 +64,7 @@ def test_batch_runs_in_lane_blocks():
     U = np.stack([model._input_matrix(t)[0] for t in tables])
     S = np.concatenate([model.initial_state(U[i], inits[i], N_SETS) for i in range(2)])
     trip = np.repeat(np.arange(2), N_SETS)
-    M = np.zeros((2 * N_SETS, 8))
+    M = np.zeros((2 * N_SETS, len(MIDX)))
     M[:, 0] = -1.0
     order, bounds = K._sharing_units(S, M, P, np.zeros((2 * N_SETS, 13)), trip, 2)
     shared, shared_bounds, lane_mem, lane_bounds = K._lane_blocks(order, bounds, trip)
@@ -100,6 +100,29 @@ def test_lane_blocks_equal_the_per_member_path(batch):
         same_mode = np.array_equal(lanes[t][:, SUMMARY_NAMES.index("engine_on_events")],
                                    rec.summary[:, SUMMARY_NAMES.index("engine_on_events")])
         assert same_mode
+
+
+def test_keep_warm_command_lane_blocks_equal_the_per_member_path():
+    """The §5.2 keep-warm command (every mode, members that share nothing) in lane blocks
+    against the per-member path to 1e-12, on a 22 degC trip that starts near the coolant
+    threshold and the CS switch so that every rule acts."""
+    model = VehicleModel()
+    cond = TripConditions(ambient_temp_degC=22.0, warm_start=True, initial_soc=0.195, duration_s=float(N_STEPS))
+    cols = {k: v for k, v in trip_input_arrays(cond).items() if k not in ("time_s", "ghi_W_m2")}
+    init = {**initial_states(cond), "coolant_temp_degC": 52.0}
+    rng = np.random.default_rng(5)
+    n = 20
+    params = {"engine_keep_warm_mode": np.arange(n) % 4 * 1.0, "C_cool": model.parameters["C_cool"].value
+              * rng.uniform(0.8, 1.2, n), "C_cat": model.parameters["C_cat"].value * rng.uniform(0.8, 1.2, n)}
+    lanes = model.simulate_trips([cols], params=params, initial=[init])[0]
+    rec = model.simulate(cols, params=params, initial=init, record=True)
+    np.testing.assert_allclose(lanes, rec.summary, rtol=1e-12, atol=1e-9)
+    eng = rec.output("engine_on")
+    soc = rec.output("soc_frac")
+    cs = soc <= model.parameters["soc_cs"].value
+    for b in range(n):
+        cd_on = eng[b][~np.maximum.accumulate(cs[b])] > 0.5
+        assert cd_on.any() == (params["engine_keep_warm_mode"][b] > 0.0)  # CD engine runs only by the command
 
 
 def test_trip_input_arrays_are_the_table_and_fresh_per_call():

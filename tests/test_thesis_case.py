@@ -125,3 +125,66 @@ def test_continuous_optimiser_is_seeded_and_feasible():
     p = r1.best_P
     assert p["P1_degC"] > p["P2_degC"] > p["P3_degC"]
     assert np.isfinite(r1.total_saving_percent) and r1.total_saving_percent > 5.0
+
+
+# Table 5.3 (§5.2, Fig. 5.6): fuel [MJ], engine-on events, cold-start penalties; Δ fuel from the MJ
+TABLE_5_3 = {"baseline": {"fuel_MJ": 13.8, "engine_on_events": 3, "penalties": 0},
+             "improved": {"fuel_MJ": 12.2, "engine_on_events": 2, "penalties": 1}}
+TABLE_5_3_DELTA_FUEL_PERCENT = 100.0 * (12.2 - 13.8) / 13.8  # -11.6 %; the table prints -1.2 (a lost digit)
+DELTA_FUEL_TOL_PP = 1.0  # Δ fuel within 1 percentage point of the thesis's
+# documented deviations (docs/thesis_reconciliation.md §4): the absolute MJ depend on the trip
+# length the thesis does not give (thermid: 7,800 s, CS from ~7,100 s), and thermid's CD phase
+# from SOC 0.91 is long enough for three coolant cool-downs to the threshold, the thesis's for two
+
+
+@pytest.fixture(scope="module")
+def table_5_3_doc():
+    from thermid.sim.chapter5 import table_5_3
+
+    return table_5_3()
+
+
+def test_table_5_3_catalyst_rule_saves_the_thesis_fuel_share(table_5_3_doc):
+    base, imp, pre = table_5_3_doc["rows"]
+    assert (base["keep_warm_mode"], imp["keep_warm_mode"], pre["keep_warm_mode"]) == ("coolant", "catalyst", "pre_cs")
+    assert imp["delta_fuel_percent"] == pytest.approx(TABLE_5_3_DELTA_FUEL_PERCENT, abs=DELTA_FUEL_TOL_PP)
+    assert TABLE_5_3_DELTA_FUEL_PERCENT == pytest.approx(-11.594, abs=1e-3)
+    # events as the thesis counts them: the improved case's 2 (one CD run + CS) exactly,
+    # the baseline one more than the thesis's 3 (a third cool-down in thermid's longer CD)
+    assert imp["engine_on_events_thesis_count"] == TABLE_5_3["improved"]["engine_on_events"]
+    assert base["engine_on_events_thesis_count"] == TABLE_5_3["baseline"]["engine_on_events"] + 1
+    assert base["cd_engine_starts"] - imp["cd_engine_starts"] == 2
+    # fuel penalties during CD: none with the coolant rule, one cold start with the catalyst rule
+    assert base["cd_cold_start_penalty_starts"] == TABLE_5_3["baseline"]["penalties"]
+    assert imp["cd_cold_start_penalty_starts"] == TABLE_5_3["improved"]["penalties"]
+    assert base["cold_start_penalty_s"] == 0.0 and imp["cold_start_penalty_s"] > 0.0
+    # the pre-CS command: one shorter run, fuel below the baseline's
+    assert pre["cd_engine_starts"] == 1 and pre["delta_fuel_percent"] < -5.0
+    # every case reaches CS before the trip ends, comfort kept (warm ambient, set-point 22 degC)
+    for r in (base, imp, pre):
+        assert 6500.0 < r["cs_start_s"] < 7800.0
+        assert 21.0 < r["cabin_min_after_warmup_degC"] <= r["cabin_max_after_warmup_degC"] < 23.0
+
+
+def test_fig_5_6_series_show_the_rule(table_5_3_doc):
+    s = table_5_3_doc["series"]["Baseline"]
+    t = np.asarray(s["time_s"])
+    tc = np.asarray(s["coolant_temp_degC"])
+    on = np.asarray(s["engine_on"]) > 0.5
+    cd = t < table_5_3_doc["rows"][0]["cs_start_s"]
+    # CD: the coolant never falls below the cold-start threshold, the engine runs at 22 degC ambient
+    assert tc[cd].min() > 49.0 and on[cd].any()
+    assert table_5_3_doc["case"]["ambient_temp_degC"] == 22.0
+    imp = table_5_3_doc["series"]["Improved"]
+    assert np.asarray(imp["coolant_temp_degC"])[cd].min() < 49.0
+    assert set(s) == {"time_s", "engine_on", "coolant_temp_degC", "catalyst_temp_degC", "soc_frac",
+                      "fuel_penalty_factor"}
+
+
+def test_keep_warm_off_is_the_default_and_changes_nothing():
+    """engine_keep_warm_mode defaults to off: a trip is bit-identical with and without it."""
+    cond = TripConditions(ambient_temp_degC=22.0, warm_start=True, duration_s=1200.0)
+    a = simulate_trip(cond).table
+    b = simulate_trip(cond, params={"engine_keep_warm_mode": 0.0}).table
+    assert ALL_PARAMETERS["engine_keep_warm_mode"].value == 0.0
+    assert a.equals(b)

@@ -63,7 +63,8 @@ def register(app: typer.Typer) -> None:
         fleet_seed: int = typer.Option(0, "--fleet-seed", help="fleet seed of the truth vehicles"),
         out: Path = typer.Option(Path("results/chapter5/optimize.json"), help="output JSON"),
     ) -> None:
-        """§5.1 P1/P2/P3 optimum (Table 5.2) and §5.2 Cases A/B (Table 5.4) per vehicle."""
+        """§5.1 P1/P2/P3 optimum (Table 5.2), the §5.2 keep-warm example (Table 5.3, Fig. 5.6) and
+        §5.2.1 Cases A/B (Table 5.4) per vehicle."""
         from thermid.ident.results import write_json_atomic
         from thermid.sim.chapter5 import optimize_document, promise_rows
         from thermid.sim.trip import TripConditions
@@ -84,6 +85,13 @@ def register(app: typer.Typer) -> None:
                 f"{r['hvac_saving_percent']:+.1f} % (thesis -14 %), events {r['baseline']['engine_on_events']} -> "
                 f"{r['best']['engine_on_events']}; §5.2.1 Case B total "
                 f"{d['coordinated']['table_5_4'][-1]['delta_total_percent']:+.1f} % (thesis -24.3 %)")
+            w = d["warm_example"]["rows"]
+            console.print(
+                f"  §5.2 Table 5.3 (22 degC keep-warm example): fuel {w[0]['fuel_MJ']:.1f} -> {w[1]['fuel_MJ']:.1f} MJ "
+                f"({w[1]['delta_fuel_percent']:+.1f} %; thesis 13.8 -> 12.2 MJ, -11.6 %), engine-on events "
+                f"{w[0]['engine_on_events_thesis_count']} -> {w[1]['engine_on_events_thesis_count']} (thesis 3 -> 2), "
+                f"CD cold-start penalties {w[1]['cd_cold_start_penalty_starts']} (thesis 1); pre-CS "
+                f"{w[2]['fuel_MJ']:.1f} MJ")
         rows = promise_rows(docs)
         for row in rows:
             flag = " [red]FLAG[/red]" if row["flagged"] else ""

@@ -1,4 +1,4 @@
-"""Report section for thesis Chapter 5: Tables 5.2 and 5.4, Figs. 5.4, 5.5, 5.7, 5.8,
+"""Report section for thesis Chapter 5: Tables 5.2, 5.3 and 5.4, Figs. 5.4-5.8,
 5.11 and 5.12, promised vs delivered savings and the Monte Carlo modes.
 
 Also Fig. 5.10 (the ambient sample). Reads the JSONs ``thermid optimize`` (``results/chapter5/optimize.json``) and ``thermid
@@ -65,6 +65,39 @@ def fig_5_5(vdoc: Mapping[str, Any]) -> ReportFigure:
                         "Regenerates Fig. 5.5: cabin electric heater power and engine coolant temperature of the "
                         f"baseline and of the optimum P1/P2/P3 = {P['P1_degC']:.1f}/{P['P2_degC']:.1f}/"
                         f"{P['P3_degC']:.1f} °C.", "chapter5", fig)
+
+
+def fig_5_6(vdoc: Mapping[str, Any]) -> ReportFigure:
+    """Fig. 5.6: the §5.2 warm-ambient example, engine status, coolant and catalyst
+    temperatures and SOC (CD -> CS switch) under each keep-warm command of Table 5.3."""
+    w = vdoc["warm_example"]
+    fig, axs = plt.subplots(4, 1, figsize=(7.0, 7.0), sharex=True)
+    for j, r in enumerate(w["rows"]):
+        s = w["series"][r["case"]]
+        t = _minutes(s)
+        lab = f"{r['case']} ({r['keep_warm_mode']})"
+        axs[0].step(t, np.asarray(s["engine_on"]) + 1.2 * j, where="post", label=lab)
+        axs[1].plot(t, s["coolant_temp_degC"], label=lab)
+        axs[2].plot(t, s["catalyst_temp_degC"], label=lab)
+        axs[3].plot(t, s["soc_frac"], label=lab)
+        if r["cs_start_s"] is not None:
+            for a in axs:
+                a.axvline(r["cs_start_s"] / 60.0, color=f"C{j}", lw=0.6, ls="--")
+    axs[0].set_ylabel("engine on [-]\n(offset per case)")
+    axs[0].legend(fontsize=7, loc="upper left")
+    axs[1].axhline(49.0, color="grey", lw=0.8, ls=":")
+    axs[1].set_ylabel("coolant [°C]")
+    axs[2].axhline(300.0, color="grey", lw=0.8, ls=":")
+    axs[2].set_ylabel("catalyst [°C]")
+    axs[3].axhline(w["soc_cs"], color="grey", lw=0.8, ls=":")
+    axs[3].set_ylabel("SOC [-]")
+    axs[3].set_xlabel("time [min]")
+    c = w["case"]
+    return ReportFigure("fig-5-6", "Fig. 5.6", f"coordinated thermal management at {c['ambient_temp_degC']:.0f} °C, "
+                        f"{vdoc['vehicle']}",
+                        f"Regenerates Fig. 5.6: warm ambient {c['ambient_temp_degC']:.0f} °C, warmed-up vehicle, "
+                        f"SOC {c['initial_soc']:.2f}, {c['duration_s']:.0f} s of MTUDC; dashed lines: CD -> CS switch; "
+                        "dotted: cold-start threshold 49 °C, light-off 300 °C, CS SOC.", "chapter5", fig)
 
 
 def _case_fig(vdoc: Mapping[str, Any], key: str, num: str, title: str) -> ReportFigure:
@@ -142,7 +175,7 @@ def figures(inp: ReportInputs) -> list[ReportFigure]:
     opt = inp.extra.get(OPTIMIZE_JSON)
     v = _first_vehicle(opt) if opt else None
     if v is not None:
-        out += [fig_5_4(v), fig_5_5(v), fig_5_7(v), fig_5_8(v)]
+        out += [fig_5_4(v), fig_5_5(v)] + ([fig_5_6(v)] if "warm_example" in v else []) + [fig_5_7(v), fig_5_8(v)]
     mc = inp.extra.get(MONTECARLO_JSON)
     if mc:
         out.append(fig_5_10(mc))
@@ -160,7 +193,8 @@ def section(inp: ReportInputs) -> dict[str, Any]:
     """Template data of the Chapter 5 section: formatted rows, no computation."""
     opt = inp.extra.get(OPTIMIZE_JSON)
     mc = inp.extra.get(MONTECARLO_JSON)
-    out: dict[str, Any] = {"present": bool(opt or mc), "table52": [], "table54": [], "promise": [], "mc": []}
+    out: dict[str, Any] = {"present": bool(opt or mc), "table52": [], "table53": [], "table54": [], "promise": [],
+                           "mc": []}
     if opt:
         for v in opt.get("vehicles", []):
             ref = v["thesis"]["table_5_2"]
@@ -172,6 +206,18 @@ def section(inp: ReportInputs) -> dict[str, Any]:
                     "hvac_t": _f(t["hvac_MJ"], ".1f"), "dhvac": _f(r["delta_hvac_percent"], ".1f"),
                     "dhvac_t": _f(t.get("delta_hvac_percent", 0.0), ".0f"), "events": r["engine_on_events"],
                     "events_t": t["engine_on_events"], "total": _f(r["total_MJ"])})
+            w = v.get("warm_example")
+            for r in (w or {}).get("rows", []):
+                t = w["thesis"].get(r["case"], {})
+                out["table53"].append({
+                    "vehicle": v["vehicle"], "case": r["case"], "desc": r["description"],
+                    "fuel": _f(r["fuel_MJ"]), "fuel_t": _f(t.get("fuel_MJ"), ".1f"),
+                    "dfuel": _f(r["delta_fuel_percent"], ".1f"),
+                    "dfuel_t": _f(t["delta_fuel_percent_from_MJ"], ".1f") if "delta_fuel_percent_from_MJ" in t else "–",
+                    "events": r["engine_on_events_thesis_count"], "events_t": t.get("engine_on_events", "–"),
+                    "cd": r["cd_engine_starts"], "pen": r["cd_cold_start_penalty_starts"],
+                    "pen_t": t.get("fuel_penalties", "–"), "cs": _f(r["cs_start_s"], ".0f"),
+                    "pcs": _f(r["cold_start_penalty_s"], ".0f"), "pcat": _f(r["light_off_penalty_s"], ".0f")})
             for r in v["coordinated"]["table_5_4"]:
                 out["table54"].append({
                     "vehicle": v["vehicle"], "case": r["case"],
@@ -207,5 +253,5 @@ def section(inp: ReportInputs) -> dict[str, Any]:
     return out
 
 
-__all__ = ["MONTECARLO_JSON", "OPTIMIZE_JSON", "fig_5_4", "fig_5_5", "fig_5_7", "fig_5_8", "fig_5_10", "figures",
+__all__ = ["MONTECARLO_JSON", "OPTIMIZE_JSON", "fig_5_4", "fig_5_5", "fig_5_6", "fig_5_7", "fig_5_8", "fig_5_10", "figures",
            "section"]
