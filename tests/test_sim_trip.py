@@ -14,6 +14,7 @@ from thermid.sim.trip import (
     initial_states,
     simulate_trip,
     simulate_trip_batch,
+    trip_input_arrays,
     trip_inputs,
 )
 
@@ -188,3 +189,34 @@ def test_hot_trip_cools_without_heating():
     assert t["heater_loop_temp_degC"].max() <= 38.0 + 1e-9
     assert t["compressor_power_W"].mean() > 300.0
     assert t["supply_air_temp_degC"].iloc[600:].max() < 38.0
+
+
+def test_trip_powertrain_comes_from_the_vehicle_file(tmp_path, monkeypatch):
+    """TripConditions names its vehicle; the road load and powertrain are the
+    ``powertrain_parameters`` of that vehicle.yaml (equal to the dataclass defaults for the
+    Volt, so every result is unchanged); a vehicle file without the section is refused."""
+    from dataclasses import fields
+
+    from thermid.errors import ConfigError
+    from thermid.sim.powertrain import VOLT_GEN2, VehicleParams, vehicle_params
+
+    cond = TripConditions()
+    assert cond.vehicle == "volt_gen2" and cond.powertrain() == vehicle_params("volt_gen2") == VOLT_GEN2
+    assert {f.name for f in fields(VehicleParams)} - {"name"} == set(
+        vehicle_params("volt_gen2").__dict__) - {"name"}
+    own = VehicleParams(test_mass_kg=2000.0)
+    heavy = trip_input_arrays(TripConditions(vehicle=own, duration_s=300.0))["traction_battery_power_W"]
+    base = trip_input_arrays(TripConditions(duration_s=300.0))["traction_battery_power_W"]
+    assert heavy.max() > base.max() * 1.05
+    import shutil
+
+    from thermid.vehicles.spec import BUILTIN_VEHICLES_DIR, ENV_VEHICLES
+
+    folder = tmp_path / "no_powertrain_t"
+    shutil.copytree(BUILTIN_VEHICLES_DIR / "volt_gen2", folder)
+    text = (folder / "vehicle.yaml").read_text(encoding="utf-8")
+    text = text.split("\n# Road load and powertrain")[0].replace("name: volt_gen2", "name: no_powertrain_t")
+    (folder / "vehicle.yaml").write_text(text + "\n", encoding="utf-8")
+    monkeypatch.setenv(ENV_VEHICLES, str(tmp_path))
+    with pytest.raises(ConfigError, match=r"no_powertrain_t/vehicle.yaml: no powertrain_parameters section; add one"):
+        vehicle_params("no_powertrain_t")

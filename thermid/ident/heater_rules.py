@@ -55,7 +55,7 @@ from thermid.ident.results import SCHEMA_VERSION, FitResult, code_version
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.model import VehicleModel
 from thermid.sim.parameters import Parameter, ParameterSet
-from thermid.sim.powertrain import VOLT_GEN2, battery_power_W, traction_power_W
+from thermid.sim.powertrain import battery_power_W, traction_power_W, vehicle_params
 from thermid.sim.solar import sky_temperature_degC
 
 HEATER_SCENARIOS: tuple[str, ...] = ("cold_mtudc",)
@@ -327,9 +327,12 @@ def recover_heater_rules(days: Mapping[str, pd.DataFrame], *, seed: int = 0,
 
 
 # ----------------------------------------------------------------------------- energy
-def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: int = 1) -> pd.DataFrame:
+def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: int = 1,
+                 vehicle: str = "volt_gen2") -> pd.DataFrame:
     """Integrated-model inputs of a measured drive: ambient, speed, traction power from the
-    speed trace (road load of :mod:`thermid.sim.powertrain`), set-point, occupants."""
+    speed trace (road load of :mod:`thermid.sim.powertrain` with the powertrain parameters
+    of the vehicle file named ``vehicle``), set-point, occupants."""
+    veh = vehicle_params(vehicle)
     t = day_time_s(day)
     v = pd.to_numeric(day["vehicle_speed_m_s"], errors="coerce").fillna(0).clip(lower=0).to_numpy(float)
     a = np.gradient(v, t) if v.size > 1 else np.zeros_like(v)
@@ -339,7 +342,7 @@ def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: i
         "ambient_temp_degC": amb, "sky_temp_degC": sky_temperature_degC(amb), "vehicle_speed_m_s": v,
         "occupants": np.full(n, float(occupants)), "vehicle_on": np.ones(n),
         "setpoint_degC": np.full(n, float(setpoint_degC)),
-        "traction_battery_power_W": battery_power_W(traction_power_W(v, a, 0.0, VOLT_GEN2), VOLT_GEN2, aux_W=0.0),
+        "traction_battery_power_W": battery_power_W(traction_power_W(v, a, 0.0, veh), veh, aux_W=0.0),
     })
 
 

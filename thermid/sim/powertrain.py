@@ -24,10 +24,12 @@ class of vehicle and say so in their description.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import lru_cache
 
 import numpy as np
 
 from thermid.errors import ConfigError
+from thermid.vehicles.spec import DEFAULT_VEHICLE, load_vehicle
 
 GRAVITY_M_S2 = 9.80665
 """Standard gravity [m s^-2]."""
@@ -168,11 +170,30 @@ class VehicleParams:
         return self.battery_capacity_kWh * 3.6e6 * (self.soc_max - self.soc_min)
 
 
+@lru_cache(maxsize=32)
+def vehicle_params(vehicle: str = DEFAULT_VEHICLE) -> VehicleParams:
+    """Road load and powertrain parameters of the vehicle named ``vehicle`` (a folder of
+    ``thermid/vehicles/`` or of the vehicle search path), read from the
+    ``powertrain_parameters:`` section of its ``vehicle.yaml`` (read once per name).
+
+    Raises :class:`thermid.errors.ConfigError` naming the file when it has no such section."""
+    spec = load_vehicle(vehicle)
+    pp = spec.powertrain_parameters
+    if pp is None:
+        where = spec.folder / "vehicle.yaml" if spec.folder is not None else vehicle
+        raise ConfigError(f"{where}: no powertrain_parameters section; add one (every field of "
+                          "thermid.vehicles.spec.PowertrainParamsSpec, see vehicles/volt_gen2/vehicle.yaml) "
+                          "to simulate trips with this vehicle")
+    return VehicleParams(**pp.model_dump(), name=spec.name)
+
+
 VOLT_GEN2 = VehicleParams()
-"""Default parameters: Chevrolet Volt Gen II."""
+"""The dataclass defaults: the Chevrolet Volt Gen II of ``vehicles/volt_gen2/vehicle.yaml``
+(equal to ``vehicle_params("volt_gen2")``, tests/test_sim_trip.py); trips take theirs from
+the vehicle file they name (:class:`thermid.sim.trip.TripConditions`)."""
 
 VEHICLE_PARAMETERS: dict[str, VehicleParams] = {"volt_gen2": VOLT_GEN2}
-"""Named parameter sets, by vehicle model (folder name in ``thermid/vehicles/``)."""
+"""The dataclass default sets by vehicle name; :func:`vehicle_params` reads a vehicle file."""
 
 
 def interp(x: np.ndarray | float, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:

@@ -10,7 +10,7 @@ Carlo of §5.3) in the compiled kernel, all ambients in one multi-trip call
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -20,7 +20,7 @@ from thermid.errors import ConfigError
 from thermid.sim.cycles import DriveCycle, load_cycle
 from thermid.sim.layout import SUMMARY_NAMES, YIDX
 from thermid.sim.model import VehicleModel
-from thermid.sim.powertrain import VOLT_GEN2, VehicleParams, battery_power_W, traction_power_W
+from thermid.sim.powertrain import VehicleParams, battery_power_W, traction_power_W, vehicle_params
 from thermid.sim.solar import cabin_solar_inputs, sky_temperature_degC
 
 HOUGHTON = (47.1211, -88.5694)  # MTU APSRC, Houghton MI [deg]
@@ -51,6 +51,9 @@ class TripConditions:
     duration_s : trip length [s]: the cycle is cut or repeated to it
         (:meth:`~thermid.sim.cycles.DriveCycle.with_duration`); ``None`` = the whole cycle
     dt_s : time step [s]
+    vehicle : the vehicle driven: a vehicle name (folder of ``thermid/vehicles/`` or the
+        vehicle search path) whose ``vehicle.yaml`` gives the road load and powertrain
+        (``powertrain_parameters:``), or a :class:`~thermid.sim.powertrain.VehicleParams`
     """
 
     cycle: str | DriveCycle = "mtudc"
@@ -68,7 +71,12 @@ class TripConditions:
     warm_powertrain: bool = True
     duration_s: float | None = None
     dt_s: float = 1.0
-    vehicle: VehicleParams = field(default=VOLT_GEN2)
+    vehicle: str | VehicleParams = "volt_gen2"
+
+    def powertrain(self) -> VehicleParams:
+        """Road load and powertrain parameters of :attr:`vehicle` (from its vehicle file when
+        it is a name, :func:`thermid.sim.powertrain.vehicle_params`)."""
+        return self.vehicle if isinstance(self.vehicle, VehicleParams) else vehicle_params(self.vehicle)
 
     def drive_cycle(self) -> DriveCycle:
         if isinstance(self.cycle, str):
@@ -156,10 +164,10 @@ def trip_input_arrays(cond: TripConditions) -> dict[str, np.ndarray]:
     [degC], powers [W], speed [m/s]); new, writeable arrays on every call
     """
     if isinstance(cond.cycle, str):
-        t, v, p_trac = _named_cycle_drive(cond.cycle, float(cond.dt_s), cond.vehicle,
+        t, v, p_trac = _named_cycle_drive(cond.cycle, float(cond.dt_s), cond.powertrain(),
                                           _duration(cond.duration_s))
     else:
-        t, v, p_trac = _drive_arrays(cond.drive_cycle(), cond.vehicle)
+        t, v, p_trac = _drive_arrays(cond.drive_cycle(), cond.powertrain())
     ghi = np.broadcast_to(np.asarray(cond.ghi_W_m2, dtype=float), t.shape).copy()
     if np.any(ghi > 0):
         sol = cabin_solar_inputs(_time_index(cond, t), ghi, cond.latitude_deg, cond.longitude_deg,

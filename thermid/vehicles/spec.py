@@ -166,6 +166,35 @@ class ChannelsSpec(_Strict):
                                    "vehicle's days carry (weather station, thermocouples, ...)")
 
 
+class PowertrainParamsSpec(_Strict):
+    """Road load and powertrain data of the vehicle (``thermid.sim.powertrain.VehicleParams``,
+    field by field; each file cites its sources)."""
+
+    test_mass_kg: float = Field(gt=0, description="mass driven on a test: curb + driver + equipment [kg]")
+    curb_mass_kg: float = Field(gt=0, description="curb mass [kg]")
+    rotating_mass_factor: float = Field(ge=1, description="equivalent-mass factor of wheels, tyres, motors [-]")
+    drag_coefficient: float = Field(ge=0, description="aerodynamic drag coefficient Cd [-]")
+    frontal_area_m2: float = Field(gt=0, description="frontal area [m^2]")
+    air_density_kg_m3: float = Field(gt=0, description="air density for the drag force [kg m^-3]")
+    rolling_resistance_coeff: float = Field(ge=0, description="rolling-resistance coefficient at low speed [-]")
+    rolling_resistance_speed_coeff_s_m: float = Field(ge=0, description="speed term, c_rr = c0 + c1 v [s m^-1]")
+    wheel_radius_m: float = Field(gt=0, description="tyre rolling radius [m]")
+    drivetrain_efficiency: float = Field(gt=0, le=1, description="gearset and final drive, motor to wheels [-]")
+    motor_inverter_efficiency: float = Field(gt=0, le=1, description="motors with inverter, cycle average [-]")
+    regen_fraction: float = Field(ge=0, le=1, description="share of braking power regenerated [-]")
+    max_regen_power_W: float = Field(ge=0, description="regenerative charging limit at the battery [W]")
+    battery_capacity_kWh: float = Field(gt=0, description="nominal battery energy [kWh]")
+    battery_nominal_voltage_V: float = Field(gt=0, description="nominal pack voltage [V]")
+    soc_min: float = Field(ge=0, le=1, description="usable SOC window, low end [-]")
+    soc_max: float = Field(ge=0, le=1, description="usable SOC window, high end [-]")
+    aux_power_W: float = Field(ge=0, description="12 V accessory load [W]")
+    engine_max_power_W: float = Field(ge=0, description="engine rating (0 without an engine) [W]")
+    engine_displacement_L: float = Field(ge=0, description="engine displacement [L]")
+    idle_fuel_flow_kg_s: float = Field(ge=0, description="warm-engine fuel flow at zero output [kg s^-1]")
+    fuel_lhv_J_kg: float = Field(gt=0, description="fuel lower heating value [J kg^-1]")
+    fuel_density_kg_L: float = Field(gt=0, description="fuel density [kg L^-1]")
+
+
 class VehicleSpec(_Strict):
     """One vehicle: geometry, nodes, heaters, supply air, loads, priors and channels."""
 
@@ -181,6 +210,8 @@ class VehicleSpec(_Strict):
     parameters: dict[str, PriorSpec] = Field(default_factory=dict, description="parameter name "
                                              "-> prior value and bounds [parameter unit]")
     channels: ChannelsSpec = Field(default_factory=ChannelsSpec)
+    powertrain_parameters: PowertrainParamsSpec | None = Field(
+        default=None, description="road load and powertrain data (what a trip simulation drives with)")
     _folder: Path | None = PrivateAttr(default=None)
 
     @model_validator(mode="after")

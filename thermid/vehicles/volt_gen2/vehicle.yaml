@@ -69,3 +69,30 @@ channels:
     - heater_core_inlet_temp_degC
     - coolant_temp_degC
     - catalyst_temp_degC
+
+# Road load and powertrain (thermid.sim.powertrain.VehicleParams). Published: GM / EPA data
+# for the 2016-2019 Volt; typical: values of this vehicle class where nothing is published.
+powertrain_parameters:
+  test_mass_kg: 1755.0                    # curb 1,607 kg + driver and test equipment ~148 kg (EPA 3,875 lb class)
+  curb_mass_kg: 1607.0                    # published (3,543 lb)
+  rotating_mass_factor: 1.03              # typical: wheels, tyres and motors
+  drag_coefficient: 0.28                  # published
+  frontal_area_m2: 2.2                    # typical compact sedan (not published)
+  air_density_kg_m3: 1.2                  # air at ~20 degC
+  rolling_resistance_coeff: 0.0083        # typical low-rolling-resistance 215/55R17
+  rolling_resistance_speed_coeff_s_m: 4.0e-5  # typical: +0.0011 at 100 km/h
+  wheel_radius_m: 0.334                   # 215/55R17 rolling radius
+  drivetrain_efficiency: 0.90             # typical: gearset and final drive
+  motor_inverter_efficiency: 0.90         # typical: cycle average, either direction
+  regen_fraction: 0.6                     # typical share of braking regenerated
+  max_regen_power_W: 60000.0              # typical regenerative limit at the battery
+  battery_capacity_kWh: 18.4              # published
+  battery_nominal_voltage_V: 350.0        # 96 cells in series
+  soc_min: 0.15                           # usable window ~14 kWh
+  soc_max: 0.91                           # the thesis starts its MTUDC trips at 91 % (§5.1.1)
+  aux_power_W: 300.0                      # 12 V accessories (controllers, lights, pumps)
+  engine_max_power_W: 75000.0             # published: 1.5 L Atkinson, 101 hp
+  engine_displacement_L: 1.5              # published
+  idle_fuel_flow_kg_s: 1.2e-4             # typical warm 1.5 L at zero output (~0.58 L/h)
+  fuel_lhv_J_kg: 43420000.0               # thesis nomenclature Q_LHV = 43,420 kJ/kg
+  fuel_density_kg_L: 0.745                # E0-E10 pump fuel at ~15 degC
