@@ -9,11 +9,12 @@ figure that rests on a special case says so on its line. Measured in one run:
   parameter sets (cabin and coolant heat capacities, UA values, catalyst capacity, P1/P2/P3,
   seeded draws), one ``VehicleModel.simulate_trips`` call (input tables built beforehand,
   as the §5.3 user builds them once); no two members share a trajectory (checked). The
-  previous kernel (``bench/kernel_before.py``) runs the same arrays in the same run, its
-  answer compared first (1e-9 relative);
+  peer, in the same run on the same arrays: the same kernel without lane blocks
+  (``run_batch(..., lanes=False)``: every member on the per-member path, the kernel as it
+  was before lane blocks), its answer compared first (1e-9 relative);
 - ``sweep50k_s``: the shared sweep, 1000 P1/P2/P3 sets x 50 ambients, one
   ``simulate_trips`` call; rests on trajectory sharing (grid members follow one trajectory
-  until the §3.4 rules fork them); the previous kernel beside it;
+  until the §3.4 rules fork them; lane blocks play no part);
 - ``trip_api_ms``: one 45-minute MTUDC trip at -10 degC from ``TripConditions``:
   ``trip_input_arrays`` + ``VehicleModel.simulate`` (recorded time series), inputs built
   included; rests on the cycle cache (a bundled cycle is loaded once per process);
@@ -33,7 +34,8 @@ figure that rests on a special case says so on its line. Measured in one run:
   band), input building included; rests on trajectory sharing (the grid).
 
 Run from the checkout whose ``thermid`` is measured (``PYTHONPATH=.`` in a worktree; the
-header prints which one). The machine is shared: the header and footer print ``uptime``.
+header prints which one); ``--only mc50k`` (or sweep50k, trip_api, vs_solve_ivp, mc1000_grid,
+comma-separated) runs just those lines. The machine is shared: the header and footer print ``uptime``.
 Ends with ``mc50k_s=``, ``sweep50k_s=``, ``trip_api_ms=``, ``vs_solve_ivp=``, ``mc1000_grid_s=``.
 """
 
@@ -41,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 
 import numba
@@ -61,9 +62,6 @@ from thermid.sim.trip import (
     trip_input_arrays,
     trip_inputs,
 )
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import kernel_before as K_BEFORE  # noqa: E402  (the previous kernel, a copy kept beside this script)
 
 MC_SEED = 20260116
 N_TRIPS, N_SETS = 50, 1000
@@ -125,15 +123,16 @@ def kernel_arrays(model: VehicleModel, tables, inits, params) -> dict:
             "S": np.concatenate([model.initial_state(U, i, B) for U, i in zip(Us, inits, strict=True)])}
 
 
-def run_kernel(kern, a: dict) -> np.ndarray:
-    """Summaries of a multi-trip batch by ``kern.run_batch`` (summaries only)."""
+def run_kernel(a: dict, lanes: bool = True) -> np.ndarray:
+    """Summaries of a multi-trip batch by ``run_batch`` (summaries only; ``lanes=False``: the
+    per-member path for every member, the kernel before lane blocks)."""
     B = a["P"].shape[0]
     S = a["S"].copy()
     M = np.zeros((B, len(MIDX)))
     M[:, MIDX["heat_mode"]] = -1.0
     Y = np.zeros((B, len(SUMMARY_NAMES)))
-    kern.run_batch(S, M, a["P"], a["U"], a["F"], 1.0, 1, True, *a["tabs"], False,
-                   np.zeros((1, 1, len(STATE_NAMES) + len(DERIVED_NAMES))), Y, 900.0, trip=a["trip"])
+    K.run_batch(S, M, a["P"], a["U"], a["F"], 1.0, 1, True, *a["tabs"], False,
+                np.zeros((1, 1, len(STATE_NAMES) + len(DERIVED_NAMES))), Y, 900.0, trip=a["trip"], lanes=lanes)
     return Y
 
 
@@ -141,8 +140,8 @@ def check_close(name: str, new: np.ndarray, ref: np.ndarray, rtol: float = 1e-9)
     """Largest relative difference; raises when above ``rtol``."""
     rel = float(np.max(np.abs(new - ref) / np.maximum(np.abs(ref), 1e-6)))
     if not rel <= rtol:
-        raise SystemExit(f"bench/sim.py: {name}: the kernel and the previous kernel differ by {rel:.3g} relative "
-                         f"(> {rtol:g}); fix the kernel before timing it")
+        raise SystemExit(f"bench/sim.py: {name}: the lane blocks and the per-member path differ by {rel:.3g} "
+                         f"relative (> {rtol:g}); fix the kernel before timing it")
     return rel
 
 
@@ -252,9 +251,15 @@ def check_peer(x_ivp: np.ndarray, e_ivp: dict, x_k: np.ndarray, y_k: np.ndarray)
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs per figure (best is reported)")
-    ap.add_argument("--no-reference", action="store_true", help="skip the previous kernel's runs")
+    ap.add_argument("--no-reference", action="store_true", help="skip the per-member peer of mc50k")
     ap.add_argument("--no-mc-grid", action="store_true", help="skip mc1000_grid_s (about 20-60 s)")
+    ap.add_argument("--only", default="", help="comma-separated lines to run: " + ", ".join(LINES))
     args = ap.parse_args(argv)
+    only = {x.strip() for x in args.only.split(",") if x.strip()} or set(LINES)
+    if only - set(LINES):
+        ap.error(f"--only: unknown {sorted(only - set(LINES))}; choose from {', '.join(LINES)}")
+    if args.no_mc_grid:
+        only.discard("mc1000_grid")
     n = args.repeat
     print(f"thermid from {os.path.dirname(thermid.__file__)}; {numba.get_num_threads()} numba threads; {load()}")
     model = VehicleModel()
@@ -269,40 +274,58 @@ def main(argv: list[str] | None = None) -> None:
     model.simulate(cols, initial=init)
     mc = kernel_arrays(model, tables, inits, params)
     mc_small = kernel_arrays(model, tables[:2], inits[:2], small)
-    run_kernel(K, mc_small)
+    run_kernel(mc_small)
     if not args.no_reference:
-        run_kernel(K_BEFORE, mc_small)
+        run_kernel(mc_small, lanes=False)
     print(f"{'case':<58}{'best':>13} {'cpu (all threads)':>18}")
+    out: dict[str, str] = {}
 
     # mc50k_s: members that share nothing
-    units = distinct_members(model, mc)
-    if units != mc["P"].shape[0]:
-        raise SystemExit(f"bench/sim.py: mc50k batch has {units} work units for {mc['P'].shape[0]} members")
-    t_mc, c_mc, w_mc, Y_mc = timed(lambda: model.simulate_trips(tables, params=params, initial=inits), n)
-    line(f"mc50k: {N_TRIPS} trips x {N_SETS} sets, all distinct (simulate_trips)", t_mc, c_mc, w_mc)
-    if not args.no_reference:
-        Y_ref = run_kernel(K_BEFORE, mc)
-        rel = check_close("mc50k", Y_mc.reshape(-1, len(SUMMARY_NAMES)), Y_ref)
-        t_mo, c_mo, w_mo, _ = timed(lambda: run_kernel(K_BEFORE, mc), n)
-        line("mc50k, previous kernel (same arrays)", t_mo, c_mo, w_mo,
-             note=f"  -> {t_mo / t_mc:.2f}x wall, {c_mo / c_mc:.2f}x cpu; max rel. diff {rel:.1e}")
+    if "mc50k" in only:
+        units = distinct_members(model, mc)
+        if units != mc["P"].shape[0]:
+            raise SystemExit(f"bench/sim.py: mc50k batch has {units} work units for {mc['P'].shape[0]} members")
+        t_mc, c_mc, w_mc, Y_mc = timed(lambda: model.simulate_trips(tables, params=params, initial=inits), n)
+        line(f"mc50k: {N_TRIPS} trips x {N_SETS} sets, all distinct (simulate_trips)", t_mc, c_mc, w_mc)
+        out["mc50k_s"] = f"{t_mc:.3f}"
+        if not args.no_reference:
+            Y_ref = run_kernel(mc, lanes=False)
+            rel = check_close("mc50k", Y_mc.reshape(-1, len(SUMMARY_NAMES)), Y_ref)
+            t_mo, c_mo, w_mo, _ = timed(lambda: run_kernel(mc, lanes=False), n)
+            line("mc50k, per-member path (lanes=False, same arrays)", t_mo, c_mo, w_mo,
+                 note=f"  -> {t_mo / t_mc:.2f}x wall, {c_mo / c_mc:.2f}x cpu; max rel. diff {rel:.1e}")
+    if "sweep50k" in only:
+        t_sw = sweep_line(model, n)
+        out["sweep50k_s"] = f"{t_sw:.3f}"
+    if "trip_api" in only:
+        out["trip_api_ms"] = f"{api_lines(model, cond, n) * 1e3:.3f}"
+    if "vs_solve_ivp" in only:
+        t_member = t_mc / (N_TRIPS * N_SETS) if "mc50k" in only else None
+        out["vs_solve_ivp"] = f"{ivp_lines(model, cols, init, n, t_member):.1f}"
+    if "mc1000_grid" in only:
+        out["mc1000_grid_s"] = f"{grid_line(model):.2f}"
+    print(f"end: {load()}")
+    for k, v in out.items():
+        print(f"{k}={v}")
 
-    # sweep50k_s: the shared P-grid sweep
+
+LINES = ("mc50k", "sweep50k", "trip_api", "vs_solve_ivp", "mc1000_grid")
+"""The benchmark's lines (``--only``)."""
+
+
+def sweep_line(model: VehicleModel, n: int) -> float:
+    """``sweep50k_s``: the shared P-grid sweep (best wall time [s])."""
     grid = p_grid(n=10)
     ambients = np.random.default_rng(0).normal(0.1, 6.5, 50)  # §5.3: N(0.1 degC, 6.5 degC), 50 samples
     conds = [TripConditions(cycle="mtudc", ambient_temp_degC=float(ta)) for ta in ambients]
     s_tables, s_inits = [inputs_of(c) for c in conds], [initial_states(c) for c in conds]
-    t_sw, c_sw, w_sw, Y_sw = timed(lambda: model.simulate_trips(s_tables, params=grid, initial=s_inits), n)
+    t_sw, c_sw, w_sw, _ = timed(lambda: model.simulate_trips(s_tables, params=grid, initial=s_inits), n)
     line("sweep50k: 1000 P-sets x 50 ambients (simulate_trips)", t_sw, c_sw, w_sw, note="  [shared trajectories]")
-    if not args.no_reference:
-        sw = kernel_arrays(model, s_tables, s_inits, grid)
-        Y_ref = run_kernel(K_BEFORE, sw)
-        rel = check_close("sweep50k", Y_sw.reshape(-1, len(SUMMARY_NAMES)), Y_ref)
-        t_so, c_so, w_so, _ = timed(lambda: run_kernel(K_BEFORE, sw), n)
-        line("sweep50k, previous kernel (same arrays)", t_so, c_so, w_so,
-             note=f"  -> {t_so / t_sw:.2f}x wall; max rel. diff {rel:.1e}")
+    return t_sw
 
-    # trip_api_ms: one trip from TripConditions through the public API
+
+def api_lines(model: VehicleModel, cond: TripConditions, n: int) -> float:
+    """``trip_api_ms``: one trip from ``TripConditions`` through the public API (best wall [s])."""
     n_api = max(20, 10 * n)
     t_api, c_api, w_api, _ = timed(lambda: model.simulate(inputs_of(cond), initial=initial_states(cond)), n_api)
     line("one MTUDC trip: trip_input_arrays + VehicleModel.simulate", t_api, c_api, w_api, unit="ms",
@@ -312,8 +335,11 @@ def main(argv: list[str] | None = None) -> None:
     t_df, c_df, w_df, _ = timed(lambda: model.simulate(trip_inputs(cond).drop(columns=["time_s", "ghi_W_m2"]),
                                                        initial=initial_states(cond)), n_api)
     line("one MTUDC trip: DataFrame route (trip_inputs + simulate)", t_df, c_df, w_df, unit="ms")
+    return t_api
 
-    # vs_solve_ivp: the same model by solve_ivp, checked, then timed
+
+def ivp_lines(model: VehicleModel, cols: dict, init: dict, n: int, t_member: float | None) -> float:
+    """``vs_solve_ivp``: the same model by solve_ivp, checked, then timed; the ratio."""
     x_ivp, e_ivp = solve_ivp_trip(model, cols, init)
     x_k, y_k = kernel_trip_final(model, cols, init)
     print(f"solve_ivp peer check: {check_peer(x_ivp, e_ivp, x_k, y_k)}")
@@ -322,25 +348,21 @@ def main(argv: list[str] | None = None) -> None:
     t_kr, c_kr, w_kr, _ = timed(lambda: model.simulate(cols, initial=init), n_ivp)
     line("scipy solve_ivp RK45, same model, same trip", t_ivp, c_ivp, w_ivp)
     line("kernel, same trip recorded (simulate), same count", t_kr, c_kr, w_kr, unit="ms")
-    print(f"{'solve_ivp / kernel per trip in mc50k (informational)':<58}{t_ivp / (t_mc / (N_TRIPS * N_SETS)):>10.0f} x")
+    if t_member:
+        print(f"{'solve_ivp / kernel per trip in mc50k (informational)':<58}{t_ivp / t_member:>10.0f} x")
+    return t_ivp / t_kr
 
-    # mc1000_grid_s: §5.3 N = 1000, each draw optimised on the 1000-point grid
-    if not args.no_mc_grid:
-        # the public §5.3 API (thermid.sim.montecarlo) that `thermid montecarlo` runs;
-        # a short run first so that compilation is not timed
-        montecarlo(20, model=model, optimiser="grid", grid_n=10, seed=5)
-        t_g, c_g, w_g, res = timed(lambda: montecarlo(1000, model=model, optimiser="grid",
-                                                      grid_n=10, seed=5), 1)
-        line("mc1000 x grid 1000 (montecarlo(1000, optimiser='grid'))", t_g, c_g, w_g,
-             note="  [shared trajectories; one run]")
-        print(f"{'  mean integrated saving [%]':<58}{float(np.mean(res.savings())):>10.2f}")
-    print(f"end: {load()}")
-    print(f"mc50k_s={t_mc:.3f}")
-    print(f"sweep50k_s={t_sw:.3f}")
-    print(f"trip_api_ms={t_api * 1e3:.3f}")
-    print(f"vs_solve_ivp={t_ivp / t_kr:.1f}")
-    if not args.no_mc_grid:
-        print(f"mc1000_grid_s={t_g:.2f}")
+
+def grid_line(model: VehicleModel) -> float:
+    """``mc1000_grid_s``: §5.3 N = 1000, each draw optimised on the 1000-point grid, by the
+    public §5.3 API that ``thermid montecarlo`` runs; a short run first so that compilation
+    is not timed (one run [s])."""
+    montecarlo(20, model=model, optimiser="grid", grid_n=10, seed=5)
+    t_g, c_g, w_g, res = timed(lambda: montecarlo(1000, model=model, optimiser="grid", grid_n=10, seed=5), 1)
+    line("mc1000 x grid 1000 (montecarlo(1000, optimiser='grid'))", t_g, c_g, w_g,
+         note="  [shared trajectories; one run]")
+    print(f"{'  mean integrated saving [%]':<58}{float(np.mean(res.savings())):>10.2f}")
+    return t_g
 
 
 if __name__ == "__main__":

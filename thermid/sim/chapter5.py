@@ -21,7 +21,12 @@ from thermid.sim.calibration import (
     optimise,
     promised_vs_delivered,
 )
-from thermid.sim.layout import KEEP_WARM_CATALYST, KEEP_WARM_COOLANT, KEEP_WARM_MODE_NAMES, KEEP_WARM_PRE_CS
+from thermid.sim.layout import (
+    KEEP_WARM_CATALYST,
+    KEEP_WARM_COOLANT,
+    KEEP_WARM_MODE_NAMES,
+    KEEP_WARM_PRE_CS,
+)
 from thermid.sim.model import VehicleModel
 from thermid.sim.montecarlo import MonteCarloResult
 from thermid.sim.trip import TripConditions, simulate_trip

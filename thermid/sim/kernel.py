@@ -1560,7 +1560,7 @@ def _lane_blocks(order, bounds, trip):
 
 
 def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-              record, OUT, Y, t_warm, trip=None):
+              record, OUT, Y, t_warm, trip=None, lanes=True):
     """Fast path: all steps of all members, in place.
 
     S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, F (NE,) effect
@@ -1573,6 +1573,10 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     a trajectory are simulated once (:func:`_sharing_units`); the work units of all trips
     run in one parallel region, taken by the threads one at a time (a thread that is done
     takes the next unit), a lone unit in this thread (no thread start-up to wait for).
+
+    ``lanes=False`` runs the lone members one by one on the per-member path (the kernel
+    before lane blocks, for the benchmark's same-run peer and the reference tests); the
+    results agree to the reference tolerances (tests/test_kernel_reference.py).
     """
     U = np.ascontiguousarray(U, dtype=np.float64)
     B = S.shape[0]
@@ -1606,7 +1610,7 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     R = P.take(_MODE_RULE_COLUMNS, axis=1)
     args = (S, M, P, R, U, X, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
             bool(record), OUT, Y, float(t_warm))
-    if integrated and not record:  # lone members in lane blocks (SIMD over the members)
+    if integrated and not record and lanes:  # lone members in lane blocks (SIMD over the members)
         order, bounds, lane_mem, lane_bounds = _lane_blocks(order, bounds, trip)
     else:
         lane_mem, lane_bounds = order[:0], np.zeros(1, dtype=np.int64)
