@@ -279,17 +279,35 @@ def _interp_uniform(x, xp, fp):
     """Linear interpolation on a uniform grid ``xp`` (O(1) lookup), clipped at the ends
     (the reciprocal spacing does not depend on ``x``: no division after ``x`` is known)."""
     n = xp.shape[0]
-    inv_dx = 1.0 / (xp[1] - xp[0])
-    if x <= xp[0]:
-        return fp[0]
-    if x >= xp[n - 1]:
-        return fp[n - 1]
-    pos = (x - xp[0]) * inv_dx
-    i = int(pos)
-    if i > n - 2:
-        i = n - 2
-    w = pos - i
-    return fp[i] + w * (fp[i + 1] - fp[i])
+    return _interp_lane(x, xp[0], xp[n - 1], 1.0 / (xp[1] - xp[0]), fp, n)
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _compressor_W(q_cool, t_sup, tamb, eta_carnot):
+    """A/C compressor electric power [W] for the evaporator load ``q_cool`` [W] (0 when not
+    cooling): COP = eta T_evap / (T_cond - T_evap), T_evap = supply - 8 K, T_cond = ambient
+    + 15 K, clipped to [1, 6] (:func:`thermid.sim.controls.compressor_power_map_W`)."""
+    t_evap = t_sup - 8.0 + K0
+    t_cond = tamb + 15.0 + K0
+    cop = eta_carnot * t_evap / max(t_cond - t_evap, 1.0)
+    cop = min(max(cop, 1.0), 6.0)
+    return q_cool / cop if q_cool > 0.0 else 0.0
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _fuel_penalty(tc, t_cs, k_cs, tcat, t_lo, k_cat):
+    """Fuel penalty factor of a running engine (§5.2): 1, plus ``k_cs`` with the coolant
+    ``tc`` below the cold-start threshold ``t_cs``, plus ``k_cat`` (10x the cold-start
+    penalty) with the catalyst ``tcat`` below light-off ``t_lo`` [degC]."""
+    pen = 1.0
+    pen = pen + k_cs if tc < t_cs else pen
+    return pen + k_cat if tcat < t_lo else pen
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _battery_heater_next(on, tb, t_on, t_off):
+    """Battery heater switch with hysteresis (§3.5): on below ``t_on``, off at ``t_off`` [degC]."""
+    return 1.0 if tb < t_on else (0.0 if tb >= t_off else on)
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -376,7 +394,6 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
     t_hc = tc if valve_open else thl
     q_core = 0.0
     q_cool = 0.0
-    p_comp = 0.0
     p_heat = 0.0
     t_sup = t_in
     if c_air > 0.0:
@@ -410,12 +427,7 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
             elif tamb > 5.0:
                 q_cool = min(-q_need, P[b, p_Qcoolmax])
         t_sup = t_in + (q_core - q_cool) * inv_cair
-    if q_cool > 0.0:
-        t_evap = t_sup - 8.0 + K0
-        t_cond = tamb + 15.0 + K0
-        cop = P[b, p_etaac] * t_evap / max(t_cond - t_evap, 1.0)
-        cop = min(max(cop, 1.0), 6.0)
-        p_comp = q_cool / cop
+    p_comp = _compressor_W(q_cool, t_sup, tamb, P[b, p_etaac])
     # electric heater power (§3.4)
     if von > 0.5:
         if (mode == MODE_COLD_START or mode == MODE_ELECTRIC) and q_need > 0.0:
@@ -452,16 +464,10 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
         rpm = P[b, p_rpm0] + c[c_rpmW] * p_eng
         eff = _interp_uniform(p_eng, eng_pw, eng_eff)
         mf = P[b, p_mfidle] + p_eng / (max(eff, 0.05) * LHV)
-        if tc < P[b, p_Tcs]:
-            pen += P[b, p_kcs]
-        if tcat < P[b, p_Tlo]:
-            pen += c[c_pencat]
+        pen = _fuel_penalty(tc, P[b, p_Tcs], P[b, p_kcs], tcat, P[b, p_Tlo], c[c_pencat])
         mf *= pen
     # battery heater with hysteresis (§3.5)
-    if tb < P[b, p_Tbh]:
-        bhon = 1.0
-    elif tb >= c[c_bhoff]:
-        bhon = 0.0
+    bhon = _battery_heater_next(bhon, tb, P[b, p_Tbh], c[c_bhoff])
     p_bh = P[b, p_Pbh] if (bhon > 0.5 and von > 0.5) else 0.0
     p_batt = p_trac + p_heat + p_bh + p_comp + P[b, p_Paux12] * von - p_eng * P[b, p_etagen]
     d = (mdot, t_sup, mf, eng, rpm, draw, h2c, 1.0 if p_heat > 0.0 else 0.0, vflow, p_bh,
@@ -1113,11 +1119,7 @@ def _lane_controller_c(W, n, tamb, von, p_trac):
         q_cool = 0.0 if ((case == 0.0) | (case == 1.0)) else q_cool
         inv_cair = W[_w(t_icair, i)]
         t_sup = t_in + (q_core - q_cool) * inv_cair if case != 0.0 else t_in
-        t_evap = t_sup - 8.0 + K0
-        t_cond = tamb + 15.0 + K0
-        cop = W[_w(R_P + p_etaac, i)] * t_evap / max(t_cond - t_evap, 1.0)
-        cop = min(max(cop, 1.0), 6.0)
-        p_comp = q_cool / cop if q_cool > 0.0 else 0.0
+        p_comp = _compressor_W(q_cool, t_sup, tamb, W[_w(R_P + p_etaac, i)])
         mode = W[_w(R_M + m_mode, i)]
         thl = W[_w(R_X + s_Thl, i)]
         p_h = q_core + W[_w(R_C + c_hlgain, i)] * (W[_w(R_P + p_Thlset, i)] - thl)
@@ -1200,9 +1202,7 @@ def _lane_step(W, n, h, k, t_warm, tamb, von, p_trac, u, xk, F):
         tlo = W[_w(R_P + p_Tlo, i)]
         kcs = W[_w(R_P + p_kcs, i)]
         pencat = W[_w(R_C + c_pencat, i)]
-        pen = 1.0
-        pen = pen + kcs if tc < tcs else pen
-        pen = pen + pencat if tcat < tlo else pen
+        pen = _fuel_penalty(tc, tcs, kcs, tcat, tlo, pencat)
         mf = mf * pen
         rpm = rpm if on else 0.0
         mf = mf if on else 0.0
@@ -1212,7 +1212,7 @@ def _lane_step(W, n, h, k, t_warm, tamb, von, p_trac, u, xk, F):
         tbh = W[_w(R_P + p_Tbh, i)]
         bhoff = W[_w(R_C + c_bhoff, i)]
         pbh = W[_w(R_P + p_Pbh, i)]
-        bhon = 1.0 if tb < tbh else (0.0 if tb >= bhoff else bhon)
+        bhon = _battery_heater_next(bhon, tb, tbh, bhoff)
         p_bh = pbh if ((bhon > 0.5) & (von > 0.5)) else 0.0
         p_heat = W[_w(t_pheat, i)]
         p_comp = W[_w(t_pcomp, i)]
