@@ -427,7 +427,7 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
             elif tamb > 5.0:
                 q_cool = min(-q_need, P[b, p_Qcoolmax])
         t_sup = t_in + (q_core - q_cool) * inv_cair
-    p_comp = _compressor_W(q_cool, t_sup, tamb, P[b, p_etaac])
+    p_comp = _compressor_W(q_cool, t_sup, tamb, P[b, p_etaac]) if q_cool > 0.0 else 0.0  # (no divisions when not cooling)
     # electric heater power (§3.4)
     if von > 0.5:
         if (mode == MODE_COLD_START or mode == MODE_ELECTRIC) and q_need > 0.0:
@@ -446,8 +446,10 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
         cs = 1.0
     heat_req = (mode == MODE_COLD_START or mode == MODE_ENGINE_HEAT) and von > 0.5
     trac_req = p_trac > P[b, p_Pevmax] or (cs > 0.5 and (p_trac > 3000.0 or soc < P[b, p_soccs] - 0.005))
-    kw_req, kw = _keep_warm(P[b, p_kwmode], kw, tc, tcat, soc, cs, von, P[b, p_Tcs], P[b, p_kwoff], P[b, p_Tlo],
-                            P[b, p_kwband], P[b, p_soccs], P[b, p_kwwin])
+    kw_req = False
+    if P[b, p_kwmode] != 0.0:  # (the default: no keep-warm command, nothing to evaluate)
+        kw_req, kw = _keep_warm(P[b, p_kwmode], kw, tc, tcat, soc, cs, von, P[b, p_Tcs], P[b, p_kwoff], P[b, p_Tlo],
+                                P[b, p_kwband], P[b, p_soccs], P[b, p_kwwin])
     eng = 1.0 if (heat_req or trac_req or kw_req) and von > 0.5 else 0.0
     p_eng = 0.0
     rpm = 0.0
