@@ -108,10 +108,10 @@ def _take_next(typingctx, counter):
 
 
 if (len(STATE_NAMES), len(MEMORY_NAMES), len(SUMMARY_NAMES), len(DIDX), len(NODE_STATE), N_KERNEL_EFFECTS) != (
-        9, 8, 13, 20, 7, 25):
+        9, 9, 13, 20, 7, 25):
     raise ImportError(
-        "thermid/sim/kernel.py: the tuple helpers (_row9, _row8, _row13, _flags, integrate_step) assume 9 states, "
-        "8 memory slots, 13 summaries, 20 derived signals, 7 nodes and 25 kernel effects; thermid/sim/layout.py "
+        "thermid/sim/kernel.py: the tuple helpers (_row9, _row13, _flags, integrate_step) assume 9 states, "
+        "9 memory slots, 13 summaries, 20 derived signals, 7 nodes and 25 kernel effects; thermid/sim/layout.py "
         f"and builtin_effects.py have {len(STATE_NAMES)}, {len(MEMORY_NAMES)}, {len(SUMMARY_NAMES)}, {len(DIDX)}, "
         f"{len(NODE_STATE)}, {N_KERNEL_EFFECTS}"
     )
@@ -167,6 +167,9 @@ p_Pbh, p_Tbh, p_bhband, p_rho = (
     PIDX[n] for n in ("P_battery_heater_W", "T_battery_heater_on_degC", "battery_heater_band_K", "air_density_kg_m3")
 )
 p_C1, p_C2, p_C3, p_C4, p_C5, p_C6, p_C7, p_C8 = (PIDX[f"C{i}"] for i in range(1, 9))
+p_kwmode, p_kwoff, p_kwband, p_kwwin = (
+    PIDX[n] for n in ("engine_keep_warm_mode", "T_keep_warm_off_degC", "keep_warm_band_K", "soc_keep_warm_window")
+)
 
 # inputs
 u_Tamb, u_Tsky, u_Swall, u_Sglass, u_v, u_occ, u_von, u_Pth, u_Tset, u_Ptrac, u_lam = (
@@ -185,9 +188,9 @@ N_DERIVED = len(DIDX)
 # states
 s_Ti, s_Tm, s_Tw, s_Tc, s_Thl, s_Tcat, s_Tb, s_soc, s_Ts = range(9)
 # memory
-m_mode, m_engprev, m_tstart, m_catstart, m_lit, m_cs, m_bhon, m_tauoff = (
+m_mode, m_engprev, m_tstart, m_catstart, m_lit, m_cs, m_bhon, m_tauoff, m_kw = (
     MIDX[n] for n in ("heat_mode", "engine_on_prev", "t_since_start_s", "catalyst_start_degC", "catalyst_lit",
-                      "cs_mode", "battery_heater_on", "tau_offset_s")
+                      "cs_mode", "battery_heater_on", "tau_offset_s", "keep_warm_state")
 )
 # summaries
 y_Eh, y_Ef, y_Eb, y_Ec, y_Ebh, y_nev, y_ton, y_cmin, y_cmax, y_soc, y_Tc, y_pcs, y_pcat = range(13)
@@ -276,17 +279,35 @@ def _interp_uniform(x, xp, fp):
     """Linear interpolation on a uniform grid ``xp`` (O(1) lookup), clipped at the ends
     (the reciprocal spacing does not depend on ``x``: no division after ``x`` is known)."""
     n = xp.shape[0]
-    inv_dx = 1.0 / (xp[1] - xp[0])
-    if x <= xp[0]:
-        return fp[0]
-    if x >= xp[n - 1]:
-        return fp[n - 1]
-    pos = (x - xp[0]) * inv_dx
-    i = int(pos)
-    if i > n - 2:
-        i = n - 2
-    w = pos - i
-    return fp[i] + w * (fp[i + 1] - fp[i])
+    return _interp_lane(x, xp[0], xp[n - 1], 1.0 / (xp[1] - xp[0]), fp, n)
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _compressor_W(q_cool, t_sup, tamb, eta_carnot):
+    """A/C compressor electric power [W] for the evaporator load ``q_cool`` [W] (0 when not
+    cooling): COP = eta T_evap / (T_cond - T_evap), T_evap = supply - 8 K, T_cond = ambient
+    + 15 K, clipped to [1, 6] (:func:`thermid.sim.controls.compressor_power_map_W`)."""
+    t_evap = t_sup - 8.0 + K0
+    t_cond = tamb + 15.0 + K0
+    cop = eta_carnot * t_evap / max(t_cond - t_evap, 1.0)
+    cop = min(max(cop, 1.0), 6.0)
+    return q_cool / cop if q_cool > 0.0 else 0.0
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _fuel_penalty(tc, t_cs, k_cs, tcat, t_lo, k_cat):
+    """Fuel penalty factor of a running engine (§5.2): 1, plus ``k_cs`` with the coolant
+    ``tc`` below the cold-start threshold ``t_cs``, plus ``k_cat`` (10x the cold-start
+    penalty) with the catalyst ``tcat`` below light-off ``t_lo`` [degC]."""
+    pen = 1.0
+    pen = pen + k_cs if tc < t_cs else pen
+    return pen + k_cat if tcat < t_lo else pen
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _battery_heater_next(on, tb, t_on, t_off):
+    """Battery heater switch with hysteresis (§3.5): on below ``t_on``, off at ``t_off`` [degC]."""
+    return 1.0 if tb < t_on else (0.0 if tb >= t_off else on)
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -294,6 +315,36 @@ def _mode_next(mode0, tc, tamb, P, b):
     """Heating mode of member b for this step (§3.4); the only reader of MODE_RULE_SLOTS
     in a step."""
     return heat_mode_next(int(mode0), tc, tamb, P[b, p_P1], P[b, p_P2], P[b, p_P3], P[b, p_Talone], P[b, p_Tassist])
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _keep_warm(kw_mode, state, tc, tcat, soc, cs, von, t_cs, t_off, t_lo, band, soc_cs, window):
+    """§5.2 engine keep-warm command of one member (both paths; selects, no branches):
+    ``(request, state)``, the request as a bool and the new ``keep_warm_state``.
+
+    Acts in charge-depleting operation with the vehicle on, at any ambient (the §3.4
+    assist rules act only below 35 degF). ``kw_mode`` (``engine_keep_warm_mode``): 1
+    coolant: a run starts when the coolant ``tc`` [degC] comes down to ``band`` [K] above
+    the cold-start threshold ``t_cs`` and lasts until ``t_off`` (no engine start sees a
+    coolant below ``t_cs``); 2
+    catalyst: one run once ``soc`` <= ``soc_cs`` + ``window`` while the catalyst ``tcat``
+    is below light-off ``t_lo``, until ``t_lo`` + ``band`` (the coolant may go cold: a
+    cold-start penalty); 3 pre-CS: one run in the same window until the coolant is
+    ``band`` [K] above ``t_cs``; 0 off (no request, state kept). ``state`` 0 idle, 1 run
+    on, 2 the pre-CS run done; a run also ends at the CS switch (``cs``) or key-off.
+    """
+    cd = (von > 0.5) & (cs < 0.5)
+    running = state == 1.0
+    idle = state == 0.0
+    pre = soc <= soc_cs + window
+    on1 = (tc < t_off) if running else (tc <= t_cs + band)
+    on2 = (tcat < t_lo + band) if running else (idle & pre & (tcat < t_lo))
+    on3 = (tc < t_cs + band) if running else (idle & pre & (tc < t_cs + band))
+    on = on1 if kw_mode == 1.0 else (on2 if kw_mode == 2.0 else (on3 & (kw_mode == 3.0)))
+    on = on & cd
+    ended = 2.0 if kw_mode >= 2.0 else 0.0
+    new = 1.0 if on else (ended if running else state)
+    return on, new
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -305,7 +356,7 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
     input-only terms (:func:`input_terms`); returns ``(d, m)``, ``d`` in ``DERIVED_NAMES`` order.
     """
     ti, tm, tw, tc, thl, tcat, tb, soc, ts = x
-    mode0, eng_prev, tstart, catstart, lit, cs, bhon, tauoff = m
+    mode0, eng_prev, tstart, catstart, lit, cs, bhon, tauoff, kw = m
     if not integrated:
         d = (U[k, u_first_prescribed + 0], U[k, u_first_prescribed + 1], U[k, u_first_prescribed + 2],
              U[k, u_first_prescribed + 3], U[k, u_first_prescribed + 4], U[k, u_first_prescribed + 5],
@@ -343,7 +394,6 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
     t_hc = tc if valve_open else thl
     q_core = 0.0
     q_cool = 0.0
-    p_comp = 0.0
     p_heat = 0.0
     t_sup = t_in
     if c_air > 0.0:
@@ -377,12 +427,7 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
             elif tamb > 5.0:
                 q_cool = min(-q_need, P[b, p_Qcoolmax])
         t_sup = t_in + (q_core - q_cool) * inv_cair
-    if q_cool > 0.0:
-        t_evap = t_sup - 8.0 + K0
-        t_cond = tamb + 15.0 + K0
-        cop = P[b, p_etaac] * t_evap / max(t_cond - t_evap, 1.0)
-        cop = min(max(cop, 1.0), 6.0)
-        p_comp = q_cool / cop
+    p_comp = _compressor_W(q_cool, t_sup, tamb, P[b, p_etaac]) if q_cool > 0.0 else 0.0  # (no divisions when not cooling)
     # electric heater power (§3.4)
     if von > 0.5:
         if (mode == MODE_COLD_START or mode == MODE_ELECTRIC) and q_need > 0.0:
@@ -401,7 +446,11 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
         cs = 1.0
     heat_req = (mode == MODE_COLD_START or mode == MODE_ENGINE_HEAT) and von > 0.5
     trac_req = p_trac > P[b, p_Pevmax] or (cs > 0.5 and (p_trac > 3000.0 or soc < P[b, p_soccs] - 0.005))
-    eng = 1.0 if (heat_req or trac_req) and von > 0.5 else 0.0
+    kw_req = False
+    if P[b, p_kwmode] != 0.0:  # (the default: no keep-warm command, nothing to evaluate)
+        kw_req, kw = _keep_warm(P[b, p_kwmode], kw, tc, tcat, soc, cs, von, P[b, p_Tcs], P[b, p_kwoff], P[b, p_Tlo],
+                                P[b, p_kwband], P[b, p_soccs], P[b, p_kwwin])
+    eng = 1.0 if (heat_req or trac_req or kw_req) and von > 0.5 else 0.0
     p_eng = 0.0
     rpm = 0.0
     mf = 0.0
@@ -417,21 +466,15 @@ def _controller(integrated, x, m, P, b, c, U, X, k, fan_grid, flow_off, flow_on,
         rpm = P[b, p_rpm0] + c[c_rpmW] * p_eng
         eff = _interp_uniform(p_eng, eng_pw, eng_eff)
         mf = P[b, p_mfidle] + p_eng / (max(eff, 0.05) * LHV)
-        if tc < P[b, p_Tcs]:
-            pen += P[b, p_kcs]
-        if tcat < P[b, p_Tlo]:
-            pen += c[c_pencat]
+        pen = _fuel_penalty(tc, P[b, p_Tcs], P[b, p_kcs], tcat, P[b, p_Tlo], c[c_pencat])
         mf *= pen
     # battery heater with hysteresis (§3.5)
-    if tb < P[b, p_Tbh]:
-        bhon = 1.0
-    elif tb >= c[c_bhoff]:
-        bhon = 0.0
+    bhon = _battery_heater_next(bhon, tb, P[b, p_Tbh], c[c_bhoff])
     p_bh = P[b, p_Pbh] if (bhon > 0.5 and von > 0.5) else 0.0
     p_batt = p_trac + p_heat + p_bh + p_comp + P[b, p_Paux12] * von - p_eng * P[b, p_etagen]
     d = (mdot, t_sup, mf, eng, rpm, draw, h2c, 1.0 if p_heat > 0.0 else 0.0, vflow, p_bh,
          p_batt * c[c_iVb], p_heat, p_comp, p_eng, p_batt, float(mode), fan, t_hc, pen, lit)
-    return d, (float(mode), eng_prev, tstart, catstart, lit, cs, bhon, tauoff)
+    return d, (float(mode), eng_prev, tstart, catstart, lit, cs, bhon, tauoff, kw)
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -561,7 +604,7 @@ def _integrate(h, integrated, x, m, d, P, b, c, U, X, k, F, qx):
     else:
         tcat1 = tcat + h * qcat * c[c_iCcat]
     return ((ti1, tm1, tw1, tc1, thl1, tcat1, tb1, soc1, ts1),
-            (m[0], eng, tstart, catstart, lit, m[5], m[6], tauoff))
+            (m[0], eng, tstart, catstart, lit, m[5], m[6], tauoff, m[8]))
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -596,9 +639,6 @@ def _row9(A, b):
     return (A[b, 0], A[b, 1], A[b, 2], A[b, 3], A[b, 4], A[b, 5], A[b, 6], A[b, 7], A[b, 8])
 
 
-@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _row8(A, b):
-    return (A[b, 0], A[b, 1], A[b, 2], A[b, 3], A[b, 4], A[b, 5], A[b, 6], A[b, 7])
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
@@ -861,7 +901,7 @@ def _run_unit(members, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow
     st_hi[0] = n
     st_s[0] = 0
     _put(st_x, 0, _row9(S, r))
-    _put(st_m, 0, _row8(M, r))
+    _put(st_m, 0, _row9(M, r))
     _put(st_y, 0, _row13(Y, r))
     top = 1
     n_steps = T * n_sub
@@ -870,7 +910,7 @@ def _run_unit(members, S, M, P, R, U, X, F, h, n_sub, integrated, fan_grid, flow
         lo = st_lo[top]
         hi = st_hi[top]
         x = _row9(st_x, top)
-        m = _row8(st_m, top)
+        m = _row9(st_m, top)
         y = _row13(st_y, top)
         s = st_s[top]
         k = s // n_sub
@@ -922,8 +962,8 @@ N_PARAM = len(PIDX)
 R_P = 0  # parameters, N_PARAM rows in PIDX order
 R_C = N_PARAM  # member constants (:func:`_member`), 24 rows
 R_X = R_C + 24  # states, 9 rows
-R_M = R_X + 9  # memory, 8 rows
-R_Y = R_M + 8  # summaries, 13 rows
+R_M = R_X + 9  # memory, 9 rows
+R_Y = R_M + 9  # summaries, 13 rows
 R_T = R_Y + 13  # step temporaries, from here on
 (t_fan, t_vflow, t_tin, t_mdot, t_qneed, t_thc, t_icair, t_cr, t_qideal, t_xntu, t_epslow, t_case, t_exp,
  t_tsup, t_pcomp, t_pheat, t_h2c, t_draw, t_eng, t_peng, t_eff, t_rpm, t_tcool, t_ncat) = range(R_T, R_T + 24)
@@ -1081,11 +1121,7 @@ def _lane_controller_c(W, n, tamb, von, p_trac):
         q_cool = 0.0 if ((case == 0.0) | (case == 1.0)) else q_cool
         inv_cair = W[_w(t_icair, i)]
         t_sup = t_in + (q_core - q_cool) * inv_cair if case != 0.0 else t_in
-        t_evap = t_sup - 8.0 + K0
-        t_cond = tamb + 15.0 + K0
-        cop = W[_w(R_P + p_etaac, i)] * t_evap / max(t_cond - t_evap, 1.0)
-        cop = min(max(cop, 1.0), 6.0)
-        p_comp = q_cool / cop if q_cool > 0.0 else 0.0
+        p_comp = _compressor_W(q_cool, t_sup, tamb, W[_w(R_P + p_etaac, i)])
         mode = W[_w(R_M + m_mode, i)]
         thl = W[_w(R_X + s_Thl, i)]
         p_h = q_core + W[_w(R_C + c_hlgain, i)] * (W[_w(R_P + p_Thlset, i)] - thl)
@@ -1103,7 +1139,10 @@ def _lane_controller_c(W, n, tamb, von, p_trac):
         cs = 1.0 if soc <= soccs else cs0
         heat_req = ((mode == 0.0) | (mode == 1.0)) & (von > 0.5)
         trac_req = (p_trac > W[_w(R_P + p_Pevmax, i)]) | ((cs > 0.5) & ((p_trac > 3000.0) | (soc < soccs - 0.005)))
-        eng = 1.0 if (heat_req | trac_req) & (von > 0.5) else 0.0
+        kw_req, kw = _keep_warm(W[_w(R_P + p_kwmode, i)], W[_w(R_M + m_kw, i)], W[_w(R_X + s_Tc, i)],
+                                W[_w(R_X + s_Tcat, i)], soc, cs, von, W[_w(R_P + p_Tcs, i)], W[_w(R_P + p_kwoff, i)],
+                                W[_w(R_P + p_Tlo, i)], W[_w(R_P + p_kwband, i)], soccs, W[_w(R_P + p_kwwin, i)])
+        eng = 1.0 if (heat_req | trac_req | kw_req) & (von > 0.5) else 0.0
         p_eng = p_trac if p_trac > 0.0 else 0.0
         paux = W[_w(R_P + p_Paux12, i)]
         p_eng = p_eng + (p_heat + p_comp + paux) if cs > 0.5 else p_eng
@@ -1118,6 +1157,7 @@ def _lane_controller_c(W, n, tamb, von, p_trac):
         W[_w(t_h2c, i)] = p_heat if valve_open else 0.0
         W[_w(t_draw, i)] = q_core if valve_open else 0.0
         W[_w(R_M + m_cs, i)] = cs
+        W[_w(R_M + m_kw, i)] = kw
         W[_w(t_eng, i)] = eng
         W[_w(t_peng, i)] = p_eng
 
@@ -1164,9 +1204,7 @@ def _lane_step(W, n, h, k, t_warm, tamb, von, p_trac, u, xk, F):
         tlo = W[_w(R_P + p_Tlo, i)]
         kcs = W[_w(R_P + p_kcs, i)]
         pencat = W[_w(R_C + c_pencat, i)]
-        pen = 1.0
-        pen = pen + kcs if tc < tcs else pen
-        pen = pen + pencat if tcat < tlo else pen
+        pen = _fuel_penalty(tc, tcs, kcs, tcat, tlo, pencat)
         mf = mf * pen
         rpm = rpm if on else 0.0
         mf = mf if on else 0.0
@@ -1176,7 +1214,7 @@ def _lane_step(W, n, h, k, t_warm, tamb, von, p_trac, u, xk, F):
         tbh = W[_w(R_P + p_Tbh, i)]
         bhoff = W[_w(R_C + c_bhoff, i)]
         pbh = W[_w(R_P + p_Pbh, i)]
-        bhon = 1.0 if tb < tbh else (0.0 if tb >= bhoff else bhon)
+        bhon = _battery_heater_next(bhon, tb, tbh, bhoff)
         p_bh = pbh if ((bhon > 0.5) & (von > 0.5)) else 0.0
         p_heat = W[_w(t_pheat, i)]
         p_comp = W[_w(t_pcomp, i)]
@@ -1431,7 +1469,7 @@ def _run_lanes(mem, S, M, P, U, X, F, h, n_sub, fan_grid, flow_off, flow_on, eng
             W[_w(R_C + q, i)] = c[q]
         for q in range(9):
             W[_w(R_X + q, i)] = S[b, q]
-        for q in range(8):
+        for q in range(9):
             W[_w(R_M + q, i)] = M[b, q]
         for q in range(13):
             W[_w(R_Y + q, i)] = Y[b, q]
@@ -1461,7 +1499,7 @@ def _run_lanes(mem, S, M, P, U, X, F, h, n_sub, fan_grid, flow_off, flow_on, eng
         b = mem[i]
         for q in range(9):
             S[b, q] = W[_w(R_X + q, i)]
-        for q in range(8):
+        for q in range(9):
             M[b, q] = W[_w(R_M + q, i)]
         for q in range(13):
             Y[b, q] = W[_w(R_Y + q, i)]
@@ -1524,7 +1562,7 @@ def _lane_blocks(order, bounds, trip):
 
 
 def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on, eng_pw, eng_eff,
-              record, OUT, Y, t_warm, trip=None):
+              record, OUT, Y, t_warm, trip=None, lanes=True):
     """Fast path: all steps of all members, in place.
 
     S (B, NS) states, M (B, NM) controller memory, P (B, NP) parameters, F (NE,) effect
@@ -1537,6 +1575,10 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     a trajectory are simulated once (:func:`_sharing_units`); the work units of all trips
     run in one parallel region, taken by the threads one at a time (a thread that is done
     takes the next unit), a lone unit in this thread (no thread start-up to wait for).
+
+    ``lanes=False`` runs the lone members one by one on the per-member path (the kernel
+    before lane blocks, for the benchmark's same-run peer and the reference tests); the
+    results agree to the reference tolerances (tests/test_kernel_reference.py).
     """
     U = np.ascontiguousarray(U, dtype=np.float64)
     B = S.shape[0]
@@ -1570,7 +1612,7 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     R = P.take(_MODE_RULE_COLUMNS, axis=1)
     args = (S, M, P, R, U, X, F, h, int(n_sub), bool(integrated), fan_grid, flow_off, flow_on, eng_pw, eng_eff,
             bool(record), OUT, Y, float(t_warm))
-    if integrated and not record:  # lone members in lane blocks (SIMD over the members)
+    if integrated and not record and lanes:  # lone members in lane blocks (SIMD over the members)
         order, bounds, lane_mem, lane_bounds = _lane_blocks(order, bounds, trip)
     else:
         lane_mem, lane_bounds = order[:0], np.zeros(1, dtype=np.int64)
@@ -1594,7 +1636,7 @@ def controller_step(k, h, integrated, S, M, P, U, X, D, fan_grid, flow_off, flow
     :func:`input_terms` of the inputs ``U``."""
     for b in range(S.shape[0]):
         c = _member(P, b)
-        d, m = _controller(integrated, _row9(S, b), _row8(M, b), P, b, c, U, X, k, fan_grid, flow_off, flow_on,
+        d, m = _controller(integrated, _row9(S, b), _row9(M, b), P, b, c, U, X, k, fan_grid, flow_off, flow_on,
                            eng_pw, eng_eff)
         _put(D, b, d)
         _put(M, b, m)
@@ -1609,7 +1651,7 @@ def integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm, Y):
     for b in range(S.shape[0]):
         c = _member(P, b)
         x = _row9(S, b)
-        m = _row8(M, b)
+        m = _row9(M, b)
         d = (D[b, 0], D[b, 1], D[b, 2], D[b, 3], D[b, 4], D[b, 5], D[b, 6], D[b, 7], D[b, 8], D[b, 9],
              D[b, 10], D[b, 11], D[b, 12], D[b, 13], D[b, 14], D[b, 15], D[b, 16], D[b, 17], D[b, 18], D[b, 19])
         qx = (QX[b, 0], QX[b, 1], QX[b, 2], QX[b, 3], QX[b, 4], QX[b, 5], QX[b, 6])
