@@ -31,7 +31,11 @@ feature with the largest partial correlation given the terms kept so far, while 
 conditional test stays significant (Bonferroni over all features) and its ``k`` has the
 physical sign; every physical-sign feature is tried, so a driver masked by another's slow
 course is found once the other is in. A feature whose ``k`` has the wrong sign for its
-physics is reported but never named as the answer. The answer is the first term kept.
+physics is reported but never named as the answer. The answer is the first term kept
+that is not the model's own structure: a kept difference between an ambient-type
+temperature and the node (:func:`is_structural`, e.g. ``T_amb - T_air``, a path the
+model already has through its lumped shell) says "the model's shell path is mis-sized"
+and stays a control for the terms after it, never a missing effect.
 
 The predicted drop of the squared output error maps the term's heat flow through the
 model's sensitivity to a heat flow on the node (:func:`linear_heat_response` of view
@@ -81,6 +85,9 @@ __all__ = [
     "effect_file_text",
     "effective_sample_size",
     "linear_heat_response",
+    "verdict_text",
+    "is_structural",
+    "AMBIENT_TYPE_CHANNELS",
 ]
 
 LAGS_S: tuple[float, ...] = (5.0, 15.0, 30.0, 60.0, 120.0, 300.0)
@@ -101,6 +108,9 @@ FLOW_CHANNELS: tuple[str, ...] = ("blower_pct", "supply_air_flow_kg_s", "supply_
 """Channels treated as an air flow (or its command)."""
 AMBIENT = "ambient_temp_degC"
 """Ambient channel [degC]."""
+AMBIENT_TYPE_CHANNELS: frozenset[str] = frozenset({AMBIENT, "weather_air_temp_degC", "sky_temp_degC"})
+"""Temperatures the model's shell path already exchanges with (conduction to the ambient
+air, radiation to the sky) [degC]: a driver built on them is structure (:func:`is_structural`)."""
 KIND_ORDER: tuple[str, ...] = ("diff", "speed_ambient", "flow_ambient", "flag", "diff_ambient", "speed", "raw")
 """Preference between equally good features: physical forms first."""
 LAG_GAIN = 0.95
@@ -307,6 +317,8 @@ class Driver:
     predicted_drop : predicted relative drop of the squared output error if the term is
         added [-]
     drop_method : how ``predicted_drop`` was computed
+    linear_drop : the one-step linear prediction when ``predicted_drop`` was refined
+        afterwards (:func:`~.explain_fit.refine_data_prediction`), else NaN [-]
     days_used, days_missing : days whose samples carry / lack the channel
     k_by_day : day -> its own ``k`` [k_unit] (with the pooled controls; days where the
         feature varies); :attr:`consistent` when they share the pooled sign
@@ -334,6 +346,7 @@ class Driver:
     days_used: list[str] = field(default_factory=list)
     days_missing: list[str] = field(default_factory=list)
     k_by_day: dict[str, float] = field(default_factory=dict)
+    linear_drop: float = float("nan")
 
     @property
     def consistent(self) -> bool:
@@ -409,7 +422,12 @@ class Explanation:
     library_best : (name, share) of the library's best candidate, or None
     combined : library candidates and data-driven drivers ranked together by share
     channel_coverage : channel -> {"days_used": [...], "days_missing": [...]}
-    verdict : the text
+    verdict : the text (:func:`verdict_text`)
+    wrong_library : library candidates whose estimate has the wrong sign
+    structural : terms kept by the stepwise regression that follow a path the model
+        already has (:func:`is_structural`): the model's own structure is mis-sized
+        there, they are never the answer
+    small_share : below this share the library's best counts as explaining little [-]
     """
 
     node: str
@@ -422,6 +440,9 @@ class Explanation:
     combined: list[dict[str, Any]]
     channel_coverage: dict[str, dict[str, list[str]]]
     verdict: str
+    wrong_library: list[str] = field(default_factory=list)
+    small_share: float = 0.3
+    structural: list[Driver] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable({
@@ -431,7 +452,7 @@ class Explanation:
             "answer": None if self.answer is None else self.answer.to_dict(),
             "library_best": None if self.library_best is None else list(self.library_best),
             "combined": self.combined, "channel_coverage": self.channel_coverage,
-            "verdict": self.verdict,
+            "verdict": self.verdict, "structural": [d.to_dict() for d in self.structural],
         })
 
 
@@ -767,7 +788,8 @@ def explain_heat_flow(
             d.predicted_drop = d.share
             d.drop_method = "share of the smoothed heat flow removed (no output sensitivity given)"
     drivers = [d for d, _f in ranked[:max_report]]
-    answer = selected[0][0] if selected else None
+    structural = [d for d, _f in selected if is_structural(d.spec)]
+    answer = next((d for d, _f in selected if not is_structural(d.spec)), None)
     lib_best = None
     if library_shares:
         ok_lib = {k: v for k, v in library_shares.items() if (library_sign_ok or {}).get(k, True)}
@@ -781,14 +803,59 @@ def explain_heat_flow(
             "significant": d.significant} for d in drivers],
         key=lambda e: (not e["sign_ok"], -e["share"]))
     wrong_lib = sorted(k for k, ok in (library_sign_ok or {}).items() if not ok and k in (library_shares or {}))
-    verdict = _verdict(node, answer, drivers, lib_best, wrong_lib, small_share)
     rms = float(np.sqrt(np.mean(q[base_ok] ** 2))) if base_ok.any() else 0.0
-    return Explanation(node, int(base_ok.sum()), rms, drivers, [d for d, _f in selected], answer, lib_best,
-                       combined, coverage, verdict)
+    ex = Explanation(node, int(base_ok.sum()), rms, drivers, [d for d, _f in selected], answer, lib_best,
+                     combined, coverage, "", wrong_library=wrong_lib, small_share=small_share,
+                     structural=structural)
+    ex.verdict = verdict_text(ex)
+    return ex
+
+
+def is_structural(spec: FeatureSpec) -> bool:
+    """The feature is a path the 3-node model already has: a difference between an
+    ambient-type temperature (:data:`AMBIENT_TYPE_CHANNELS`: the ambient air the shell
+    conducts to, the sky it radiates to) and the node or the ambient. A heat flow that
+    follows it says the model's shell path is mis-sized (a multi-layer shell, a thermal
+    bridge the lumped walls cannot follow), not that an effect is missing."""
+    return spec.kind in ("diff", "diff_ambient") and spec.channel in AMBIENT_TYPE_CHANNELS
+
+
+def _structure_sentence(node: str, terms: list[Driver]) -> str:
+    d = terms[0]
+    return (f"The model's shell path is mis-sized: the unknown heat flow on {node} follows {d.form} "
+            f"({_fmt_k(d)}, partial r {d.partial_r:.2f}), a path the model already has (exterior "
+            f"conduction and sky radiation through the walls); that is the model's own structure "
+            f"(a lumped shell), not a missing effect.")
+
+
+def verdict_text(ex: Explanation) -> str:
+    """The words of an explanation's verdict (again after its answer's predicted drop is
+    refined)."""
+    text = _verdict(ex.node, ex.answer, ex.drivers, ex.library_best, ex.wrong_library, ex.small_share)
+    if not ex.structural:
+        return text
+    text = text.replace("No logged signal explains", "Beyond the shell path, no logged signal explains")
+    return _structure_sentence(ex.node, ex.structural) + " " + text
 
 
 def _fmt_k(d: Driver) -> str:
     return f"k = {d.k:.4g} {d.k_unit} (95 % {d.k_ci95[0]:.4g} .. {d.k_ci95[1]:.4g})"
+
+
+PREDICTION_TOLERANCE = 0.25
+"""Relative error of a refined predicted drop against the drop a full refit realises, the
+bound the testbench checks (docs/diagnosis.md, "Beyond the library") [-]."""
+
+
+def _how_predicted(d: Driver) -> str:
+    """How good the predicted drop is, in words."""
+    if d.drop_method.startswith("gauss_newton"):
+        return (f" (Gauss-Newton refit of the effect with the existing parameters, as the library's; "
+                f"one-step linear {d.linear_drop:.0%}; on the testbench within "
+                f"{PREDICTION_TOLERANCE:.0%} of the drop a full refit realises)")
+    if d.drop_method.startswith("output sensitivity"):
+        return " (one-step linear: it underrates what a refit with the existing parameters realises)"
+    return ""
 
 
 def _verdict(node: str, answer: Driver | None, drivers: list[Driver], lib_best: tuple[str, float] | None,
@@ -810,7 +877,7 @@ def _verdict(node: str, answer: Driver | None, drivers: list[Driver], lib_best: 
              f"missing on {', '.join(answer.days_missing)})" if answer.days_missing else "")
     follows = (f"It follows {answer.channel}{cover}: {answer.form}, {_fmt_k(answer)}, partial r "
                f"{answer.partial_r:.2f}, {answer.share:.0%} of the heat flow; adding it is predicted to cut "
-               f"the squared output error by {answer.predicted_drop:.0%}.")
+               f"the squared output error by {answer.predicted_drop:.0%}{_how_predicted(answer)}.")
     if lib_best is not None and not lib_small and lib_best[1] >= answer.share:
         parts.append(f"The library candidate {lib_best[0]} explains {lib_best[1]:.0%} of the unknown heat flow "
                      f"on {node}. Beyond it: " + follows)

@@ -12,22 +12,31 @@ the answer, and an empty result says why it is empty.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from thermid.errors import EffectError
+from thermid.ident.diagnose.candidates import candidate_from_effect
 from thermid.ident.diagnose.explain import (
+    Driver,
     EffectProposal,
     Explanation,
     explain_heat_flow,
     feature_values,
     linear_heat_response,
     proposal_from_driver,
+    verdict_text,
+    write_effect_file,
 )
 from thermid.ident.diagnose.rank import Diagnosis
+from thermid.ident.diagnose.score import REFIT_STEPS, refit_prediction
+from thermid.sim.parameters import ParameterSet
 
 MAX_POINTS_PER_DAY = 2000
 """Most samples per day of the heat-flow series stored for the report's figures [-]."""
@@ -61,7 +70,55 @@ def _stride(n: int, most: int = MAX_POINTS_PER_DAY) -> int:
     return max(1, -(-n // most))
 
 
-def explain_diagnosis(problems: Sequence, dg: Diagnosis) -> DiagnosisExplanation:
+def refine_data_prediction(problems: Sequence, values: Mapping[str, float],
+                           template: ParameterSet, driver: Driver, node: str,
+                           sse_before: float, *, n_steps: int = REFIT_STEPS) -> tuple[float, int]:
+    """Predicted relative drop of the squared output error when the effect of ``driver``
+    joins the model, refined as the library's (:mod:`thermid.ident.diagnose.score`).
+
+    The driver is written as its plug-in effect (:func:`~.explain.write_effect_file`,
+    under a probe name so that the file the user writes later registers its own name),
+    loaded, and ``n_steps`` bounded Gauss-Newton steps of
+    :func:`~thermid.ident.diagnose.score.refit_prediction` move its coefficient (from 0,
+    the fit point) and every existing free parameter; the larger drop of the start at
+    the fit and the start at the existing parameters' prior values is kept, as
+    :func:`~thermid.ident.diagnose.score.refine_predictions` does.
+
+    Parameters
+    ----------
+    problems, values, template : the fit (its days, values and parameter set)
+    driver : the data-driven driver (physical sign)
+    node : node its heat flow enters
+    sse_before : SSE of the fit [output unit^2]
+    n_steps : Gauss-Newton steps [-]
+
+    Returns
+    -------
+    (drop, steps)
+        ``drop / sse_before`` [-] (0 when the steps do not lower the SSE) and the steps taken.
+    """
+    prop = proposal_from_driver(driver, node=node)
+    probe = replace(prop, name=f"{prop.name}_probe", parameter=f"k_{prop.name}_probe")
+    with tempfile.TemporaryDirectory(prefix="thermid_probe_") as tmp:
+        write_effect_file(probe, Path(tmp) / f"{probe.name}.py")
+        cand = candidate_from_effect(probe.name)
+        starts = [dict(values)]
+        prior = {q.name: float(q.init_value) for q in template.items_
+                 if q.vary and not q.per_day and q.init_value is not None}
+        if prior:
+            starts.append({**values, **prior})
+        best = None
+        for v in starts:
+            pr = refit_prediction(problems, v, template, cand, n_steps=n_steps,
+                                  sse_before=sse_before)
+            if best is None or pr.sse_after < best.sse_after:
+                best = pr
+    drop = best.drop if best is not None and best.drop > 0 else 0.0
+    return (drop / sse_before if sse_before > 0 else 0.0), (best.steps if best else 0)
+
+
+def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, float] | None = None,
+                      template: ParameterSet | None = None) -> DiagnosisExplanation:
     """Explain view (b)'s unknown heat flow of ``dg`` by every logged channel.
 
     Parameters
@@ -69,6 +126,9 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis) -> DiagnosisExplanation
     problems : the days ``dg`` was computed on (their ``channels`` hold every logged
         channel on the fit grid, NaN where not logged)
     dg : the diagnosis, with view (b) computed (``extras["disturbance"]``)
+    values, template : the fit's values and parameter set; with them the named driver's
+        predicted drop is refined as the library's (:func:`refine_data_prediction`),
+        without them it stays the one-step linear prediction
     """
     est = dg.extras.get("disturbance")
     if est is None:
@@ -94,6 +154,18 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis) -> DiagnosisExplanation
         library_sign_ok={n: f.sign_ok for n, f in fits.items()},
         residual_K=tn - pred, heat_to_output=h2o,
         output_nuisance=dg.extras.get("output_nuisance"))
+    if ex.answer is not None and values is not None and template is not None:
+        a = ex.answer
+        sse = float(sens.r @ sens.r)
+        try:
+            share, steps = refine_data_prediction(problems, values, template, a, est.node, sse)
+        except EffectError:
+            share, steps = None, 0
+        if share is not None:
+            a.linear_drop, a.predicted_drop = a.predicted_drop, share
+            a.drop_method = (f"gauss_newton_{steps}: the effect file's coefficient and the existing "
+                             f"free parameters refitted, as the library's predictions")
+            ex.verdict = verdict_text(ex)
     prop = proposal_from_driver(ex.answer, node=est.node) if ex.answer is not None else None
     lead = ex.answer or next((d for d in ex.drivers if d.sign_ok), None)
     drv = None

@@ -253,7 +253,7 @@ def diagnose_fit(lake: str | Path, fit: str | Path, days: str | Sequence[str] | 
         e = np.concatenate([resid[p.day_id][:, 0] for p in fd.problems])
         e = e[np.isfinite(e)]
         white = acf_with_bounds(e, min(30, max(e.size // 3 - 2, 1)))
-        de = explain_diagnosis(fd.problems, dg)
+        de = explain_diagnosis(fd.problems, dg, fd.values, fd.template)
     return FitDiagnosis(fd, dg, resid, segs, regimes, xc, white, de, joint_verdict(dg, de),
                         everywhere)
 
