@@ -13,7 +13,8 @@ kind                   f(t)                                            unit of k
 =====================  ==============================================  ===========  ======
 ``diff``               T_x - T_node (any logged temperature)           W K^-1       +
 ``diff_ambient``       T_x - T_amb                                     W K^-1       either
-``speed_ambient``      |v|^a (T_amb - T_node), a in 0.5, 1, 1.5, 2     W (s/m)^a/K  +
+``speed_ambient``      |v|^a (T_amb - T_node), a in 0.5, 1, 1.5, 2,    W (s/m)^a/K  +
+                       also only above v0 in 5, 8, 12 m/s
 ``flow_ambient``       V (T_amb - T_node) for a flow or fan channel    W/(unit K)   +
 ``speed``              |v|^a                                           W (s/m)^a    either
 ``flag``               1 while a binary channel (or engine_on) is on   W            either
@@ -94,6 +95,9 @@ LAGS_S: tuple[float, ...] = (5.0, 15.0, 30.0, 60.0, 120.0, 300.0)
 """Lags tried on the best features [s]."""
 SPEED_POWERS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)
 """Powers of the speed in the speed forms [-]."""
+SPEED_THRESHOLDS_M_S: tuple[float, ...] = (5.0, 8.0, 12.0)
+"""Speeds above which a thresholded ``speed_ambient`` form acts (a leak the ram pressure
+opens), each tried where 5-95 % of the samples lie above it [m s^-1]."""
 MEASURED_OUTPUT_CHANNELS: frozenset[str] = frozenset({
     "cabin_air_temp_degC", "can_cabin_air_temp_degC", "cabin_ip_temp_degC",
     "cabin_front_head_temp_degC", "cabin_rear_head_temp_degC", "cabin_footwell_temp_degC",
@@ -130,18 +134,22 @@ class FeatureSpec:
     channel : the driving logged channel
     power : speed power ``a`` (speed forms), else 1 [-]
     lag_s : the feature is taken this late [s]
+    threshold : ``speed_ambient`` only: the form acts above this speed, ``[|v| > v0]``
+        (a seal or flap the ram pressure opens); 0 for every speed [m s^-1]
     """
 
     kind: str
     channel: str
     power: float = 1.0
     lag_s: float = 0.0
+    threshold: float = 0.0
 
     @property
     def name(self) -> str:
         p = f"^{self.power:g}" if self.kind in ("speed_ambient", "speed") else ""
+        thr = f">{self.threshold:g}" if self.threshold else ""
         lag = f"@{self.lag_s:g}s" if self.lag_s else ""
-        return f"{self.kind}:{self.channel}{p}{lag}"
+        return f"{self.kind}:{self.channel}{p}{thr}{lag}"
 
     def expected_sign(self) -> int:
         """+1 when physics requires k > 0, 0 when either sign is physical."""
@@ -154,7 +162,9 @@ class FeatureSpec:
         return {
             "diff": f"q = k ({x} - {node_symbol})",
             "diff_ambient": f"q = k ({x} - {amb})",
-            "speed_ambient": f"q = k |{x}|^{self.power:g} ({amb} - {node_symbol})",
+            "speed_ambient": f"q = k |{x}|^{self.power:g}"
+                             + (f" [|{x}| > {self.threshold:g} m/s]" if self.threshold else "")
+                             + f" ({amb} - {node_symbol})",
             "flow_ambient": f"q = k {x} ({amb} - {node_symbol})",
             "speed": f"q = k |{x}|^{self.power:g}",
             "flag": f"q = k [{x} on]",
@@ -227,6 +237,8 @@ def feature_values(spec: FeatureSpec, channels: Mapping[str, np.ndarray], node_t
         f = c - amb
     elif spec.kind == "speed_ambient":
         f = np.abs(c) ** spec.power * (amb - t_node)
+        if spec.threshold:
+            f = np.where(np.isfinite(c), f * (np.abs(c) > spec.threshold), np.nan)
     elif spec.kind == "flow_ambient":
         f = c * (amb - t_node)
     elif spec.kind == "speed":
@@ -282,6 +294,9 @@ def derived_features(channels: Mapping[str, np.ndarray], *, exclude: Iterable[st
             for a in SPEED_POWERS:
                 if has_amb:
                     out.append(FeatureSpec("speed_ambient", c, a))
+                    for v0 in SPEED_THRESHOLDS_M_S:
+                        if 0.05 < float(np.mean(np.abs(fin) > v0)) < 0.95:
+                            out.append(FeatureSpec("speed_ambient", c, a, threshold=v0))
                 out.append(FeatureSpec("speed", c, a))
             continue
         if c in FLOW_CHANNELS and has_amb:
@@ -317,6 +332,7 @@ class Driver:
     predicted_drop : predicted relative drop of the squared output error if the term is
         added [-]
     drop_method : how ``predicted_drop`` was computed
+    threshold : speed threshold of a ``speed_ambient`` form (:class:`FeatureSpec`) [m s^-1]
     linear_drop : the one-step linear prediction when ``predicted_drop`` was refined
         afterwards (:func:`~.explain_fit.refine_data_prediction`), else NaN [-]
     days_used, days_missing : days whose samples carry / lack the channel
@@ -347,6 +363,7 @@ class Driver:
     days_missing: list[str] = field(default_factory=list)
     k_by_day: dict[str, float] = field(default_factory=dict)
     linear_drop: float = float("nan")
+    threshold: float = 0.0
 
     @property
     def consistent(self) -> bool:
@@ -356,7 +373,7 @@ class Driver:
 
     @property
     def spec(self) -> FeatureSpec:
-        return FeatureSpec(self.kind, self.channel, self.power, self.lag_s)
+        return FeatureSpec(self.kind, self.channel, self.power, self.lag_s, self.threshold)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -715,7 +732,7 @@ def explain_heat_flow(
                    spec.form("T_" + node), float(r), p, int(ok.sum()), float(neff), share, float(k),
                    spec.unit_of_k(_unit(spec.channel)), (float(k - tq * se), float(k + tq * se)), sgn,
                    bool(sgn == 0 or np.sign(k) == sgn), days_used=used, days_missing=missing,
-                   k_by_day=k_day)
+                   k_by_day=k_day, threshold=spec.threshold)
         return d, f
 
     lag0 = [x for x in (evaluate(s, []) for s in specs) if x is not None]
@@ -725,7 +742,7 @@ def explain_heat_flow(
         for L in lags_s:
             if L <= 0 or L >= 0.25 * n * dt:
                 continue
-            x = evaluate(FeatureSpec(d.kind, d.channel, d.power, float(L)), [])
+            x = evaluate(FeatureSpec(d.kind, d.channel, d.power, float(L), d.threshold), [])
             if x is not None:
                 cands.append(x)
     m = max(len(cands), 1)
@@ -742,7 +759,7 @@ def explain_heat_flow(
     # best lag per (kind, channel, power): a lag must leave 5 % less unexplained variance
     best: dict[tuple, tuple[Driver, np.ndarray]] = {}
     for d, f in sorted(cands, key=lambda df: df[0].lag_s):
-        key = (d.kind, d.channel, d.power)
+        key = (d.kind, d.channel, d.power, d.threshold)
         if key not in best or (1.0 - d.partial_r ** 2) < LAG_GAIN * (1.0 - best[key][0].partial_r ** 2):
             best[key] = (d, f)
     ranked = sorted(best.values(), key=lambda df: (not df[0].sign_ok, -round(abs(df[0].partial_r), 9),
@@ -907,7 +924,7 @@ def proposal_from_driver(driver: Driver, node: str = "cabin_air", name: str | No
     if not driver.sign_ok:
         raise EffectError(f"driver {driver.feature}: k = {driver.k:.4g} has the wrong sign for "
                           f"{driver.form}; it is not a physical effect")
-    spec = FeatureSpec(driver.kind, driver.channel, driver.power, 0.0)
+    spec = FeatureSpec(driver.kind, driver.channel, driver.power, 0.0, driver.threshold)
     span = max(3.0 * abs(driver.k), 2.0 * max(abs(driver.k_ci95[0]), abs(driver.k_ci95[1])), 1e-9)
     bounds = (0.0, span) if spec.expected_sign() > 0 else (-span, span)
     key = json.dumps({"spec": asdict(spec), "k": round(driver.k, 9), "node": node}, sort_keys=True)
@@ -926,7 +943,8 @@ def proposal_from_driver(driver: Driver, node: str = "cabin_air", name: str | No
 _FEATURE_CODE = {
     "diff": "c = u[{ch!r}]\n    f = np.where(np.isfinite(c), c - x[{node!r}], 0.0)",
     "diff_ambient": "c = u[{ch!r}]\n    a = u[{amb!r}]\n    f = np.where(np.isfinite(c) & np.isfinite(a), c - a, 0.0)",
-    "speed_ambient": "c = np.abs(u[{ch!r}]) ** {power!r}\n    f = c * (u[{amb!r}] - x[{node!r}])\n"
+    "speed_ambient": "c = np.abs(u[{ch!r}]) ** {power!r} * (np.abs(u[{ch!r}]) > {thr!r})\n"
+                     "    f = c * (u[{amb!r}] - x[{node!r}])\n"
                      "    f = np.where(np.isfinite(f), f, 0.0)",
     "flow_ambient": "f = u[{ch!r}] * (u[{amb!r}] - x[{node!r}])\n    f = np.where(np.isfinite(f), f, 0.0)",
     "speed": "f = np.abs(u[{ch!r}]) ** {power!r}\n    f = np.where(np.isfinite(f), f, 0.0)",
@@ -971,7 +989,8 @@ def effect_file_text(proposal: EffectProposal) -> str:
     if s.kind == "flag" and s.channel == "engine_on" and "engine_on" not in proposal.inputs:
         code = _ENGINE_FLAG_CODE.format(rpm=ENGINE_ON_RPM)
     else:
-        code = _FEATURE_CODE[s.kind].format(ch=s.channel, node=proposal.node, amb=AMBIENT, power=float(s.power))
+        code = _FEATURE_CODE[s.kind].format(ch=s.channel, node=proposal.node, amb=AMBIENT, power=float(s.power),
+                                            thr=float(s.threshold))
     return _TEMPLATE.format(
         form=proposal.form, unit=proposal.k_unit, note=proposal.note, code=code, node=proposal.node,
         param=proposal.parameter, name=proposal.name,
