@@ -220,13 +220,13 @@ def control(shared_fleet, tmp_path_factory):
 @pytest.mark.slow
 def test_control_nothing_hidden_at_most_one_false_alarm(control):
     """A false alarm names a missing effect or driver (library or data); a finding of the
-    model's own shell path ("mis-sized") is structure, reported, not an alarm."""
+    model's own shell or supply-air path ("mis-sized") is structure, reported, not an
+    alarm."""
     assert len(control) == CONTROL_SETS
     alarms = {i: v["answer"] for i, v in control.items() if v["answer"] is not None}
     assert len(alarms) <= 1, alarms
     for i, v in control.items():
         assert v["effect_file"] == (v["source"] == "data"), i
         if v["structural"]:
-            assert "shell path is mis-sized" in v["statement"], (i, v["statement"])
-            assert v["answer"] is None or not v["answer"].startswith(("diff:ambient", "diff:sky",
-                                                                     "diff:weather")), i
+            assert "path is mis-sized" in v["statement"], (i, v["statement"])
+            assert v["answer"] not in v["structural"], i

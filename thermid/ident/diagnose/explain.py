@@ -34,9 +34,10 @@ physical sign; every physical-sign feature is tried, so a driver masked by anoth
 course is found once the other is in. A feature whose ``k`` has the wrong sign for its
 physics is reported but never named as the answer. The answer is the first term kept
 that is not the model's own structure: a kept difference between an ambient-type
-temperature and the node (:func:`is_structural`, e.g. ``T_amb - T_air``, a path the
-model already has through its lumped shell) says "the model's shell path is mis-sized"
-and stays a control for the terms after it, never a missing effect.
+temperature or the supply air and the node (:func:`is_structural`, e.g. ``T_amb - T_air``,
+a path the model already has through its lumped shell) says "the model's shell path (or
+supply-air path) is mis-sized" and stays a control for the terms after it, never a
+missing effect.
 
 The predicted drop of the squared output error maps the term's heat flow through the
 model's sensitivity to a heat flow on the node (:func:`linear_heat_response` of view
@@ -89,6 +90,7 @@ __all__ = [
     "verdict_text",
     "is_structural",
     "AMBIENT_TYPE_CHANNELS",
+    "STRUCTURAL_PATHS",
 ]
 
 LAGS_S: tuple[float, ...] = (5.0, 15.0, 30.0, 60.0, 120.0, 300.0)
@@ -115,6 +117,15 @@ AMBIENT = "ambient_temp_degC"
 AMBIENT_TYPE_CHANNELS: frozenset[str] = frozenset({AMBIENT, "weather_air_temp_degC", "sky_temp_degC"})
 """Temperatures the model's shell path already exchanges with (conduction to the ambient
 air, radiation to the sky) [degC]: a driver built on them is structure (:func:`is_structural`)."""
+SUPPLY_PATH_CHANNELS: frozenset[str] = frozenset({"supply_air_temp_degC"})
+"""Temperatures of the model's own supply-air path, ``m_dot c_p (T_supply - T_air)``
+[degC]: a driver built on them says that path is mis-sized or lags (a heater whose
+delivered air lags its outlet sensor), not that an effect is missing."""
+STRUCTURAL_PATHS: Mapping[str, str] = {
+    **{c: "shell path" for c in AMBIENT_TYPE_CHANNELS},
+    **{c: "supply-air path" for c in SUPPLY_PATH_CHANNELS},
+}
+"""Channel -> the model path a difference on it follows (:func:`is_structural`)."""
 KIND_ORDER: tuple[str, ...] = ("diff", "speed_ambient", "flow_ambient", "flag", "diff_ambient", "speed", "raw")
 """Preference between equally good features: physical forms first."""
 LAG_GAIN = 0.95
@@ -829,20 +840,27 @@ def explain_heat_flow(
 
 
 def is_structural(spec: FeatureSpec) -> bool:
-    """The feature is a path the 3-node model already has: a difference between an
-    ambient-type temperature (:data:`AMBIENT_TYPE_CHANNELS`: the ambient air the shell
-    conducts to, the sky it radiates to) and the node or the ambient. A heat flow that
-    follows it says the model's shell path is mis-sized (a multi-layer shell, a thermal
-    bridge the lumped walls cannot follow), not that an effect is missing."""
-    return spec.kind in ("diff", "diff_ambient") and spec.channel in AMBIENT_TYPE_CHANNELS
+    """The feature is a path the 3-node model already has (:data:`STRUCTURAL_PATHS`): a
+    difference between an ambient-type temperature (the ambient air the shell conducts
+    to, the sky it radiates to) or the supply air and the node or the ambient. A heat
+    flow that follows it says that path of the model is mis-sized (a multi-layer shell,
+    a thermal bridge the lumped walls cannot follow, a heater whose delivered air lags),
+    not that an effect is missing."""
+    return spec.kind in ("diff", "diff_ambient") and spec.channel in STRUCTURAL_PATHS
+
+
+_PATH_WORDS = {"shell path": "exterior conduction and sky radiation through the lumped walls",
+               "supply-air path": "the supply air's m_dot c_p (T_supply - T_air)"}
 
 
 def _structure_sentence(node: str, terms: list[Driver]) -> str:
-    d = terms[0]
-    return (f"The model's shell path is mis-sized: the unknown heat flow on {node} follows {d.form} "
-            f"({_fmt_k(d)}, partial r {d.partial_r:.2f}), a path the model already has (exterior "
-            f"conduction and sky radiation through the walls); that is the model's own structure "
-            f"(a lumped shell), not a missing effect.")
+    out = []
+    for path in dict.fromkeys(STRUCTURAL_PATHS[d.channel] for d in terms):
+        d = next(x for x in terms if STRUCTURAL_PATHS[x.channel] == path)
+        out.append(f"The model's {path} is mis-sized: the unknown heat flow on {node} follows {d.form} "
+                   f"({_fmt_k(d)}, partial r {d.partial_r:.2f}), a path the model already has "
+                   f"({_PATH_WORDS[path]}); that is the model's own structure, not a missing effect.")
+    return " ".join(out)
 
 
 def verdict_text(ex: Explanation) -> str:
@@ -851,7 +869,7 @@ def verdict_text(ex: Explanation) -> str:
     text = _verdict(ex.node, ex.answer, ex.drivers, ex.library_best, ex.wrong_library, ex.small_share)
     if not ex.structural:
         return text
-    text = text.replace("No logged signal explains", "Beyond the shell path, no logged signal explains")
+    text = text.replace("No logged signal explains", "Beyond the model's own paths, no logged signal explains")
     return _structure_sentence(ex.node, ex.structural) + " " + text
 
 

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from thermid.errors import EffectError
+from thermid.errors import ConfigError, EffectError, FitError
 from thermid.ident.diagnose.candidates import candidate_from_effect
 from thermid.ident.diagnose.explain import (
     Driver,
@@ -159,8 +159,9 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, fl
         sse = float(sens.r @ sens.r)
         try:
             share, steps = refine_data_prediction(problems, values, template, a, est.node, sse)
-        except EffectError:
+        except (EffectError, ConfigError, FitError, ValueError) as exc:
             share, steps = None, 0
+            a.drop_method += f" (the Gauss-Newton refinement could not run: {exc})"
         if share is not None:
             a.linear_drop, a.predicted_drop = a.predicted_drop, share
             a.drop_method = (f"gauss_newton_{steps}: the effect file's coefficient and the existing "
