@@ -767,10 +767,11 @@ def explain_heat_flow(
         cands[i][0].p_value = prev
     for d, _f in cands:
         d.significant = bool(d.p_value < alpha and d.sign_ok and d.consistent)
-    # best lag per (kind, channel, power): a lag must leave 5 % less unexplained variance
+    # best lag and speed threshold per (kind, channel, power): a lag or a threshold must
+    # leave 5 % less unexplained variance than the plain form
     best: dict[tuple, tuple[Driver, np.ndarray]] = {}
-    for d, f in sorted(cands, key=lambda df: df[0].lag_s):
-        key = (d.kind, d.channel, d.power, d.threshold)
+    for d, f in sorted(cands, key=lambda df: (df[0].lag_s, df[0].threshold)):
+        key = (d.kind, d.channel, d.power)
         if key not in best or (1.0 - d.partial_r ** 2) < LAG_GAIN * (1.0 - best[key][0].partial_r ** 2):
             best[key] = (d, f)
     ranked = sorted(best.values(), key=lambda df: (not df[0].sign_ok, -round(abs(df[0].partial_r), 9),
