@@ -165,13 +165,17 @@ def test_effect_file_removes_half_the_heldout_error(cases, name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", OUT_OF_LIBRARY)
 def test_predicted_drop_close_to_the_realised_one(cases, name):
+    """The proposal's predicted drop of the squared error (the one the effect file was
+    written from) against the drop ``thermid extend`` realises with that file."""
     case = cases(name)
     v, ext = case["doc"]["verdict"], case["extension"]
+    ans = case["doc"]["explanation"]["answer"]
     realised = ext.realised_drop / ext.before["sse"]
     assert realised > 0
-    assert abs(v["predicted_drop"] - realised) <= PREDICTION_TOLERANCE * realised, (
-        name, v["predicted_drop"], realised)
-    ans = case["doc"]["explanation"]["answer"]
+    assert abs(ans["predicted_drop"] - realised) <= PREDICTION_TOLERANCE * realised, (
+        name, ans["predicted_drop"], realised)
+    assert next(e for e in v["ranked"] if e["name"] == ans["feature"])["predicted_drop"] == \
+        pytest.approx(ans["predicted_drop"], rel=1e-12)
     assert ans["drop_method"].startswith("gauss_newton")
     assert np.isfinite(ans["linear_drop"]) and "Gauss-Newton refit" in v["statement"]
 
