@@ -43,7 +43,10 @@ The predicted drop of the squared output error maps the term's heat flow through
 model's sensitivity to a heat flow on the node (:func:`linear_heat_response` of view
 (b)'s linearisation, or a first-order node) and takes one Gauss-Newton step with the
 term's coefficient and the existing parameters free (their output sensitivities given);
-without a sensitivity it is the share of the heat flow (said so).
+without a sensitivity it is the share of the heat flow (said so). On a diagnosed fit the
+answer's drop is then refined as the library's, by Gauss-Newton steps of the refit with
+its effect file (:func:`~thermid.ident.diagnose.explain_fit.refine_data_prediction`); the
+one-step value stays as ``Driver.linear_drop``.
 
 Missing data: a channel with NaN spans (a day without it) is used on the samples and days
 that have it; :class:`Driver` says which days it used and which it lacked.
