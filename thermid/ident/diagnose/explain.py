@@ -13,7 +13,8 @@ kind                   f(t)                                            unit of k
 =====================  ==============================================  ===========  ======
 ``diff``               T_x - T_node (any logged temperature)           W K^-1       +
 ``diff_ambient``       T_x - T_amb                                     W K^-1       either
-``speed_ambient``      |v|^a (T_amb - T_node), a in 0.5, 1, 1.5, 2     W (s/m)^a/K  +
+``speed_ambient``      |v|^a (T_amb - T_node), a in 0.5, 1, 1.5, 2,    W (s/m)^a/K  +
+                       also only above v0 in 5, 8, 12 m/s
 ``flow_ambient``       V (T_amb - T_node) for a flow or fan channel    W/(unit K)   +
 ``speed``              |v|^a                                           W (s/m)^a    either
 ``flag``               1 while a binary channel (or engine_on) is on   W            either
@@ -31,13 +32,21 @@ feature with the largest partial correlation given the terms kept so far, while 
 conditional test stays significant (Bonferroni over all features) and its ``k`` has the
 physical sign; every physical-sign feature is tried, so a driver masked by another's slow
 course is found once the other is in. A feature whose ``k`` has the wrong sign for its
-physics is reported but never named as the answer. The answer is the first term kept.
+physics is reported but never named as the answer. The answer is the first term kept
+that is not the model's own structure: a kept difference between an ambient-type
+temperature or the supply air and the node (:func:`is_structural`, e.g. ``T_amb - T_air``,
+a path the model already has through its lumped shell) says "the model's shell path (or
+supply-air path) is mis-sized" and stays a control for the terms after it, never a
+missing effect.
 
 The predicted drop of the squared output error maps the term's heat flow through the
 model's sensitivity to a heat flow on the node (:func:`linear_heat_response` of view
 (b)'s linearisation, or a first-order node) and takes one Gauss-Newton step with the
 term's coefficient and the existing parameters free (their output sensitivities given);
-without a sensitivity it is the share of the heat flow (said so).
+without a sensitivity it is the share of the heat flow (said so). On a diagnosed fit the
+answer's drop is then refined as the library's, by Gauss-Newton steps of the refit with
+its effect file (:func:`~thermid.ident.diagnose.explain_fit.refine_data_prediction`); the
+one-step value stays as ``Driver.linear_drop``.
 
 Missing data: a channel with NaN spans (a day without it) is used on the samples and days
 that have it; :class:`Driver` says which days it used and which it lacked.
@@ -81,12 +90,19 @@ __all__ = [
     "effect_file_text",
     "effective_sample_size",
     "linear_heat_response",
+    "verdict_text",
+    "is_structural",
+    "AMBIENT_TYPE_CHANNELS",
+    "STRUCTURAL_PATHS",
 ]
 
 LAGS_S: tuple[float, ...] = (5.0, 15.0, 30.0, 60.0, 120.0, 300.0)
 """Lags tried on the best features [s]."""
 SPEED_POWERS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)
 """Powers of the speed in the speed forms [-]."""
+SPEED_THRESHOLDS_M_S: tuple[float, ...] = (5.0, 8.0, 12.0)
+"""Speeds above which a thresholded ``speed_ambient`` form acts (a leak the ram pressure
+opens), each tried where 5-95 % of the samples lie above it [m s^-1]."""
 MEASURED_OUTPUT_CHANNELS: frozenset[str] = frozenset({
     "cabin_air_temp_degC", "can_cabin_air_temp_degC", "cabin_ip_temp_degC",
     "cabin_front_head_temp_degC", "cabin_rear_head_temp_degC", "cabin_footwell_temp_degC",
@@ -101,6 +117,18 @@ FLOW_CHANNELS: tuple[str, ...] = ("blower_pct", "supply_air_flow_kg_s", "supply_
 """Channels treated as an air flow (or its command)."""
 AMBIENT = "ambient_temp_degC"
 """Ambient channel [degC]."""
+AMBIENT_TYPE_CHANNELS: frozenset[str] = frozenset({AMBIENT, "weather_air_temp_degC", "sky_temp_degC"})
+"""Temperatures the model's shell path already exchanges with (conduction to the ambient
+air, radiation to the sky) [degC]: a driver built on them is structure (:func:`is_structural`)."""
+SUPPLY_PATH_CHANNELS: frozenset[str] = frozenset({"supply_air_temp_degC"})
+"""Temperatures of the model's own supply-air path, ``m_dot c_p (T_supply - T_air)``
+[degC]: a driver built on them says that path is mis-sized or lags (a heater whose
+delivered air lags its outlet sensor), not that an effect is missing."""
+STRUCTURAL_PATHS: Mapping[str, str] = {
+    **{c: "shell path" for c in AMBIENT_TYPE_CHANNELS},
+    **{c: "supply-air path" for c in SUPPLY_PATH_CHANNELS},
+}
+"""Channel -> the model path a difference on it follows (:func:`is_structural`)."""
 KIND_ORDER: tuple[str, ...] = ("diff", "speed_ambient", "flow_ambient", "flag", "diff_ambient", "speed", "raw")
 """Preference between equally good features: physical forms first."""
 LAG_GAIN = 0.95
@@ -120,18 +148,22 @@ class FeatureSpec:
     channel : the driving logged channel
     power : speed power ``a`` (speed forms), else 1 [-]
     lag_s : the feature is taken this late [s]
+    threshold : ``speed_ambient`` only: the form acts above this speed, ``[|v| > v0]``
+        (a seal or flap the ram pressure opens); 0 for every speed [m s^-1]
     """
 
     kind: str
     channel: str
     power: float = 1.0
     lag_s: float = 0.0
+    threshold: float = 0.0
 
     @property
     def name(self) -> str:
         p = f"^{self.power:g}" if self.kind in ("speed_ambient", "speed") else ""
+        thr = f">{self.threshold:g}" if self.threshold else ""
         lag = f"@{self.lag_s:g}s" if self.lag_s else ""
-        return f"{self.kind}:{self.channel}{p}{lag}"
+        return f"{self.kind}:{self.channel}{p}{thr}{lag}"
 
     def expected_sign(self) -> int:
         """+1 when physics requires k > 0, 0 when either sign is physical."""
@@ -144,7 +176,9 @@ class FeatureSpec:
         return {
             "diff": f"q = k ({x} - {node_symbol})",
             "diff_ambient": f"q = k ({x} - {amb})",
-            "speed_ambient": f"q = k |{x}|^{self.power:g} ({amb} - {node_symbol})",
+            "speed_ambient": f"q = k |{x}|^{self.power:g}"
+                             + (f" [|{x}| > {self.threshold:g} m/s]" if self.threshold else "")
+                             + f" ({amb} - {node_symbol})",
             "flow_ambient": f"q = k {x} ({amb} - {node_symbol})",
             "speed": f"q = k |{x}|^{self.power:g}",
             "flag": f"q = k [{x} on]",
@@ -217,6 +251,8 @@ def feature_values(spec: FeatureSpec, channels: Mapping[str, np.ndarray], node_t
         f = c - amb
     elif spec.kind == "speed_ambient":
         f = np.abs(c) ** spec.power * (amb - t_node)
+        if spec.threshold:
+            f = np.where(np.isfinite(c), f * (np.abs(c) > spec.threshold), np.nan)
     elif spec.kind == "flow_ambient":
         f = c * (amb - t_node)
     elif spec.kind == "speed":
@@ -272,6 +308,9 @@ def derived_features(channels: Mapping[str, np.ndarray], *, exclude: Iterable[st
             for a in SPEED_POWERS:
                 if has_amb:
                     out.append(FeatureSpec("speed_ambient", c, a))
+                    for v0 in SPEED_THRESHOLDS_M_S:
+                        if 0.05 < float(np.mean(np.abs(fin) > v0)) < 0.95:
+                            out.append(FeatureSpec("speed_ambient", c, a, threshold=v0))
                 out.append(FeatureSpec("speed", c, a))
             continue
         if c in FLOW_CHANNELS and has_amb:
@@ -307,6 +346,9 @@ class Driver:
     predicted_drop : predicted relative drop of the squared output error if the term is
         added [-]
     drop_method : how ``predicted_drop`` was computed
+    threshold : speed threshold of a ``speed_ambient`` form (:class:`FeatureSpec`) [m s^-1]
+    linear_drop : the one-step linear prediction when ``predicted_drop`` was refined
+        afterwards (:func:`~.explain_fit.refine_data_prediction`), else NaN [-]
     days_used, days_missing : days whose samples carry / lack the channel
     k_by_day : day -> its own ``k`` [k_unit] (with the pooled controls; days where the
         feature varies); :attr:`consistent` when they share the pooled sign
@@ -334,6 +376,8 @@ class Driver:
     days_used: list[str] = field(default_factory=list)
     days_missing: list[str] = field(default_factory=list)
     k_by_day: dict[str, float] = field(default_factory=dict)
+    linear_drop: float = float("nan")
+    threshold: float = 0.0
 
     @property
     def consistent(self) -> bool:
@@ -343,7 +387,7 @@ class Driver:
 
     @property
     def spec(self) -> FeatureSpec:
-        return FeatureSpec(self.kind, self.channel, self.power, self.lag_s)
+        return FeatureSpec(self.kind, self.channel, self.power, self.lag_s, self.threshold)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -409,7 +453,12 @@ class Explanation:
     library_best : (name, share) of the library's best candidate, or None
     combined : library candidates and data-driven drivers ranked together by share
     channel_coverage : channel -> {"days_used": [...], "days_missing": [...]}
-    verdict : the text
+    verdict : the text (:func:`verdict_text`)
+    wrong_library : library candidates whose estimate has the wrong sign
+    structural : terms kept by the stepwise regression that follow a path the model
+        already has (:func:`is_structural`): the model's own structure is mis-sized
+        there, they are never the answer
+    small_share : below this share the library's best counts as explaining little [-]
     """
 
     node: str
@@ -422,6 +471,9 @@ class Explanation:
     combined: list[dict[str, Any]]
     channel_coverage: dict[str, dict[str, list[str]]]
     verdict: str
+    wrong_library: list[str] = field(default_factory=list)
+    small_share: float = 0.3
+    structural: list[Driver] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable({
@@ -431,7 +483,7 @@ class Explanation:
             "answer": None if self.answer is None else self.answer.to_dict(),
             "library_best": None if self.library_best is None else list(self.library_best),
             "combined": self.combined, "channel_coverage": self.channel_coverage,
-            "verdict": self.verdict,
+            "verdict": self.verdict, "structural": [d.to_dict() for d in self.structural],
         })
 
 
@@ -694,7 +746,7 @@ def explain_heat_flow(
                    spec.form("T_" + node), float(r), p, int(ok.sum()), float(neff), share, float(k),
                    spec.unit_of_k(_unit(spec.channel)), (float(k - tq * se), float(k + tq * se)), sgn,
                    bool(sgn == 0 or np.sign(k) == sgn), days_used=used, days_missing=missing,
-                   k_by_day=k_day)
+                   k_by_day=k_day, threshold=spec.threshold)
         return d, f
 
     lag0 = [x for x in (evaluate(s, []) for s in specs) if x is not None]
@@ -704,7 +756,7 @@ def explain_heat_flow(
         for L in lags_s:
             if L <= 0 or L >= 0.25 * n * dt:
                 continue
-            x = evaluate(FeatureSpec(d.kind, d.channel, d.power, float(L)), [])
+            x = evaluate(FeatureSpec(d.kind, d.channel, d.power, float(L), d.threshold), [])
             if x is not None:
                 cands.append(x)
     m = max(len(cands), 1)
@@ -718,9 +770,10 @@ def explain_heat_flow(
         cands[i][0].p_value = prev
     for d, _f in cands:
         d.significant = bool(d.p_value < alpha and d.sign_ok and d.consistent)
-    # best lag per (kind, channel, power): a lag must leave 5 % less unexplained variance
+    # best lag and speed threshold per (kind, channel, power): a lag or a threshold must
+    # leave 5 % less unexplained variance than the plain form
     best: dict[tuple, tuple[Driver, np.ndarray]] = {}
-    for d, f in sorted(cands, key=lambda df: df[0].lag_s):
+    for d, f in sorted(cands, key=lambda df: (df[0].lag_s, df[0].threshold)):
         key = (d.kind, d.channel, d.power)
         if key not in best or (1.0 - d.partial_r ** 2) < LAG_GAIN * (1.0 - best[key][0].partial_r ** 2):
             best[key] = (d, f)
@@ -767,7 +820,8 @@ def explain_heat_flow(
             d.predicted_drop = d.share
             d.drop_method = "share of the smoothed heat flow removed (no output sensitivity given)"
     drivers = [d for d, _f in ranked[:max_report]]
-    answer = selected[0][0] if selected else None
+    structural = [d for d, _f in selected if is_structural(d.spec)]
+    answer = next((d for d, _f in selected if not is_structural(d.spec)), None)
     lib_best = None
     if library_shares:
         ok_lib = {k: v for k, v in library_shares.items() if (library_sign_ok or {}).get(k, True)}
@@ -781,14 +835,66 @@ def explain_heat_flow(
             "significant": d.significant} for d in drivers],
         key=lambda e: (not e["sign_ok"], -e["share"]))
     wrong_lib = sorted(k for k, ok in (library_sign_ok or {}).items() if not ok and k in (library_shares or {}))
-    verdict = _verdict(node, answer, drivers, lib_best, wrong_lib, small_share)
     rms = float(np.sqrt(np.mean(q[base_ok] ** 2))) if base_ok.any() else 0.0
-    return Explanation(node, int(base_ok.sum()), rms, drivers, [d for d, _f in selected], answer, lib_best,
-                       combined, coverage, verdict)
+    ex = Explanation(node, int(base_ok.sum()), rms, drivers, [d for d, _f in selected], answer, lib_best,
+                     combined, coverage, "", wrong_library=wrong_lib, small_share=small_share,
+                     structural=structural)
+    ex.verdict = verdict_text(ex)
+    return ex
+
+
+def is_structural(spec: FeatureSpec) -> bool:
+    """The feature is a path the 3-node model already has (:data:`STRUCTURAL_PATHS`): a
+    difference between an ambient-type temperature (the ambient air the shell conducts
+    to, the sky it radiates to) or the supply air and the node or the ambient. A heat
+    flow that follows it says that path of the model is mis-sized (a multi-layer shell,
+    a thermal bridge the lumped walls cannot follow, a heater whose delivered air lags),
+    not that an effect is missing."""
+    return spec.kind in ("diff", "diff_ambient") and spec.channel in STRUCTURAL_PATHS
+
+
+_PATH_WORDS = {"shell path": "exterior conduction and sky radiation through the lumped walls",
+               "supply-air path": "the supply air's m_dot c_p (T_supply - T_air)"}
+
+
+def _structure_sentence(node: str, terms: list[Driver]) -> str:
+    out = []
+    for path in dict.fromkeys(STRUCTURAL_PATHS[d.channel] for d in terms):
+        d = next(x for x in terms if STRUCTURAL_PATHS[x.channel] == path)
+        out.append(f"The model's {path} is mis-sized: the unknown heat flow on {node} follows {d.form} "
+                   f"({_fmt_k(d)}, partial r {d.partial_r:.2f}), a path the model already has "
+                   f"({_PATH_WORDS[path]}); that is the model's own structure, not a missing effect.")
+    return " ".join(out)
+
+
+def verdict_text(ex: Explanation) -> str:
+    """The words of an explanation's verdict (again after its answer's predicted drop is
+    refined)."""
+    text = _verdict(ex.node, ex.answer, ex.drivers, ex.library_best, ex.wrong_library, ex.small_share)
+    if not ex.structural:
+        return text
+    text = text.replace("No logged signal explains", "Beyond the model's own paths, no logged signal explains")
+    return _structure_sentence(ex.node, ex.structural) + " " + text
 
 
 def _fmt_k(d: Driver) -> str:
     return f"k = {d.k:.4g} {d.k_unit} (95 % {d.k_ci95[0]:.4g} .. {d.k_ci95[1]:.4g})"
+
+
+PREDICTION_TOLERANCE = 0.25
+"""Relative error of a refined predicted drop against the drop a full refit realises, the
+bound the testbench checks (docs/diagnosis.md, "Beyond the library") [-]."""
+
+
+def _how_predicted(d: Driver) -> str:
+    """How good the predicted drop is, in words."""
+    if d.drop_method.startswith("gauss_newton"):
+        return (f" (Gauss-Newton refit of the effect with the existing parameters, as the library's; "
+                f"one-step linear {d.linear_drop:.0%}; on the testbench within "
+                f"{PREDICTION_TOLERANCE:.0%} of the drop a full refit realises)")
+    if d.drop_method.startswith("output sensitivity"):
+        return " (one-step linear: it underrates what a refit with the existing parameters realises)"
+    return ""
 
 
 def _verdict(node: str, answer: Driver | None, drivers: list[Driver], lib_best: tuple[str, float] | None,
@@ -810,7 +916,7 @@ def _verdict(node: str, answer: Driver | None, drivers: list[Driver], lib_best: 
              f"missing on {', '.join(answer.days_missing)})" if answer.days_missing else "")
     follows = (f"It follows {answer.channel}{cover}: {answer.form}, {_fmt_k(answer)}, partial r "
                f"{answer.partial_r:.2f}, {answer.share:.0%} of the heat flow; adding it is predicted to cut "
-               f"the squared output error by {answer.predicted_drop:.0%}.")
+               f"the squared output error by {answer.predicted_drop:.0%}{_how_predicted(answer)}.")
     if lib_best is not None and not lib_small and lib_best[1] >= answer.share:
         parts.append(f"The library candidate {lib_best[0]} explains {lib_best[1]:.0%} of the unknown heat flow "
                      f"on {node}. Beyond it: " + follows)
@@ -840,7 +946,7 @@ def proposal_from_driver(driver: Driver, node: str = "cabin_air", name: str | No
     if not driver.sign_ok:
         raise EffectError(f"driver {driver.feature}: k = {driver.k:.4g} has the wrong sign for "
                           f"{driver.form}; it is not a physical effect")
-    spec = FeatureSpec(driver.kind, driver.channel, driver.power, 0.0)
+    spec = FeatureSpec(driver.kind, driver.channel, driver.power, 0.0, driver.threshold)
     span = max(3.0 * abs(driver.k), 2.0 * max(abs(driver.k_ci95[0]), abs(driver.k_ci95[1])), 1e-9)
     bounds = (0.0, span) if spec.expected_sign() > 0 else (-span, span)
     key = json.dumps({"spec": asdict(spec), "k": round(driver.k, 9), "node": node}, sort_keys=True)
@@ -859,7 +965,8 @@ def proposal_from_driver(driver: Driver, node: str = "cabin_air", name: str | No
 _FEATURE_CODE = {
     "diff": "c = u[{ch!r}]\n    f = np.where(np.isfinite(c), c - x[{node!r}], 0.0)",
     "diff_ambient": "c = u[{ch!r}]\n    a = u[{amb!r}]\n    f = np.where(np.isfinite(c) & np.isfinite(a), c - a, 0.0)",
-    "speed_ambient": "c = np.abs(u[{ch!r}]) ** {power!r}\n    f = c * (u[{amb!r}] - x[{node!r}])\n"
+    "speed_ambient": "c = np.abs(u[{ch!r}]) ** {power!r} * (np.abs(u[{ch!r}]) > {thr!r})\n"
+                     "    f = c * (u[{amb!r}] - x[{node!r}])\n"
                      "    f = np.where(np.isfinite(f), f, 0.0)",
     "flow_ambient": "f = u[{ch!r}] * (u[{amb!r}] - x[{node!r}])\n    f = np.where(np.isfinite(f), f, 0.0)",
     "speed": "f = np.abs(u[{ch!r}]) ** {power!r}\n    f = np.where(np.isfinite(f), f, 0.0)",
@@ -904,7 +1011,8 @@ def effect_file_text(proposal: EffectProposal) -> str:
     if s.kind == "flag" and s.channel == "engine_on" and "engine_on" not in proposal.inputs:
         code = _ENGINE_FLAG_CODE.format(rpm=ENGINE_ON_RPM)
     else:
-        code = _FEATURE_CODE[s.kind].format(ch=s.channel, node=proposal.node, amb=AMBIENT, power=float(s.power))
+        code = _FEATURE_CODE[s.kind].format(ch=s.channel, node=proposal.node, amb=AMBIENT, power=float(s.power),
+                                            thr=float(s.threshold))
     return _TEMPLATE.format(
         form=proposal.form, unit=proposal.k_unit, note=proposal.note, code=code, node=proposal.node,
         param=proposal.parameter, name=proposal.name,
