@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -18,28 +19,31 @@ from thermid.ident.cabin import (
     ThermalMassFitter,
     validate_cabin,
 )
-from thermid.ident.problem import DayProblem, ar1_noise
-from thermid.ident.sim_problem import SimDayProblem
+from thermid.ident.days import DayProblem
+from thermid.ident.problem import Replayable, ar1_noise
+from thermid.ident.replay import DayReplay
 from thermid.testbench.synthetic_days import SYNTH_TRUTH, synthetic_cabin_day
 
 TRUTH = {k: np.array([v]) for k, v in SYNTH_TRUTH.items()}
 
 
-def _structural_day(seed: int) -> SimDayProblem:
+def _structural_day(seed: int) -> DayProblem:
     """Characterisation day whose truth IS the fitted model at 10 s + AR(1) noise."""
     frame, rep = synthetic_cabin_day("thermal_mass", seed=seed, noise_std_K=1e-6)
-    base = ThermalMassFitter().make_problem(frame, rep)
-    y = base.simulate(TRUTH)[0, :, 0]
+    fitter = ThermalMassFitter()
+    base = fitter.make_problem(frame, rep)
+    y = fitter.replay(base).simulate(TRUTH)[0, :, 0]
     y = y + ar1_noise(y.size, 0.05, 0.6, np.random.default_rng(1000 + seed))
-    return SimDayProblem(base.day_id, base.time_s, base.inputs, y, effects=base.effects,
-                         n_sub=base.n_sub, soaked_states=base.soaked_states,
-                         data_hash=f"seed{seed}")
+    return replace(base, measured=y, data_hash=f"seed{seed}")
 
 
-def test_sim_day_problem_is_a_day_problem():
+def test_cabin_replay_is_replayable():
     frame, rep = synthetic_cabin_day("thermal_mass", seed=0)
-    p = ThermalMassFitter().make_problem(frame, rep)
-    assert isinstance(p, DayProblem)
+    fitter = ThermalMassFitter()
+    d = fitter.make_problem(frame, rep)
+    assert isinstance(d, DayProblem) and not isinstance(d, Replayable)
+    p = fitter.replay(d)
+    assert isinstance(p, DayReplay) and isinstance(p, Replayable)
     assert p.day_id == f"V01/{rep['test_day']}"
     assert p.measured.shape == (p.time_s.size, 1)
     assert np.allclose(np.diff(p.time_s), 10.0)

@@ -14,15 +14,15 @@ import pytest
 
 from thermid.ident.catalyst import CatalystFitter
 from thermid.ident.compressor import identify_compressor, select_inputs
-from thermid.ident.coolant import CoolantFitter, coolant_problem, pooled_mae
-from thermid.ident.days import frame_days
+from thermid.ident.coolant import CoolantFitter, pooled_mae
+from thermid.ident.days import Day, DayProblem, coolant_day, frame_days
 from thermid.ident.heater_rules import (
     HeaterRulesFitter,
     day_events,
     recover_heater_rules,
     validate_heater_energy,
 )
-from thermid.ident.problem import DayProblem
+from thermid.ident.problem import Replayable
 from thermid.testbench.synthetic_days import (
     synthetic_catalyst_day,
     synthetic_cd_drive,
@@ -50,8 +50,9 @@ def coolant_days():
 
 
 def test_coolant_fit_heldout_mae(coolant_days):
-    probs = {d: coolant_problem(d, df) for d, df in coolant_days.items()}
+    probs = {d.day_id: coolant_day(d) for d in frame_days(coolant_days)}
     assert all(isinstance(p, DayProblem) for p in probs.values())
+    assert all(isinstance(CoolantFitter().replay(p), Replayable) for p in probs.values())
     ids = list(probs)
     fitter = CoolantFitter()
     with warnings.catch_warnings():
@@ -68,7 +69,7 @@ def test_coolant_fit_heldout_mae(coolant_days):
 
 def test_coolant_draw_derivation_replays_truth():
     day = synthetic_coolant_day("cold_mtudc", seed=3, ambient_degC=-7, noise_K=0.0)
-    p = coolant_problem("V01/x", day)
+    p = CoolantFitter().replay(Day("V01/x", day))
     y = p.simulate({"T_cool0": np.array([-7.0])})[0, :, 0]
     assert np.max(np.abs(y - p.measured[:, 0])) < 0.05  # derived draw matches the truth
 
@@ -92,7 +93,8 @@ def test_catalyst_fit_heldout_mae(catalyst_days):
     assert pooled_mae(fit.heldout_metrics, f"{ch}_heatup") <= 1.1
     assert pooled_mae(fit.heldout_metrics, f"{ch}_cooldown") <= 1.1
     assert abs(fit.values()["hA_cat_0"] - CATALYST_TRUTH["hA_cat_0"]) < 0.3
-    assert all(isinstance(p, DayProblem) for p in fitter.problems(days[:1]))
+    assert all(isinstance(p, Replayable) and p.problem.rows is not None
+               for p in fitter.problems(days[:1]))
 
 
 @pytest.fixture(scope="module")

@@ -71,14 +71,23 @@ from thermid.ident.baselines import (
     baseline_metrics,
     baseline_text,
     channel_unit,
-    manifest_setpoint,
     pooled_baselines,
 )
-from thermid.ident.days import day_hash, lake_days, load_day, parse_days, report_scenario
+from thermid.ident.days import (
+    Day,
+    DayProblem,
+    cabin_day,
+    day_hash,
+    lake_days,
+    load_day,
+    parse_days,
+    report_scenario,
+)
 from thermid.ident.greybox import GreyBoxFitter, predict_day
 from thermid.ident.heater_core_fit import CAPACITY_MARGIN_K
+from thermid.ident.replay import DayReplay, parameters_for
 from thermid.ident.results import FitResult, to_jsonable, write_json_atomic
-from thermid.ident.sim_problem import CABIN_OUTPUT, SimDayProblem, parameters_for
+from thermid.ident.sim_problem import CABIN_OUTPUT, check_heater_path
 from thermid.ident.validate import ValidationResult, leave_one_day_out
 from thermid.metrics import channel_metrics
 from thermid.sim.blower import BlowerCurve
@@ -216,28 +225,56 @@ class ThermalMassFitter(Fitter):
         self.random_state = random_state
 
     # -------------------------------------------------------------- building blocks
-    def make_problem(self, frame: pd.DataFrame, manifest: Any = None, *,
+    def make_problem(self, frame: pd.DataFrame | Day, manifest: Any = None, *,
                      day_id: str | None = None, data_hash: str | None = None,
-                     sky_temp: str | None = None) -> SimDayProblem:
-        """A :class:`SimDayProblem` of one day with this fitter's settings.
+                     sky_temp: str | None = None) -> DayProblem:
+        """The cabin :class:`~thermid.ident.days.DayProblem` of one day with this fitter's
+        step, blower curve and supply-air source (:func:`~thermid.ident.days.cabin_day`).
 
         Parameters
         ----------
-        frame : fused day table (canonical channels)
-        manifest : the day's manifest or lake day report
+        frame : fused day table (canonical channels), or a lake :class:`Day`
+        manifest : the day's manifest or lake day report (for a table)
         day_id : default from the manifest
-        data_hash : hash written to the result (default: hash of ``frame``)
+        data_hash : hash written to the result (default: the day's hash, else the hash
+            of the table)
         sky_temp : override of the fitter's ``sky_temp``
         """
-        return SimDayProblem.from_frame(
-            frame, manifest, day_id=day_id, step_s=self.step_s, outputs=(CABIN_OUTPUT,),
-            effects=tuple(self.effects), sensor_lag=self.sensor_lag, blower=self.blower,
-            sky_temp=sky_temp or self.sky_temp, n_sub=self.n_sub, data_hash=data_hash,
-            soaked_states=() if self.vary_initial_states else SOAKED_STATES,
-            **self.supply_air_options())
+        return cabin_day(frame, manifest, day_id=day_id, step_s=self.step_s,
+                         outputs=(CABIN_OUTPUT,), blower=self.blower,
+                         sky_temp=sky_temp or self.sky_temp, data_hash=data_hash,
+                         **self.supply_air_options())
+
+    def model_effects(self) -> tuple[str, ...]:
+        """The effects of this fitter's model (``sensor_lag`` added with ``sensor_lag=True``)."""
+        effs = tuple(self.effects)
+        return effs + ("sensor_lag",) if self.sensor_lag and "sensor_lag" not in effs else effs
+
+    def replay(self, problem: DayProblem | DayReplay | Day) -> DayReplay:
+        """The replay of a day with this fitter's structure: its effects, ``n_sub``
+        (default ceil(step_s / 2 s)), the soaked interior mass and walls unless
+        ``vary_initial_states``, the cabin air (and the sensor) from the first
+        measurement. A :class:`DayReplay` is used as it is; a :class:`Day` becomes its
+        :meth:`make_problem` first.
+
+        Raises
+        ------
+        ConfigError
+            a logged heater power reaches no node of the model
+            (:func:`~thermid.ident.sim_problem.check_heater_path`).
+        """
+        if isinstance(problem, DayReplay):
+            return problem
+        if isinstance(problem, Day):
+            problem = self.make_problem(problem)
+        effs = self.model_effects()
+        check_heater_path(problem.inputs, effs, problem.day_id)
+        n_sub = int(math.ceil(problem.dt_s / 2.0)) if self.n_sub is None else int(self.n_sub)
+        return DayReplay(problem, effects=effs, n_sub=n_sub,
+                         soaked_states=() if self.vary_initial_states else SOAKED_STATES)
 
     def supply_air_options(self) -> dict[str, Any]:
-        """The supply-air keywords of :meth:`SimDayProblem.from_frame` (none with the
+        """The supply-air keywords of :func:`~thermid.ident.days.cabin_day` (none with the
         default ``supply_air="measured"``)."""
         if self.supply_air == "measured":
             return {}
@@ -245,8 +282,9 @@ class ThermalMassFitter(Fitter):
                 "coolant_mass_flow_kg_s": self.coolant_mass_flow_kg_s,
                 "capacity_margin_K": self.capacity_margin_K}
 
-    def parameter_set(self, problem: SimDayProblem) -> ParameterSet:
+    def parameter_set(self, problem: DayProblem | DayReplay) -> ParameterSet:
         """The fit's :class:`ParameterSet` (free, fixed and per-day) for ``problem``'s effects."""
+        problem = self.replay(problem)
         vals = dict(self.fixed_values or {})
         for name in CABIN_PARAMETERS:
             if name in problem.model.parameters:
@@ -302,8 +340,9 @@ class ThermalMassFitter(Fitter):
             **extra,
         }
 
-    def model_structure(self, problem: SimDayProblem) -> dict[str, Any]:
+    def model_structure(self, problem: DayProblem | DayReplay) -> dict[str, Any]:
         """Model structure written to the fit result."""
+        problem = self.replay(problem)
         s = problem.model.structure()
         s.update({"model": "cabin_3node", "equations": "thesis Eq. (3.1)-(3.10)",
                   "outputs": dict(problem.model_outputs), "sensor_lag": bool(self.sensor_lag),
@@ -311,18 +350,19 @@ class ThermalMassFitter(Fitter):
         return s
 
     # -------------------------------------------------------------- fit
-    def fit(self, problems: Sequence[SimDayProblem]) -> ThermalMassFitter:
+    def fit(self, problems: Sequence[DayProblem | DayReplay | Day]) -> ThermalMassFitter:
         """Fit the free parameters to the days (output error, §4.1).
 
         Parameters
         ----------
-        problems : day problems (e.g. from :meth:`make_problem`)
+        problems : day problems (e.g. from :meth:`make_problem`), their replays, or lake
+            days
 
         Returns
         -------
         self, with ``result_``, ``params_``, ``fitter_``, ``problems_``
         """
-        problems = list(problems)
+        problems = [self.replay(p) for p in problems]
         if not problems:
             raise FitError("ThermalMassFitter.fit needs at least one day")
         fitter = self._grey_box(self.parameter_set(problems[0]))
@@ -333,11 +373,11 @@ class ThermalMassFitter(Fitter):
         self.params_ = {p.name: p.value for p in self.result_.parameters.items_}
         return self
 
-    def leave_one_day_out(self, problems: Sequence[SimDayProblem], *, n_jobs: int = 1
-                          ) -> ValidationResult:
+    def leave_one_day_out(self, problems: Sequence[DayProblem | DayReplay | Day], *,
+                          n_jobs: int = 1) -> ValidationResult:
         """Leave-one-day-out validation (:func:`thermid.ident.validate.leave_one_day_out`);
         also sets ``result_`` to the all-days fit with ``heldout_metrics`` filled in."""
-        problems = list(problems)
+        problems = [self.replay(p) for p in problems]
         fitter = self._grey_box(self.parameter_set(problems[0]))
         vr = leave_one_day_out(fitter, problems, n_jobs=n_jobs)
         full = replace(vr.fit, model_structure=self.model_structure(problems[0]),
@@ -350,13 +390,13 @@ class ThermalMassFitter(Fitter):
         self.params_ = {p.name: p.value for p in full.parameters.items_}
         return vr
 
-    def predict(self, problem: SimDayProblem, k: int | None = None) -> np.ndarray:
+    def predict(self, problem: DayProblem | DayReplay | Day, k: int | None = None) -> np.ndarray:
         """Prediction (T, n_out) [degC] of a day with the fitted parameters (free run, or
         k-step-ahead)."""
         self._check_fitted("predict")
-        return predict_day(self.result_, problem, self.fitter_.parameters, k=k)
+        return predict_day(self.result_, self.replay(problem), self.fitter_.parameters, k=k)
 
-    def measured(self, problem: SimDayProblem) -> np.ndarray:
+    def measured(self, problem: DayProblem | DayReplay) -> np.ndarray:
         """Measured outputs (T, n_out) of a day [degC] (NaN = missing)."""
         return problem.measured
 
@@ -423,17 +463,16 @@ def is_indoors(report: Mapping[str, Any]) -> bool:
 
 
 def lake_problems(fitter: ThermalMassFitter, lake: str | Path,
-                  days: Sequence[tuple[str, str]]) -> list[SimDayProblem]:
-    """One :class:`SimDayProblem` per lake day, built with ``fitter``'s settings (indoor
-    scenarios get ``sky_temp="ambient"``, outdoor ones ``"swinbank"``)."""
+                  days: Sequence[tuple[str, str]]) -> list[DayProblem]:
+    """One cabin :class:`~thermid.ident.days.DayProblem` per lake day, built with
+    ``fitter``'s settings (indoor scenarios get ``sky_temp="ambient"``, outdoor ones
+    ``"swinbank"``; the manifest set-point is the set-point baseline's level)."""
     probs = []
     for v, t in days:
         frame, rep = load_day(lake, v, t)
         sky = "ambient" if is_indoors(rep) else "swinbank"
-        prob = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=day_hash(rep),
-                                   sky_temp=sky)
-        prob.setpoint_degC = manifest_setpoint(rep)  # the set-point baseline's level [degC]
-        probs.append(prob)
+        probs.append(fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=day_hash(rep),
+                                         sky_temp=sky))
     return probs
 
 
@@ -567,7 +606,7 @@ def validate_cabin(
     *,
     step_s: float | None = None,
     blower: BlowerCurve | None = None,
-    problems: Sequence[SimDayProblem] | None = None,
+    problems: Sequence[DayProblem] | None = None,
 ) -> CabinValidation:
     """Run the fitted cabin model on held-out days with their measured inputs.
 
@@ -608,7 +647,7 @@ def validate_cabin(
     metrics, series, init, day_rows, base = {}, {}, {}, [], {}
     pooled: dict[str, tuple[list, list]] = {}
     used: dict[str, float] = {}
-    for prob in problems:
+    for prob in (fitter.replay(p) for p in problems):
         params = {k: np.array([v]) for k, v in vals.items() if k in prob.model.parameters}
         used.update({k: float(v[0]) for k, v in params.items()})
         guesses = {}
@@ -624,7 +663,7 @@ def validate_cabin(
             metrics[d][ch] = channel_metrics(prob.measured[:, c], pred[:, c],
                                              n_params=len(THERMAL_MASS_FREE))
             base[d][ch] = baseline_metrics(prob.measured[:, c], pred[:, c], 0,
-                                           getattr(prob, "setpoint_degC", None))
+                                           prob.problem.setpoint_degC)
             acc = pooled.setdefault(ch, ([], []))
             acc[0].append(prob.measured[:, c])
             acc[1].append(pred[:, c])

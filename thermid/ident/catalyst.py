@@ -10,8 +10,9 @@ Cool-down (engine off), Eq. (3.21), with the ``catalyst_cooldown`` effect of
 Only ``hA / C_cat`` is identifiable from a cool-down (no known heat input), so ``C_cat``
 stays at its default and ``hA_cat_0``, ``hA_cat_v``, ``k_cat_T`` are fitted with
 :class:`~thermid.ident.greybox.GreyBoxFitter` on the engine-off segments of the days, each
-segment a :class:`~thermid.ident.coolant.PowertrainDayProblem` started from its first
-measured sample.
+segment a :class:`~thermid.ident.days.DayProblem` of
+:func:`~thermid.ident.days.catalyst_cooldowns` replayed by
+:func:`~thermid.ident.coolant.powertrain_replay` from its first measured samples.
 
 Heat-up (engine on), Eq. (3.22), with t the time since engine start [s]:
 
@@ -66,20 +67,16 @@ from scipy import optimize
 
 from thermid.errors import ConfigError, FitError, IdentifiabilityWarning
 from thermid.ident.base import Fitter
-from thermid.ident.coolant import (
-    PowertrainDayProblem,
-    day_time_s,
-    heldout_metrics,
-    prescribed_inputs,
-)
-from thermid.ident.days import Day
+from thermid.ident.coolant import heldout_metrics, powertrain_replay
+from thermid.ident.days import CATALYST_OUTPUT, Day, catalyst_cooldowns, catalyst_day
 from thermid.ident.greybox import GreyBoxFitter
+from thermid.ident.powertrain_inputs import day_time_s, engine_segments, prescribed_inputs
+from thermid.ident.replay import DayReplay
 from thermid.ident.sensor_lag import sensor_unlag
 from thermid.metrics import channel_metrics
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.parameters import Parameter, ParameterSet
 
-CATALYST_OUTPUT = "catalyst_temp_degC"
 CATALYST_EFFECTS: tuple[str, ...] = ("catalyst_cooldown",)
 """Effects of the thesis cool-down model, Eq. (3.21)."""
 CATALYST_OPTIONAL_EFFECTS: tuple[str, ...] = ("catalyst_cooldown_speed_sq",)
@@ -93,68 +90,30 @@ CATALYST_SENSOR_TAU_S = 5.0
 datasheet value for a sheathed probe in exhaust gas, used as given, not fitted)."""
 
 
-# ----------------------------------------------------------------------------- segments
-def engine_segments(engine_on: np.ndarray, value: int, min_len: int) -> list[tuple[int, int]]:
-    """Runs ``[start, stop)`` where ``engine_on == value`` lasting >= ``min_len`` samples."""
-    e = (np.asarray(engine_on) > 0.5).astype(int)
-    edges = np.flatnonzero(np.diff(np.r_[-1, e, -1]) != 0)
-    out = []
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
-        if e[a] == value and b - a >= min_len:
-            out.append((int(a), int(b)))
-    return out
-
-
-def cooldown_problems(
-    day_id: str,
-    day: pd.DataFrame,
-    *,
-    min_len_s: float = 300.0,
-    extra_effects: Sequence[str] = (),
-    data_hash: str | None = None,
-    sensor_tau_s: float = CATALYST_SENSOR_TAU_S,
-) -> list[PowertrainDayProblem]:
-    """Engine-off segments of a day as cool-down DayProblems (``"<day>#off<k>"``).
+# ----------------------------------------------------------------------------- replays
+def cooldown_replays(day: Day, *, min_len_s: float = 300.0, extra_effects: Sequence[str] = (),
+                     sensor_tau_s: float = CATALYST_SENSOR_TAU_S) -> list[DayReplay]:
+    """The engine-off cool-down segments of a day (:func:`~thermid.ident.days.catalyst_cooldowns`,
+    ``"<day>#off<k>"``) as replays of Eq. (3.21).
 
     Parameters
     ----------
-    day_id : ``"<vehicle>/<test_day>"``
-    day : fused day table with ``catalyst_temp_degC``
+    day : lake day with ``catalyst_temp_degC``
     min_len_s : shortest segment kept [s]
     extra_effects : optional effects (e.g. ``catalyst_cooldown_speed_sq``)
-    data_hash : lake hash of the day
     sensor_tau_s : thermocouple time constant [s] (module docstring)
     """
-    if CATALYST_OUTPUT not in day.columns:
-        raise ConfigError(f"{day_id}: no {CATALYST_OUTPUT} channel")
-    t = day_time_s(day)
-    u = prescribed_inputs(day)
-    y = day[CATALYST_OUTPUT].to_numpy(float)
-    dt = float(np.median(np.diff(t)))
-    out = []
-    for k, (a, b) in enumerate(engine_segments(u["engine_on"], 0, int(min_len_s / dt))):
-        seg = slice(a, b)
-        if not np.isfinite(y[seg]).any() or np.nanmax(y[seg]) - np.nanmean(u["ambient_temp_degC"][seg]) < 20.0:
-            continue  # nothing to cool down
-        out.append(PowertrainDayProblem(
-            f"{day_id}#off{k}", t[seg] - t[a], {n: v[seg] for n, v in u.items()}, y[seg],
-            output_name=CATALYST_OUTPUT, effects=CATALYST_EFFECTS + tuple(extra_effects),
-            data_hash=data_hash, sensor_tau_s=sensor_tau_s, source_rows=seg))
-    return out
+    return [powertrain_replay(p, CATALYST_EFFECTS + tuple(extra_effects), sensor_tau_s=sensor_tau_s)
+            for p in catalyst_cooldowns(day, min_len_s=min_len_s)]
 
 
-def catalyst_day_problem(day_id: str, day: pd.DataFrame, *, extra_effects: Sequence[str] = (),
-                         base_parameters: Mapping[str, float] | None = None,
-                         data_hash: str | None = None,
-                         sensor_tau_s: float = CATALYST_SENSOR_TAU_S) -> PowertrainDayProblem:
-    """The whole day (heat-up and cool-down) as one catalyst DayProblem (for validation);
-    the output is the thermocouple reading (lag ``sensor_tau_s`` [s])."""
-    if CATALYST_OUTPUT not in day.columns:
-        raise ConfigError(f"{day_id}: no {CATALYST_OUTPUT} channel")
-    return PowertrainDayProblem(
-        day_id, day_time_s(day), prescribed_inputs(day), day[CATALYST_OUTPUT].to_numpy(float),
-        output_name=CATALYST_OUTPUT, effects=CATALYST_EFFECTS + tuple(extra_effects),
-        base_parameters=base_parameters, data_hash=data_hash, sensor_tau_s=sensor_tau_s)
+def catalyst_day_replay(day: Day, *, extra_effects: Sequence[str] = (),
+                        base_parameters: Mapping[str, float] | None = None,
+                        sensor_tau_s: float = CATALYST_SENSOR_TAU_S) -> DayReplay:
+    """The whole day (heat-up and cool-down) replayed with ``base_parameters`` (for
+    validation); the output is the thermocouple reading (lag ``sensor_tau_s`` [s])."""
+    return powertrain_replay(catalyst_day(day), CATALYST_EFFECTS + tuple(extra_effects),
+                             base_parameters=base_parameters, sensor_tau_s=sensor_tau_s)
 
 
 def cooldown_parameters(extra_effects: Sequence[str] = ()) -> ParameterSet:
@@ -433,11 +392,11 @@ class CatalystFitter(Fitter):
         self.max_nfev = max_nfev
         self.sensor_tau_s = sensor_tau_s
 
-    def problems(self, days: Sequence[Day]) -> list[PowertrainDayProblem]:
-        """Cool-down DayProblems of the days (for the grey-box fitter and the diagnosis loop)."""
-        return [p for d in days for p in cooldown_problems(
-            d.day_id, d.frame, min_len_s=self.min_cooldown_s, extra_effects=self.extra_effects,
-            data_hash=d.data_hash, sensor_tau_s=self.sensor_tau_s)]
+    def problems(self, days: Sequence[Day]) -> list[DayReplay]:
+        """Cool-down replays of the days (for the grey-box fitter and the diagnosis loop)."""
+        return [p for d in days for p in cooldown_replays(
+            d, min_len_s=self.min_cooldown_s, extra_effects=self.extra_effects,
+            sensor_tau_s=self.sensor_tau_s)]
 
     def fit(self, problems: Sequence[Day]) -> CatalystFitter:
         """Fit the cool-down on engine-off segments and the heat-up on cold starts;
@@ -466,9 +425,9 @@ class CatalystFitter(Fitter):
             extras={"heatup": heat})
         return self
 
-    def _day_problem(self, day: Day) -> PowertrainDayProblem:
-        return catalyst_day_problem(day.day_id, day.frame, extra_effects=self.extra_effects,
-                                    base_parameters=self._values(), sensor_tau_s=self.sensor_tau_s)
+    def _day_problem(self, day: Day) -> DayReplay:
+        return catalyst_day_replay(day, extra_effects=self.extra_effects,
+                                   base_parameters=self._values(), sensor_tau_s=self.sensor_tau_s)
 
     def _values(self) -> dict[str, float]:
         return {p.name: float(p.value) for p in self.result_.parameters.items_}
@@ -494,7 +453,7 @@ class CatalystFitter(Fitter):
         for d in problems:
             prob = self._day_problem(d)
             yh, y = _replay(prob)[:, 0], prob.measured[:, 0]
-            on = prob.inputs["engine_on"] > 0.5
+            on = prob.problem.inputs["engine_on"] > 0.5
             metrics[d.day_id] = {ch: channel_metrics(y, yh),
                                  f"{ch}_heatup": channel_metrics(y[on], yh[on]),
                                  f"{ch}_cooldown": channel_metrics(y[~on], yh[~on])}
@@ -519,7 +478,7 @@ _REPLAY_TEMPLATE = ParameterSet.of([replace(ALL_PARAMETERS["C_cat"], vary=False)
                                     Parameter("T_cat0", 20.0, "degC", -50.0, 1200.0, per_day=True)])
 
 
-def _replay(prob: PowertrainDayProblem) -> np.ndarray:
+def _replay(prob: DayReplay) -> np.ndarray:
     """Free run (T, 1) [degC] of a whole-day catalyst problem whose base parameters hold
     the fit, the initial state from its first samples."""
     return heldout_metrics(ParameterSet.of([]), [prob], _REPLAY_TEMPLATE)[1][prob.day_id]

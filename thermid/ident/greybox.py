@@ -1,7 +1,7 @@
 """Generic grey-box fitting: output-error least squares of any model over test days.
 
 :class:`GreyBoxFitter` fits the free :class:`~thermid.sim.parameters.Parameter`\\ s of a
-model to one or more :class:`~thermid.ident.problem.DayProblem`\\ s by free-run
+model to one or more :class:`~thermid.ident.problem.Replayable`\\ s by free-run
 simulation (output error, the objective of §4.1: "minimizing mean square errors between
 the measured data and simulated data"). Parameters with ``per_day=True`` (initial
 states) get one copy per day, named ``"<name>@<day_id>"`` in the result.
@@ -44,7 +44,7 @@ from scipy import optimize, stats
 from scipy.signal import lfilter
 
 from thermid.errors import BoundWarning, ConfigError, FitError, IdentifiabilityWarning
-from thermid.ident.problem import DayProblem
+from thermid.ident.problem import Replayable
 from thermid.ident.results import FitResult, code_version
 from thermid.metrics import channel_metrics
 from thermid.sim.parameters import Parameter, ParameterSet
@@ -140,7 +140,7 @@ def single_threaded_blas() -> Iterator[None]:
 class _Layout:
     """Maps the optimiser's global vector to per-day parameter batches."""
 
-    def __init__(self, template: ParameterSet, problems: Sequence[DayProblem],
+    def __init__(self, template: ParameterSet, problems: Sequence[Replayable],
                  warm: Mapping[str, float], band: float | None = None) -> None:
         self.problems = list(problems)
         self.day_ids = [p.day_id for p in self.problems]
@@ -375,7 +375,7 @@ def _direction_text(v: np.ndarray, names: Sequence[str]) -> str:
     return " ".join(terms).lstrip("+")
 
 
-def predict_day(result: FitResult | ParameterSet, problem: DayProblem, template: ParameterSet,
+def predict_day(result: FitResult | ParameterSet, problem: Replayable, template: ParameterSet,
                 k: int | None = None) -> np.ndarray:
     """Outputs (T, n_out) of ``problem`` with fitted values; per-day values from ``result``
     if it holds this day, else ``problem.initial_guess`` or the template value.
@@ -488,7 +488,7 @@ class GreyBoxFitter:
             s["x_scale"] = s["x_scale"].tolist()
         return s
 
-    def _validate(self, problems: Sequence[DayProblem]) -> None:
+    def _validate(self, problems: Sequence[Replayable]) -> None:
         if not isinstance(self.parameters, ParameterSet):
             raise ConfigError("GreyBoxFitter.parameters must be a ParameterSet")
         if self.loss not in LOSSES:
@@ -503,7 +503,7 @@ class GreyBoxFitter:
             raise ConfigError(f"initial_state_band must be > 0 K or None (free), got "
                               f"{self.initial_state_band!r}")
         if not problems:
-            raise FitError("fit needs at least one DayProblem")
+            raise FitError("fit needs at least one day problem")
         outs = {o for p in problems for o in p.output_names}
         if self.weights:
             unknown = set(self.weights) - outs
@@ -512,7 +512,7 @@ class GreyBoxFitter:
         if not any(p.vary for p in self.parameters.items_):
             raise FitError("no free parameters (all have vary=False)")
 
-    def _weights(self, prob: DayProblem) -> np.ndarray:
+    def _weights(self, prob: Replayable) -> np.ndarray:
         w = self.weights or {}
         return np.array([float(w.get(o, 1.0)) for o in prob.output_names])
 
@@ -532,7 +532,7 @@ class GreyBoxFitter:
     # ---------------------------------------------------------------- fit
     def fit(
         self,
-        problems: Sequence[DayProblem],
+        problems: Sequence[Replayable],
         warm_start: FitResult | ParameterSet | None = None,
         *,
         model_structure: Mapping[str, Any] | None = None,
@@ -821,7 +821,7 @@ class GreyBoxFitter:
         return result
 
     # ---------------------------------------------------------------- bootstrap
-    def _bootstrap(self, L: _Layout, problems: Sequence[DayProblem], weights: Sequence[np.ndarray],
+    def _bootstrap(self, L: _Layout, problems: Sequence[Replayable], weights: Sequence[np.ndarray],
                    z_hat: np.ndarray, preds: Mapping[str, np.ndarray],
                    resid: Mapping[str, np.ndarray], rhos: Sequence[float]
                    ) -> tuple[np.ndarray, int, int]:

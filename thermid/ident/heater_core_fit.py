@@ -41,7 +41,7 @@ from scipy import stats
 
 from thermid.errors import ConfigError
 from thermid.ident.base import Fitter
-from thermid.ident.days import Day
+from thermid.ident.lake_day import Day
 from thermid.ident.greybox import GreyBoxFitter
 from thermid.ident.results import FitResult, to_jsonable, write_json_atomic
 from thermid.ident.sensor_lag import delag

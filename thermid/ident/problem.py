@@ -1,8 +1,10 @@
 """What a model must offer the fit engine for one test day, and a tiny reference model.
 
-:class:`DayProblem` is the protocol :class:`thermid.ident.greybox.GreyBoxFitter` speaks:
+:class:`Replayable` is the protocol :class:`thermid.ident.greybox.GreyBoxFitter` speaks:
 a day's time axis, its measured outputs (NaN = missing) and a batched free-run
-``simulate``. :class:`LinearRCProblem` is a 2-node RC network (cabin air and one lumped
+``simulate`` (:class:`thermid.ident.replay.DayReplay` implements it for every model
+family over a :class:`thermid.ident.days.DayProblem`, the day as data).
+:class:`LinearRCProblem` is a 2-node RC network (cabin air and one lumped
 wall/interior mass, §3.2 reduced to two nodes) simulated by forward Euler over a batch of
 parameter sets; the tests use it and it shows how to write a problem.
 
@@ -31,8 +33,8 @@ except ImportError:  # pragma: no cover - numba is a hard dependency of thermid
 
 
 @runtime_checkable
-class DayProblem(Protocol):
-    """One test day as the fit engine sees it.
+class Replayable(Protocol):
+    """One test day as the fit engine replays it.
 
     Attributes
     ----------

@@ -1,23 +1,21 @@
-"""A test day as a fit problem on the whole-vehicle simulator in prescribed mode.
+"""The cabin inputs of a lake day on a fit grid, for the whole-vehicle simulator.
 
-:class:`SimDayProblem` implements the :class:`~thermid.ident.problem.DayProblem` protocol
-on :class:`thermid.sim.model.VehicleModel` with ``control="prescribed"``: the measured
-HVAC supply air (temperature and mass flow), the test heater, ambient, speed, occupants
-and the solar loads drive the node equations, Eq. (3.1)-(3.3) with the heat flows of
-Eq. (3.4)-(3.10), and one compiled call simulates a whole batch of parameter sets (the
-engine's finite-difference Jacobian is a single call per day).
-
-The problem is model-agnostic: ``effects=`` picks the effects switched on, ``outputs=``
-the measured channels and the model outputs they are compared with, ``reset_states=``
-which states are re-initialised from measurements, and ``initial_parameters=`` which
-parameters are initial states. The cabin defaults are:
+:func:`day_inputs` turns a fused day table into the prescribed-mode inputs of
+:class:`thermid.sim.model.VehicleModel`: the measured HVAC supply air (temperature and
+mass flow), the test heater, ambient, speed, occupants and the solar loads that drive the
+node equations, Eq. (3.1)-(3.3) with the heat flows of Eq. (3.4)-(3.10);
+:func:`measured_outputs` and :func:`grid_channels` put the measurements and every other
+logged channel on the same grid. :func:`thermid.ident.days.cabin_day` assembles them into
+a :class:`~thermid.ident.days.DayProblem`, which
+:class:`thermid.ident.replay.DayReplay` replays. The cabin defaults of that replay are:
 
 * output ``cabin_air_temp_degC`` (mean of the five EasyLog sensors, Fig. 4.3) compared
   with the air-node state ``cabin_air_temp_degC``, or with ``cabin_sensor_temp_degC``
   when the ``sensor_lag`` effect is on;
 * ``T_i`` (and the sensor state) start at the first measurement;
 * ``T_m0`` [degC], ``T_w0`` [degC], the initial interior-mass and wall temperatures,
-  are per-day parameters (their first guess is the first cabin measurement: a soaked car).
+  are per-day parameters (:data:`INITIAL_STATE_PARAMETERS`; their first guess is the
+  first cabin measurement: a soaked car).
 
 Resampling
 ----------
@@ -83,15 +81,6 @@ up to 9-14 K too high; with the raw core reading (and a 4-5 K margin that avoids
 steps) T_sup,nom is 0.4-0.7 K low on average, the lagging core probe; with both
 de-lagged the mean is +0.3 K and the largest +0.7 to +1.3 K, against the 8-9 K a
 UA_core lowered by 40 % takes off the supply air.
-
-k-step-ahead prediction
------------------------
-:meth:`SimDayProblem.simulate_k_step` simulates in chunks of ``k`` samples. At the start
-of each chunk the ``reset_states`` (cabin air, and the sensor state when it is an
-output) are set to the measurement of that sample (kept at the simulated value where the
-measurement is missing); the unmeasured states (``T_m``, ``T_w``, ...) carry on from the
-free run of the previous chunk. The controller memory (catalyst heat-up clock) is not
-carried across chunks, so catalyst problems should use the free run.
 """
 
 from __future__ import annotations
@@ -119,13 +108,10 @@ from thermid.sim.blower import (
     blower_pct_to_setting,
     default_blower_curve,
 )
-from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
-from thermid.sim.effects import get_effect
 from thermid.sim.geometry import CP_AIR_J_KG_K
 from thermid.sim.heater_core import heater_core
-from thermid.sim.layout import ALL_PARAMETERS, INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-from thermid.sim.model import VehicleModel
-from thermid.sim.parameters import Parameter, ParameterSet
+from thermid.sim.layout import ALL_PARAMETERS, INPUT_NAMES
+from thermid.sim.parameters import Parameter
 from thermid.sim.solar import cabin_solar_inputs, sky_temperature_degC
 
 CABIN_OUTPUT = "cabin_air_temp_degC"
@@ -226,7 +212,9 @@ def _fill_input(name: str, x: np.ndarray, day_id: str, default: float | None = N
     return np.interp(i, i[~bad], x[~bad])
 
 
-def _manifest_dict(manifest: Any) -> dict[str, Any]:
+def manifest_dict(manifest: Any) -> dict[str, Any]:
+    """A manifest (pydantic model, mapping or lake day report) as a plain dict of its
+    fields (``{}`` for ``None``)."""
     if manifest is None:
         return {}
     if hasattr(manifest, "model_dump"):
@@ -438,7 +426,7 @@ def day_inputs(
         raise ConfigError(f"supply_air must be one of {list(SUPPLY_AIR_MODES)}, got {supply_air!r}")
     if not step_s > 0:
         raise ConfigError(f"step_s must be > 0, got {step_s}")
-    m = _manifest_dict(manifest)
+    m = manifest_dict(manifest)
     t = _time_s(frame)
     grid = _grid(t, step_s)
     if grid.size < 2:
@@ -649,31 +637,6 @@ def grid_channels(frame: pd.DataFrame, step_s: float = 10.0,
     return pd.DataFrame(cols)
 
 
-def with_effect_channels(inputs: Mapping[str, np.ndarray], frame: pd.DataFrame,
-                         effects: Sequence[str], *, step_s: float = 10.0) -> dict[str, np.ndarray]:
-    """The model inputs plus the logged channels that the ``effects`` read and the inputs
-    lack (a plug-in effect driven by e.g. ``coolant_temp_degC`` or ``vent_mode``), on the
-    fit grid (:func:`grid_channels`), NaN where the day did not log them (an effect reads
-    NaN as no heat). A channel the day does not have at all stays missing, so the effect
-    names it when the model runs.
-
-    Parameters
-    ----------
-    inputs : the model inputs on the fit grid (:func:`day_inputs`) [channel units]
-    frame : the fused day table
-    effects : effect names of the model (registered)
-    step_s : fit step [s]
-    """
-    need = [c for e in effects for c in get_effect(e).inputs
-            if c not in inputs and c in frame.columns]
-    if not need:
-        return dict(inputs)
-    g = grid_channels(frame[[c for c in frame.columns if c in ("time_s", "time_utc")] + need],
-                      step_s)
-    n = len(next(iter(inputs.values())))
-    return {**inputs, **{c: g[c].to_numpy(float) for c in need if c in g and len(g) == n}}
-
-
 def measured_outputs(frame: pd.DataFrame, names: Sequence[str], *, step_s: float = 10.0
                      ) -> np.ndarray:
     """Measured channels on the fit grid, (T, n_out), centred ``step_s`` averages.
@@ -715,361 +678,7 @@ def frame_hash(frame: pd.DataFrame) -> str:
     return h.hexdigest()
 
 
-# ----------------------------------------------------------------------------- problem
-class SimDayProblem:
-    """One test day as a :class:`~thermid.ident.problem.DayProblem` on the simulator.
-
-    Parameters
-    ----------
-    day_id : ``"<vehicle>/<test_day>"``
-    time_s : uniform fit grid, shape (T,) [s]
-    inputs : model input name -> (T,) values [channel units] (see
-        :data:`thermid.sim.layout.INPUT_NAMES`; ``ambient_temp_degC`` required)
-    measured : (T, n_out) or (T,) measured outputs [channel units]; NaN = missing
-    output_names : measured channel names, one per column of ``measured``
-    model_outputs : measured channel -> simulator output it is compared with (names of
-        :data:`thermid.sim.layout.OUTPUT_NAMES`); default: the same name, except
-        ``cabin_air_temp_degC`` -> ``cabin_sensor_temp_degC`` when ``sensor_lag`` is on
-    effects : effects switched on (registry names); default the cabin set
-        :data:`thermid.sim.builtin_effects.CABIN_EFFECTS_DEFAULT`
-    base_parameters : values of parameters not passed to :meth:`simulate` [their units];
-        default the simulator defaults
-    initial_parameters : parameter name -> state it initialises; default
-        :data:`INITIAL_STATE_PARAMETERS`
-    reset_states : state -> measured channel that sets it at the start (and every ``k``
-        samples in :meth:`simulate_k_step`); default: every state in ``model_outputs``
-        values from its measured channel, and ``cabin_air_temp_degC`` when the sensor
-        state is the output
-    n_sub : Euler sub-steps per fit step [-]
-    soaked_states : states that start at the initial cabin-air temperature (``T_i0``,
-        a parameter or the first measurement) unless set by their own parameter: a car
-        soaked before the test (e.g. ``("interior_mass_temp_degC", "walls_temp_degC")``)
-    data_hash : hash of the lake data behind the day
-    time_utc : (T,) UTC times of the grid (kept for reports), optional
-    """
-
-    def __init__(
-        self,
-        day_id: str,
-        time_s: np.ndarray,
-        inputs: Mapping[str, np.ndarray],
-        measured: np.ndarray,
-        *,
-        output_names: Sequence[str] = (CABIN_OUTPUT,),
-        model_outputs: Mapping[str, str] | None = None,
-        effects: Sequence[str] = CABIN_EFFECTS_DEFAULT,
-        base_parameters: Mapping[str, float] | None = None,
-        initial_parameters: Mapping[str, str] | None = None,
-        reset_states: Mapping[str, str] | None = None,
-        n_sub: int = 1,
-        soaked_states: Sequence[str] = (),
-        data_hash: str | None = None,
-        time_utc: pd.DatetimeIndex | None = None,
-    ) -> None:
-        self.day_id = str(day_id)
-        self.time_s = np.ascontiguousarray(time_s, dtype=np.float64)
-        n = self.time_s.size
-        if n < 2:
-            raise ConfigError(f"{day_id}: a fit problem needs >= 2 samples")
-        dt = np.diff(self.time_s)
-        if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * dt.mean():
-            raise ConfigError(f"{day_id}: time_s must be a uniform increasing grid")
-        self.dt_s = float(dt.mean())
-        self.output_names = tuple(output_names)
-        meas = np.asarray(measured, dtype=np.float64)
-        self.measured = meas.reshape(-1, 1) if meas.ndim == 1 else meas
-        if self.measured.shape != (n, len(self.output_names)):
-            raise ConfigError(f"{day_id}: measured has shape {self.measured.shape}, expected "
-                              f"({n}, {len(self.output_names)})")
-        self.effects = tuple(effects)
-        self.inputs = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in inputs.items()}
-        for k, v in self.inputs.items():
-            if v.shape != (n,):
-                raise ConfigError(f"{day_id}: input {k!r} has shape {v.shape}, expected ({n},)")
-            if not np.isfinite(v).all():
-                raise ConfigError(f"{day_id}: input {k!r} has non-finite values; fill them first")
-        if "ambient_temp_degC" not in self.inputs:
-            raise ConfigError(f"{day_id}: inputs need 'ambient_temp_degC' [degC]")
-        lag = "sensor_lag" in self.effects
-        mo = dict(model_outputs or {})
-        for o in self.output_names:
-            mo.setdefault(o, "cabin_sensor_temp_degC" if (o == CABIN_OUTPUT and lag) else o)
-        unknown = sorted({v for v in mo.values() if v not in OUTPUT_NAMES})
-        if unknown:
-            raise ConfigError(f"{day_id}: model outputs {unknown} unknown; the simulator has "
-                              f"{list(OUTPUT_NAMES)}")
-        self.model_outputs = {o: mo[o] for o in self.output_names}
-        self._cols = [OUTPUT_NAMES.index(self.model_outputs[o]) for o in self.output_names]
-        self.initial_parameters = dict(INITIAL_STATE_PARAMETERS if initial_parameters is None
-                                       else initial_parameters)
-        bad = [s for s in self.initial_parameters.values() if s not in STATE_NAMES]
-        if bad:
-            raise ConfigError(f"initial_parameters name unknown states {bad}; states: {STATE_NAMES}")
-        if reset_states is None:
-            rs = {}
-            for o in self.output_names:
-                s = self.model_outputs[o]
-                if s in STATE_NAMES:
-                    rs[s] = o
-                    if s == "cabin_sensor_temp_degC":
-                        rs["cabin_air_temp_degC"] = o
-        else:
-            rs = dict(reset_states)
-        for s, o in rs.items():
-            if s not in STATE_NAMES or o not in self.output_names:
-                raise ConfigError(f"reset_states {s!r} <- {o!r}: state must be one of "
-                                  f"{STATE_NAMES} and channel one of {self.output_names}")
-        self.reset_states = rs
-        self.soaked_states = tuple(soaked_states)
-        bad = [s for s in self.soaked_states if s not in STATE_NAMES]
-        if bad:
-            raise ConfigError(f"soaked_states {bad} unknown; states: {STATE_NAMES}")
-        self.n_sub = int(n_sub)
-        if self.n_sub < 1:
-            raise ConfigError(f"n_sub must be >= 1, got {n_sub}")
-        self.data_hash = data_hash
-        self.time_utc = time_utc
-        self.model = VehicleModel(effects=self.effects, control="prescribed")
-        self.base_parameters = dict(base_parameters or {})
-        unknown_p = [k for k in self.base_parameters if k not in self.model.parameters]
-        if unknown_p:
-            raise ConfigError(f"{day_id}: unknown base parameters {unknown_p}")
-        self._first = {o: self._first_finite(j) for j, o in enumerate(self.output_names)}
-
-    # ------------------------------------------------------------------ construction
-    @classmethod
-    def from_frame(
-        cls,
-        frame: pd.DataFrame,
-        manifest: Any = None,
-        *,
-        day_id: str | None = None,
-        step_s: float = 10.0,
-        outputs: Sequence[str] | Mapping[str, str] = (CABIN_OUTPUT,),
-        effects: Sequence[str] = CABIN_EFFECTS_DEFAULT,
-        sensor_lag: bool = False,
-        blower: BlowerCurve | None = None,
-        sky_temp: str = "swinbank",
-        n_sub: int | None = None,
-        base_parameters: Mapping[str, float] | None = None,
-        initial_parameters: Mapping[str, str] | None = None,
-        reset_states: Mapping[str, str] | None = None,
-        soaked_states: Sequence[str] = (),
-        data_hash: str | None = None,
-        supply_air: str = "measured",
-        ua_core_nominal_W_K: float | None = None,
-        coolant_mass_flow_kg_s: float | None = None,
-        capacity_margin_K: float | None = None,
-    ) -> SimDayProblem:
-        """Build the problem from a fused day table (or any table of canonical channels).
-
-        Parameters
-        ----------
-        frame : 1 Hz (or any rate) table with ``time_s`` or ``time_utc`` [s]
-        manifest : the day's manifest or lake day report (site, heading_deg, occupants)
-        day_id : default ``"<vehicle_id>/<test_day>"`` from the manifest, else ``"day"``
-        step_s : fit step [s]; inputs and measurements are averaged to it
-        outputs : measured channel names, or measured channel -> simulator output
-        effects : effects switched on
-        sensor_lag : add the ``sensor_lag`` effect (the output becomes the lagged sensor
-            state ``cabin_sensor_temp_degC``, time constant ``tau_sensor_s`` [s])
-        blower : blower curve for supply mass flow from ``blower_pct`` (default curve if
-            ``None``)
-        sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
-        n_sub : Euler sub-steps per step; default ceil(step_s / 2 s)
-        base_parameters, initial_parameters, reset_states, soaked_states : see the class
-        data_hash : default the sha256 of ``frame``
-        supply_air, ua_core_nominal_W_K, coolant_mass_flow_kg_s, capacity_margin_K : the
-            supply-air source, see :func:`day_inputs` (``"heater_core"``: nominal heater
-            core where it runs at capacity, and the input ``core_heat_nominal_W``)
-        """
-        m = _manifest_dict(manifest)
-        if day_id is None:
-            day_id = (f"{m['vehicle_id']}/{m['test_day']}" if "vehicle_id" in m and "test_day" in m
-                      else "day")
-        effs = tuple(effects)
-        if sensor_lag and "sensor_lag" not in effs:
-            effs = effs + ("sensor_lag",)
-        t, tu, u = day_inputs(frame, m, step_s=step_s, blower=blower, sky_temp=sky_temp,
-                              day_id=day_id, supply_air=supply_air,
-                              ua_core_nominal_W_K=ua_core_nominal_W_K,
-                              coolant_mass_flow_kg_s=coolant_mass_flow_kg_s,
-                              capacity_margin_K=capacity_margin_K)
-        check_heater_path(u, effs, day_id)
-        u = with_effect_channels(u, frame, effs, step_s=step_s)
-        if isinstance(outputs, Mapping):
-            names, mo = tuple(outputs), dict(outputs)
-        else:
-            names, mo = tuple(outputs), None
-        y = measured_outputs(frame, names, step_s=step_s)
-        return cls(day_id, t, u, y, output_names=names, model_outputs=mo, effects=effs,
-                   base_parameters=base_parameters, initial_parameters=initial_parameters,
-                   reset_states=reset_states, soaked_states=soaked_states,
-                   n_sub=int(math.ceil(step_s / 2.0)) if n_sub is None else n_sub,
-                   data_hash=frame_hash(frame) if data_hash is None else data_hash,
-                   time_utc=tu)
-
-    # ------------------------------------------------------------------ helpers
-    def _first_finite(self, j: int) -> float | None:
-        y = self.measured[:, j]
-        ok = np.flatnonzero(np.isfinite(y))
-        return None if ok.size == 0 else float(y[ok[0]])
-
-    def initial_guess(self, name: str) -> float | None:
-        """Data-based start of a per-day parameter [degC]: the first measurement of the
-        state's channel if it is measured, else the first cabin-air measurement (a soaked
-        car: T_m0 = T_w0 = T_i0), else ``None``."""
-        state = self.initial_parameters.get(name)
-        if state is None:
-            return None
-        for s, o in self.reset_states.items():
-            if s == state and self._first.get(o) is not None:
-                return self._first[o]
-        for o in self.output_names:
-            if self.model_outputs[o] == state and self._first[o] is not None:
-                return self._first[o]
-        if state in ("interior_mass_temp_degC", "walls_temp_degC", "cabin_air_temp_degC",
-                     "cabin_sensor_temp_degC"):
-            for o in self.output_names:
-                if self.model_outputs[o] in ("cabin_air_temp_degC", "cabin_sensor_temp_degC"):
-                    return self._first[o]
-            return float(self.inputs["ambient_temp_degC"][0])
-        return None
-
-    def initial_states(self) -> dict[str, float]:
-        """State name -> initial value [degC or state unit] the day starts from when no
-        initial-state parameter is given (first measurements, soaked states, guesses)."""
-        _, init, _ = self._split({})
-        return {k: float(np.asarray(v).ravel()[0]) for k, v in init.items()}
-
-    def _split(self, params: Mapping[str, np.ndarray]) -> tuple[dict, dict, int]:
-        arrs = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in params.items()}
-        b = max([a.size for a in arrs.values()] + [1])
-        model_p = {k: np.full(b, float(v)) for k, v in self.base_parameters.items()}
-        init: dict[str, np.ndarray] = {}
-        for k, a in arrs.items():
-            if a.size not in (1, b):
-                raise ConfigError(f"parameter {k!r} has batch size {a.size}, others {b}")
-            a = np.broadcast_to(a, (b,)).astype(np.float64)
-            if k in self.initial_parameters:
-                init[self.initial_parameters[k]] = a
-            elif k in self.model.parameters:
-                model_p[k] = a
-            else:
-                raise ConfigError(f"{self.day_id}: unknown parameter {k!r} (effects on: "
-                                  f"{list(self.effects)})")
-        for s, o in self.reset_states.items():
-            if s not in init and self._first.get(o) is not None:
-                init[s] = np.full(b, self._first[o])
-        if "cabin_air_temp_degC" in init:
-            for s in self.soaked_states:
-                init.setdefault(s, init["cabin_air_temp_degC"])
-        for name, s in self.initial_parameters.items():
-            if s not in init:
-                g = self.initial_guess(name)
-                if g is not None:
-                    init[s] = np.full(b, g)
-        if "cabin_sensor_temp_degC" not in init and "cabin_air_temp_degC" in init:
-            init["cabin_sensor_temp_degC"] = init["cabin_air_temp_degC"]
-        if not model_p:
-            model_p["C_i"] = np.full(b, self.model.parameters["C_i"].value)
-        return model_p, init, b
-
-    def _run(self, inputs: Mapping[str, np.ndarray], model_p, init) -> np.ndarray:
-        res = self.model.simulate(inputs, params=model_p, initial=init,
-                                        dt_s=self.dt_s, n_sub=self.n_sub)
-        return res.outputs
-
-    # ------------------------------------------------------------------ protocol
-    def simulate(self, params: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Free-run outputs (B, T, n_out) [channel units] for params name -> (B,).
-
-        Parameters
-        ----------
-        params : simulator parameters and initial-state parameters (``T_m0``, ``T_w0``,
-            ...) by name, each (B,) or scalar [their units]
-        """
-        model_p, init, _ = self._split(params)
-        return self._run(self.inputs, model_p, init)[:, :, self._cols]
-
-    def simulate_k_step(self, params: Mapping[str, np.ndarray], k: int) -> np.ndarray:
-        """k-step-ahead prediction (B, T, n_out) [channel units].
-
-        Every ``k`` samples the ``reset_states`` are set to their measurement; the other
-        states carry on from the free run (module docstring).
-
-        Parameters
-        ----------
-        params : as :meth:`simulate`
-        k : prediction horizon [samples], >= 1
-        """
-        k = int(k)
-        if k < 1:
-            raise ConfigError(f"k must be >= 1, got {k}")
-        model_p, init, b = self._split(params)
-        n = self.time_s.size
-        out = np.empty((b, n, len(self._cols)))
-        state = None
-        for s in range(0, n, k):
-            e = min(s + k + 1, n)
-            if state is None:
-                start = dict(init)
-            else:
-                start = {name: state[:, i].copy() for i, name in enumerate(STATE_NAMES)}
-                for st, o in self.reset_states.items():
-                    y = self.measured[s, self.output_names.index(o)]
-                    if np.isfinite(y):
-                        start[st] = np.full(b, y)
-            chunk = {name: v[s:e] for name, v in self.inputs.items()}
-            res = self._run(chunk, model_p, start)
-            m = min(k, n - s)
-            out[:, s:s + m] = res[:, :m][:, :, self._cols]
-            state = res[:, -1, : len(STATE_NAMES)] if e - s > m else None
-            if state is None:
-                break
-        return out
-
-    def inputs_frame(self) -> pd.DataFrame:
-        """The model inputs on the fit grid as a table (``time_s`` first)."""
-        df = pd.DataFrame(self.inputs)
-        df.insert(0, "time_s", self.time_s)
-        return df
-
-
-def parameters_for(problem: SimDayProblem, free: Sequence[str],
-                   fixed_values: Mapping[str, float] | None = None,
-                   per_day: Sequence[str] = (), *, per_day_vary: bool = True) -> ParameterSet:
-    """A :class:`ParameterSet` over the simulator parameters of ``problem``'s effects.
-
-    Parameters
-    ----------
-    problem : any day of the fit (for the effect set)
-    free : parameter names left free (``vary=True``); the others named in the effects
-        and the node capacities are fixed at their value
-    fixed_values : values overriding the defaults [their units]
-    per_day : initial-state parameter names (one value per day)
-    per_day_vary : the per-day parameters are free (else fixed at each day's
-        ``initial_guess``)
-    """
-    vals = dict(fixed_values or {})
-    used = set(free) | set(vals)
-    items = []
-    for p in problem.model.parameters.items_:
-        if p.name in used:
-            v = vals.get(p.name, p.value)
-            items.append(p.with_value(float(v), vary=p.name in free))
-    unknown = [n for n in free if n not in problem.model.parameters]
-    if unknown:
-        raise ConfigError(f"free parameters {unknown} are not simulator parameters of "
-                          f"effects {list(problem.effects)}")
-    for name in per_day:
-        g = problem.initial_guess(name)
-        items.append(initial_state_parameter(name, 20.0 if g is None else g, vary=per_day_vary))
-    return ParameterSet(tuple(items))
-
-
 __all__ = ["CABIN_OUTPUT", "CABIN_SENSOR_CHANNELS", "INITIAL_STATE_PARAMETERS",
-           "SUPPLY_AIR_MODES", "SimDayProblem", "day_inputs", "frame_hash",
-           "heater_core_supply", "initial_state_parameter",
-           "grid_channels", "measured_outputs", "parameters_for", "supply_mass_flow_from_blower",
-           "check_heater_path", "HEATER_POWER_EFFECTS", "with_effect_channels"]
+           "SUPPLY_AIR_MODES", "day_inputs", "frame_hash", "heater_core_supply",
+           "initial_state_parameter", "grid_channels", "manifest_dict", "measured_outputs",
+           "supply_mass_flow_from_blower", "check_heater_path", "HEATER_POWER_EFFECTS"]

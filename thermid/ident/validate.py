@@ -34,7 +34,7 @@ from thermid.ident.baselines import (
     pooled_baselines,
 )
 from thermid.ident.greybox import GreyBoxFitter, predict_day
-from thermid.ident.problem import DayProblem
+from thermid.ident.problem import Replayable
 from thermid.ident.results import FitResult, dumps_deterministic, to_jsonable, write_json_atomic
 from thermid.metrics import channel_metrics
 from thermid.sim.parameters import ParameterSet
@@ -45,7 +45,7 @@ CALIBRATION_FRACTION = 0.10
 class _MaskedProblem:
     """A day whose measurements after ``n_keep`` samples are hidden (set to NaN)."""
 
-    def __init__(self, problem: DayProblem, n_keep: int) -> None:
+    def __init__(self, problem: Replayable, n_keep: int) -> None:
         self._p = problem
         self.day_id = problem.day_id
         self.output_names = problem.output_names
@@ -125,7 +125,7 @@ class ValidationResult:
         return dumps_deterministic(self.to_dict())
 
 
-def _fold(fitter: GreyBoxFitter, problems: Sequence[DayProblem], i: int,
+def _fold(fitter: GreyBoxFitter, problems: Sequence[Replayable], i: int,
           warm: FitResult) -> tuple[FitResult, np.ndarray, int, str]:
     held = problems[i]
     train = [p for j, p in enumerate(problems) if j != i]
@@ -143,7 +143,7 @@ def _fold(fitter: GreyBoxFitter, problems: Sequence[DayProblem], i: int,
     return fold, pred, n_cal, "calibrate_first_10pct"
 
 
-def calibrate_per_day(result: FitResult, held: DayProblem, template: ParameterSet,
+def calibrate_per_day(result: FitResult, held: Replayable, template: ParameterSet,
                       per_day: Sequence, *, fitter: GreyBoxFitter | None = None,
                       fraction: float = CALIBRATION_FRACTION) -> tuple[np.ndarray, int]:
     """Free-run prediction of a held-out day whose per-day parameters ``per_day`` (e.g.
@@ -186,7 +186,7 @@ def _fold_star(args):
     return _fold(*args)
 
 
-def leave_one_day_out(fitter: GreyBoxFitter, problems: Sequence[DayProblem], *,
+def leave_one_day_out(fitter: GreyBoxFitter, problems: Sequence[Replayable], *,
                       n_jobs: int = 1) -> ValidationResult:
     """Leave-one-day-out cross-validation.
 
