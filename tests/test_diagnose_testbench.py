@@ -261,7 +261,7 @@ def test_catalyst_fit_through_the_lake(lake):
 
     from thermid.ident.cabin import load_day
     from thermid.ident.catalyst import cooldown_problems
-    from thermid.ident.diagnose.vehicle_problem import param_arrays
+    from thermid.ident.diagnose.params import param_arrays
 
     root, keys = lake
     ids = keys[("catalyst", "all")]

@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 
 from thermid.cli import app
 from thermid.ident.diagnose.lakefit import fit_days, load_fit
-from thermid.ident.diagnose.vehicle_problem import param_arrays
+from thermid.ident.diagnose.params import param_arrays
 from thermid.pipelines.ingest import ingest_all
 from thermid.testbench.fleet import make_day
 

@@ -250,12 +250,19 @@ class ThermalMassFitter(Fitter):
         effs = tuple(self.effects)
         return effs + ("sensor_lag",) if self.sensor_lag and "sensor_lag" not in effs else effs
 
-    def replay(self, problem: DayProblem | DayReplay | Day) -> DayReplay:
+    def replay(self, problem: DayProblem | DayReplay | Day, *, k_step: str = "carried"
+               ) -> DayReplay:
         """The replay of a day with this fitter's structure: its effects, ``n_sub``
         (default ceil(step_s / 2 s)), the soaked interior mass and walls unless
         ``vary_initial_states``, the cabin air (and the sensor) from the first
         measurement. A :class:`DayReplay` is used as it is; a :class:`Day` becomes its
         :meth:`make_problem` first.
+
+        Parameters
+        ----------
+        problem : the day
+        k_step : k-step rule of :class:`~thermid.ident.replay.DayReplay` (``"carried"``,
+            the fit's; the diagnosis uses ``"free_run"``)
 
         Raises
         ------
@@ -270,7 +277,7 @@ class ThermalMassFitter(Fitter):
         effs = self.model_effects()
         check_heater_path(problem.inputs, effs, problem.day_id)
         n_sub = int(math.ceil(problem.dt_s / 2.0)) if self.n_sub is None else int(self.n_sub)
-        return DayReplay(problem, effects=effs, n_sub=n_sub,
+        return DayReplay(problem, effects=effs, n_sub=n_sub, k_step=k_step,
                          soaked_states=() if self.vary_initial_states else SOAKED_STATES)
 
     def supply_air_options(self) -> dict[str, Any]:

@@ -292,14 +292,15 @@ class DayReplay:
     @cached_property
     def channels(self) -> pd.DataFrame:
         """The model inputs plus every other logged channel on the same rows (for the
-        diagnosis's regime maps and cross-correlations), and the heater state
-        (``heater_power_W`` above :data:`~thermid.ident.powertrain_inputs.HEATER_ON_W`)
-        where no input carries it."""
+        diagnosis's regime maps and cross-correlations), and, for a day with logged
+        channels, the heater state (``heater_power_W`` above
+        :data:`~thermid.ident.powertrain_inputs.HEATER_ON_W`) where no input carries it."""
         out = self.inputs
         ch = self.problem.channels
-        if ch is not None:
-            extra = ch[[c for c in ch.columns if c not in out.columns]].reset_index(drop=True)
-            out = pd.concat([out, extra], axis=1)
+        if ch is None:
+            return out
+        extra = ch[[c for c in ch.columns if c not in out.columns]].reset_index(drop=True)
+        out = pd.concat([out, extra], axis=1)
         if "heater_on" not in out.columns and "heater_power_W" in out.columns:
             out = out.assign(heater_on=(np.nan_to_num(out["heater_power_W"].to_numpy(float))
                                         > HEATER_ON_W).astype(float))

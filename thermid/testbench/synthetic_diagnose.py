@@ -20,8 +20,9 @@ import numpy as np
 import pandas as pd
 
 from thermid.errors import ConfigError
-from thermid.ident.diagnose.vehicle_problem import VehicleDayProblem
+from thermid.ident.days import DayProblem
 from thermid.ident.problem import ar1_noise
+from thermid.ident.replay import DayReplay
 from thermid.sim.geometry import CP_AIR_J_KG_K
 from thermid.sim.model import VehicleModel
 
@@ -123,9 +124,10 @@ def make_day(day_id: str, seed: int, *, family: str = "cabin", hidden: Sequence[
              noise_std: float | None = None, noise_rho: float = 0.6, duration_s: float = 3 * 3600.0,
              dt_s: float = 10.0, n_sub: int = 1, confounded: bool = False,
              fouling: bool = False, extra_inputs: Mapping[str, np.ndarray] | None = None
-             ) -> VehicleDayProblem:
-    """One synthetic day as a :class:`VehicleDayProblem` of the model *without* the hidden
-    effects.
+             ) -> DayReplay:
+    """One synthetic day as a :class:`~thermid.ident.replay.DayReplay` of the model
+    *without* the hidden effects (every state starts at ambient, no per-day initial-state
+    parameter, k-step windows from the free run as in the lake diagnosis).
 
     Parameters
     ----------
@@ -171,5 +173,8 @@ def make_day(day_id: str, seed: int, *, family: str = "cabin", hidden: Sequence[
     y = res.output(col)[0]
     rng = np.random.default_rng(10_000 + seed)
     y = y + ar1_noise(y.size, std, noise_rho, rng)
-    return VehicleDayProblem(day_id, u, y[:, None], model=model, output_names=(out,), dt_s=dt_s,
-                             n_sub=n_sub, start_hour=8.0)
+    problem = DayProblem(day_id, np.arange(len(u)) * float(dt_s),
+                         {c: u[c].to_numpy(float) for c in u.columns}, y[:, None], (out,),
+                         start_hour=8.0)
+    return DayReplay(problem, model=model, initial_parameters={}, start_from_measurement=False,
+                     n_sub=n_sub, k_step="free_run")

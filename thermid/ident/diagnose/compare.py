@@ -25,7 +25,7 @@ import numpy as np
 from rich.table import Table
 
 from thermid.errors import ConfigError
-from thermid.ident.diagnose.vehicle_problem import param_arrays
+from thermid.ident.diagnose.params import param_arrays
 from thermid.ident.results import to_jsonable
 from thermid.metrics import channel_metrics
 
@@ -125,7 +125,7 @@ def compare(problems: Sequence, values: Mapping[str, float], template, *, k: int
     Parameters
     ----------
     problems : day problems with ``simulate`` and ``simulate_k_step`` (e.g.
-        :class:`~thermid.ident.diagnose.vehicle_problem.VehicleDayProblem`)
+        :class:`~thermid.ident.replay.DayReplay`)
     values : fitted values by result name (``FitResult.values()``; per-day as
         ``"name@day"``) [their units]
     template : the fitter's parameter set (which parameters are per day)

@@ -33,8 +33,8 @@ from filterpy.kalman import KalmanFilter
 
 from thermid.errors import ConfigError
 from thermid.ident.diagnose.candidates import FAMILIES, Candidate
+from thermid.ident.diagnose.params import param_arrays
 from thermid.ident.diagnose.score import Sensitivities
-from thermid.ident.diagnose.vehicle_problem import param_arrays
 from thermid.sim.effects import NODES
 from thermid.sim.layout import DERIVED_NAMES, IIDX, NODE_STATE, STATE_NAMES
 
@@ -156,7 +156,7 @@ def linearise(problem, values: Mapping[str, float], template, family: str) -> Li
 
     Parameters
     ----------
-    problem : a :class:`~thermid.ident.diagnose.vehicle_problem.VehicleDayProblem`
+    problem : a :class:`~thermid.ident.replay.DayReplay`
     values : fitted values [their units]
     template : the fitter's parameter set
     family : ``"cabin"``, ``"coolant"`` or ``"catalyst"``

@@ -32,8 +32,8 @@ from thermid.ident.diagnose.candidates import Candidate, candidate_from_effect
 from thermid.ident.diagnose.lakefit import values_for
 from thermid.ident.diagnose.lineage import append_lineage
 from thermid.ident.diagnose.localise import acf_with_bounds, worst_segments
+from thermid.ident.diagnose.params import param_arrays, template_with
 from thermid.ident.diagnose.score import RHO_MAX, lag1, prais_winsten
-from thermid.ident.diagnose.vehicle_problem import param_arrays, template_with
 from thermid.ident.greybox import GreyBoxFitter
 from thermid.ident.results import FitResult
 from thermid.ident.validate import calibrate_per_day

@@ -1,26 +1,29 @@
-"""A fitted model back on its lake days, as the problems the diagnosis works on.
+"""A fitted model back on its lake days, as the replays the diagnosis works on.
 
 :func:`fit_days` reads a fit result and rebuilds every lake day it names (or the days
-asked for) with the fit's settings, as a
-:class:`~thermid.ident.diagnose.vehicle_problem.VehicleDayProblem` that can switch
-candidate effects on. Three kinds of fit (:func:`fit_kind`):
+asked for) as the fit itself replayed it: the day's
+:class:`~thermid.ident.days.DayProblem` (same builder as the fit) replayed by a
+:class:`~thermid.ident.replay.DayReplay` with the fit's structure, which can switch
+candidate effects on (``with_model``). Three kinds of fit (:func:`fit_kind`):
 
 ``cabin`` (``thermid fit cabin``, ``thermid extend``)
-    the :class:`~thermid.ident.sim_problem.SimDayProblem` of each day with the fit's
-    step, sub-steps, effects, sky model and supply-air source (``supply_air``: the
-    measured supply air, or the nominal heater core at capacity with the input
+    :func:`~thermid.ident.days.cabin_day` and the replay of
+    :meth:`~thermid.ident.cabin.ThermalMassFitter.replay` with the fit's step,
+    sub-steps, effects, sky model and supply-air source (``supply_air``: the measured
+    supply air, or the nominal heater core at capacity with the input
     ``core_heat_nominal_W`` of the ``heater_core_fouling`` candidate,
-    :func:`~thermid.ident.cabin.supply_air_settings`), converted by
-    :func:`from_sim_problem`;
+    :func:`~thermid.ident.cabin.supply_air_settings`);
 ``coolant`` (``thermid fit coolant``, Eq. (3.13))
-    the :class:`~thermid.ident.coolant.PowertrainDayProblem` of
-    :func:`~thermid.ident.coolant.coolant_problem` (1 Hz, prescribed inputs of
-    :func:`~thermid.ident.coolant.prescribed_inputs`), converted by
-    :func:`from_powertrain_problem`;
+    :func:`~thermid.ident.days.coolant_day` (1 Hz, prescribed inputs of
+    :func:`~thermid.ident.powertrain_inputs.prescribed_inputs`) replayed by
+    :func:`~thermid.ident.coolant.powertrain_replay`;
 ``catalyst`` (``thermid fit catalyst``, cool-down of Eq. (3.21))
-    the engine-off segments of :func:`~thermid.ident.catalyst.cooldown_problems`; a fit
-    lists them as ``"<vehicle>/<test_day>#off<k>"``, a day without ``#`` gives all its
-    segments.
+    the engine-off segments of :func:`~thermid.ident.days.catalyst_cooldowns` with the
+    fit's ``sensor_tau_s``; a fit lists them as ``"<vehicle>/<test_day>#off<k>"``, a day
+    without ``#`` gives all its segments.
+
+The k-step prediction of the diagnosis starts every window from the free run
+(``k_step="free_run"`` of :class:`~thermid.ident.replay.DayReplay`).
 
 The structure is the fit's ``model_structure["effects"]`` (so a fit extended by
 ``thermid extend`` comes back with the added effect). Values and template are the
@@ -38,7 +41,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from thermid.errors import ConfigError, FitError
 from thermid.ident.cabin import (
@@ -47,111 +49,17 @@ from thermid.ident.cabin import (
     is_indoors,
     supply_air_settings,
 )
-from thermid.ident.catalyst import CATALYST_EFFECTS, CATALYST_SENSOR_TAU_S, cooldown_problems
-from thermid.ident.coolant import COOLANT_EFFECTS, HEATER_ON_W, coolant_problem
-from thermid.ident.days import day_hash, load_day, parse_days, report_scenario
-from thermid.ident.diagnose.vehicle_problem import VehicleDayProblem, param_arrays
+from thermid.ident.catalyst import CATALYST_EFFECTS, CATALYST_SENSOR_TAU_S
+from thermid.ident.coolant import COOLANT_EFFECTS, powertrain_replay
+from thermid.ident.days import catalyst_cooldowns, coolant_day, parse_days, read_days
+from thermid.ident.diagnose.params import param_arrays
 from thermid.ident.provenance import load_fit_effect_files
+from thermid.ident.replay import DayReplay
 from thermid.ident.results import FitResult
-from thermid.ident.sim_problem import CABIN_SENSOR_CHANNELS, SimDayProblem, grid_channels
 from thermid.ident.vehicle_fits import KIND as VEHICLE_FITS
 from thermid.pipelines.lake import list_days
 from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
-from thermid.sim.model import VehicleModel
 from thermid.sim.parameters import ParameterSet
-
-SOAKED_WITH_AIR: tuple[str, ...] = ("cabin_sensor_temp_degC",)
-"""States that start with the cabin air (the sensor sits in it)."""
-
-
-def _with_logged(inputs: pd.DataFrame, logged: pd.DataFrame | None) -> pd.DataFrame:
-    """The model inputs plus every other logged channel on the same rows (diagnosis), and
-    the heater state (``heater_power_W`` above :data:`~thermid.ident.coolant.HEATER_ON_W`)
-    for the regime maps where no input carries it."""
-    out = inputs.reset_index(drop=True)
-    if logged is not None:
-        extra = logged[[c for c in logged.columns if c not in inputs.columns]].reset_index(drop=True)
-        if len(extra) != len(inputs):
-            raise FitError(f"logged channels have {len(extra)} rows, the problem {len(inputs)}")
-        out = pd.concat([out, extra], axis=1)
-    if "heater_on" not in out.columns and "heater_power_W" in out.columns:
-        out["heater_on"] = (np.nan_to_num(out["heater_power_W"].to_numpy(float)) > HEATER_ON_W
-                            ).astype(float)
-    return out
-
-
-def from_sim_problem(sp: SimDayProblem, *, timezone: str | None = None,
-                     logged: pd.DataFrame | None = None) -> VehicleDayProblem:
-    """The same lake day as a :class:`VehicleDayProblem` (same inputs, measurements, step,
-    sub-steps, initial states and effects).
-
-    Parameters
-    ----------
-    sp : the lake day's fit problem
-    timezone : IANA zone of the manifest, for the local clock labels of the segments
-        (elapsed hours if ``None``)
-    logged : every other logged channel on the problem's grid
-        (:func:`~thermid.ident.sim_problem.grid_channels`), for cross-correlations and
-        regime maps; default the inputs only
-    """
-    initial = sp.initial_states()
-    init_params: dict[str, tuple[str, ...]] = {}
-    for name, state in sp.initial_parameters.items():
-        states = [state]
-        if state == "cabin_air_temp_degC":
-            # as SimDayProblem._split: a state reset from a measurement (the lagged
-            # sensor with --sensor-lag) starts at its first reading, not with the air
-            states += [x for x in list(sp.soaked_states) + list(SOAKED_WITH_AIR)
-                       if x not in sp.reset_states
-                       or sp._first.get(sp.reset_states[x]) is None]
-        init_params[name] = tuple(dict.fromkeys(states))
-    start_hour = None
-    if sp.time_utc is not None and len(sp.time_utc):
-        t0 = pd.Timestamp(sp.time_utc[0])
-        if timezone:
-            t0 = t0.tz_convert(timezone)
-        start_hour = t0.hour + t0.minute / 60.0 + t0.second / 3600.0
-    inputs = pd.DataFrame(sp.inputs)
-    return VehicleDayProblem(
-        sp.day_id, inputs, sp.measured,
-        model=VehicleModel(effects=sp.effects, control="prescribed"),
-        output_names=sp.output_names, dt_s=sp.dt_s, n_sub=sp.n_sub, initial=initial,
-        channels=_with_logged(inputs, logged), start_hour=start_hour,
-        initial_parameters=init_params, base_parameters=sp.base_parameters,
-        data_hash=sp.data_hash)
-
-
-def from_powertrain_problem(pp, effects: Sequence[str] | None = None, *,
-                            start_hour: float | None = None,
-                            logged: pd.DataFrame | None = None) -> VehicleDayProblem:
-    """A coolant or catalyst lake day (:class:`~thermid.ident.coolant.PowertrainDayProblem`)
-    as a :class:`VehicleDayProblem`: same inputs, measurement, step and sub-steps; the
-    per-day initial state (``T_cool0`` / ``T_cat0`` [degC]) sets the output node, the
-    other states start at the model default (ambient), as in the powertrain problem.
-
-    Parameters
-    ----------
-    pp : the powertrain day problem
-    effects : effects of the model (default the problem's)
-    start_hour : local clock time of the first sample [h], for segment labels
-    logged : every other logged channel on the problem's rows, for cross-correlations
-        and regime maps; default the inputs only
-    """
-    out = pp.output_names[0]
-    initial = {k: float(v) for k, v in pp.initial.items()}
-    g = pp.initial_guess(pp.state_parameter)
-    if g is not None:
-        initial[out] = float(g)
-    inputs = pd.DataFrame(pp.inputs)
-    return VehicleDayProblem(
-        pp.day_id, inputs, pp.measured,
-        model=VehicleModel(effects=tuple(effects or pp.effects), control="prescribed"),
-        output_names=pp.output_names, dt_s=pp.dt_s, n_sub=pp.n_sub, initial=initial,
-        channels=_with_logged(inputs, logged), start_hour=start_hour,
-        initial_parameters={pp.state_parameter: (out,)},
-        base_parameters=pp.base_parameters, data_hash=pp.data_hash,
-        output_tau_s=float(getattr(pp, "sensor_tau_s", 0.0)))
-
 
 FIT_KINDS: tuple[str, ...] = ("cabin", "coolant", "catalyst")
 """Fit results :func:`fit_days` can rebuild."""
@@ -248,7 +156,8 @@ class FitDays:
     fit : the fit result
     template : :func:`fit_template` of it
     values : fitted values by result name (per-day as ``"name@day"``) [their units]
-    problems : one :class:`VehicleDayProblem` per day, in the order asked for
+    problems : one :class:`~thermid.ident.replay.DayReplay` per day (or catalyst
+        segment), in the order asked for
     effects : effects switched on
     scenarios : day_id -> manifest scenario
     kind : :func:`fit_kind` of the fit
@@ -257,7 +166,7 @@ class FitDays:
     fit: FitResult
     template: ParameterSet
     values: dict[str, float]
-    problems: list[VehicleDayProblem]
+    problems: list[DayReplay]
     effects: tuple[str, ...]
     scenarios: dict[str, str]
     kind: str = "cabin"
@@ -273,53 +182,33 @@ def _keys(days: str | Sequence[str] | None, fit: FitResult) -> list[tuple[str, s
     return list(keys or [])
 
 
-def _start_hour(frame: pd.DataFrame, rep: Mapping[str, Any]) -> float | None:
-    if "time_utc" not in frame.columns or not len(frame):
-        return None
-    t0 = pd.Timestamp(frame["time_utc"].iloc[0])
-    tz = (rep.get("manifest", rep) or {}).get("timezone")
-    if tz and t0.tzinfo is not None:
-        t0 = t0.tz_convert(tz)
-    return t0.hour + t0.minute / 60.0 + t0.second / 3600.0
-
-
 def _powertrain_days(lake: str | Path, res: FitResult, keys: Sequence[tuple[str, str]],
-                     kind: str, effects: tuple[str, ...]
-                     ) -> tuple[list[VehicleDayProblem], dict[str, str]]:
+                     kind: str, effects: tuple[str, ...]) -> tuple[list[DayReplay], dict[str, str]]:
     """Coolant days or catalyst cool-down segments of ``keys`` (test days may carry a
-    ``#off<k>`` segment suffix)."""
+    ``#off<k>`` segment suffix), replayed with the fit's effects."""
     probs, scen = [], {}
     for v, t in keys:
         test_day, _, seg = t.partition("#")
-        frame, rep = load_day(lake, v, test_day)
-        frame = frame.reset_index(drop=True)
-        day_id = f"{v}/{test_day}"
+        day = read_days(lake, [(v, test_day)])[f"{v}/{test_day}"]
         if kind == "coolant":
-            pps = [coolant_problem(day_id, frame, data_hash=day_hash(rep))]
+            dps = [coolant_day(day)]
+            tau = 0.0
         else:
             min_len = float(res.settings.get("min_cooldown_s", 300.0))
             tau = float(res.settings.get("sensor_tau_s", CATALYST_SENSOR_TAU_S))
-            pps = cooldown_problems(day_id, frame, min_len_s=min_len, data_hash=day_hash(rep),
-                                    sensor_tau_s=tau)
+            dps = catalyst_cooldowns(day, min_len_s=min_len)
             if seg:
-                pps = [p for p in pps if p.day_id == f"{day_id}#{seg}"]
-            if not pps:
-                raise FitError(f"{day_id}: no engine-off catalyst cool-down segment"
+                dps = [p for p in dps if p.day_id == f"{day.day_id}#{seg}"]
+            if not dps:
+                raise FitError(f"{day.day_id}: no engine-off catalyst cool-down segment"
                                + (f" {seg!r}" if seg else "") + " in the lake day")
-        # clock labels for whole days; a segment's own clock is not kept by the problem
-        h0 = _start_hour(frame, rep) if kind == "coolant" else None
-        numeric = frame[[c for c in frame.columns if c not in ("time_s", "time_utc")
-                         and pd.api.types.is_numeric_dtype(frame[c])
-                         and c not in pps[0].output_names]].astype(float)
-        for pp in pps:
-            rows = pp.source_rows if pp.source_rows is not None else slice(0, len(frame))
-            vp = from_powertrain_problem(pp, effects, start_hour=h0, logged=numeric.iloc[rows])
-            probs.append(vp)
-            scen[vp.day_id] = report_scenario(rep)
+        for dp in dps:
+            probs.append(powertrain_replay(dp, effects, sensor_tau_s=tau, k_step="free_run"))
+            scen[dp.day_id] = day.scenario
     return probs, scen
 
 
-def _simulated_residuals(problems: Sequence[VehicleDayProblem], values: Mapping[str, float],
+def _simulated_residuals(problems: Sequence[DayReplay], values: Mapping[str, float],
                          template: ParameterSet) -> dict[str, np.ndarray]:
     """day_id -> (T, n_out) predicted - measured [channel units] of the fitted values, for
     results stored without their series (the per-vehicle files of ``thermid fit coolant``)."""
@@ -369,24 +258,19 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         n_sub=cab.get("n_sub"), effects=effects,
         vary_initial_states=bool(cab.get("vary_initial_states", False)),
         blower=blower_from_settings(cab), **supply_air_settings(cab))
-    probs, scen = [], {}
-    for v, t in keys:
-        frame, rep = load_day(lake, v, t)
-        sc = report_scenario(rep)
-        sky = "ambient" if is_indoors(rep) else "swinbank"
-        sp = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=day_hash(rep),
-                                 sky_temp=sky)
-        tz = (rep.get("manifest", rep) or {}).get("timezone")
-        vp = from_sim_problem(sp, timezone=tz, logged=grid_channels(
-            frame, fitter.step_s, exclude=sp.output_names + CABIN_SENSOR_CHANNELS))
-        probs.append(vp)
-        scen[vp.day_id] = sc
+    days = read_days(lake, keys)
+    probs = []
+    for day in days.values():
+        sky = "ambient" if is_indoors({"manifest": day.manifest}) else "swinbank"
+        dp = fitter.make_problem(day, sky_temp=sky)
+        probs.append(fitter.replay(dp, k_step="free_run"))
+    scen = {d.day_id: d.scenario for d in days.values()}
     return FitDays(res, template, values_for(values, template, probs), probs, effects, scen,
                    kind)
 
 
 def values_for(values: Mapping[str, float], template: ParameterSet,
-               problems: Sequence[VehicleDayProblem]) -> dict[str, float]:
+               problems: Sequence[DayReplay]) -> dict[str, float]:
     """``values`` with every per-day parameter of every day filled (first measurement)."""
     out = dict(values)
     for prob in problems:

@@ -85,7 +85,7 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
 
     Parameters
     ----------
-    problems : :class:`~thermid.ident.diagnose.vehicle_problem.VehicleDayProblem` days
+    problems : :class:`~thermid.ident.replay.DayReplay` days
         with the fitted structure
     values : fitted values (``FitResult.values()``) [their units]
     template : the fitter's parameter set

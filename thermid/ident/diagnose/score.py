@@ -49,7 +49,7 @@ from scipy.optimize import lsq_linear
 
 from thermid.errors import ConfigError
 from thermid.ident.diagnose.candidates import Candidate
-from thermid.ident.diagnose.vehicle_problem import param_arrays
+from thermid.ident.diagnose.params import param_arrays
 from thermid.sim.parameters import ParameterSet
 
 RHO_MAX = 0.98
@@ -117,7 +117,7 @@ def compute_sensitivities(problems: Sequence, values: Mapping[str, float],
 
     Parameters
     ----------
-    problems : :class:`~thermid.ident.diagnose.vehicle_problem.VehicleDayProblem` days
+    problems : :class:`~thermid.ident.replay.DayReplay` days
         (their model is the fitted structure)
     values : fitted values (``FitResult.values()``)
     template : the fitter's parameter set (which are free, per day)

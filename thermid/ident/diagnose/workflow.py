@@ -40,8 +40,8 @@ from thermid.ident.diagnose.localise import (
     segments_by_regime,
     worst_segments,
 )
+from thermid.ident.diagnose.params import param_arrays
 from thermid.ident.diagnose.rank import Diagnosis, diagnose
-from thermid.ident.diagnose.vehicle_problem import param_arrays
 from thermid.ident.provenance import EFFECT_FILES, effect_file_records
 from thermid.ident.results import FitResult, to_jsonable
 from thermid.ident.vehicle_fits import KIND as VEHICLE_FITS
