@@ -122,16 +122,17 @@ BENCHMARKS: list[Callable[[], Result]] = [bench_cabin]
 # ---------------------------------------------------------------- powertrain (§3.3-3.8)
 def bench_coolant() -> Result:
     """Coolant fit, Eq. (3.13): 3 cruise + 2 cold drives (1 Hz), 7 shared + 5 T_cool0 free."""
-    from thermid.ident.coolant import CoolantFitter, coolant_problem
+    from thermid.ident.coolant import CoolantFitter
+    from thermid.ident.days import coolant_day, frame_days
     from thermid.testbench.synthetic_days import synthetic_coolant_day
 
     truth = dict(alpha_fuel=0.34, hA_cool_0=11.0, hA_cool_1=27.0, hA_cool_2=37.0, hA_cool_3=46.0,
                  k_heater_loss=0.25, C_cool=1.3e5)
     spec = [("cruise", -4, 20, 1), ("cruise", -4, 55, 2), ("cruise", 5, 55, 3),
             ("cold_mtudc", -4, 20, 4), ("cold_mtudc", -10, 20, 5)]
-    probs = [coolant_problem(f"V01/d{i}", synthetic_coolant_day(k, seed=s, ambient_degC=a,
-                                                                 speed_mph=v, truth=truth))
-             for i, (k, a, v, s) in enumerate(spec)]
+    probs = [coolant_day(d) for d in frame_days(
+        {f"V01/d{i}": synthetic_coolant_day(k, seed=s, ambient_degC=a, speed_mph=v, truth=truth)
+         for i, (k, a, v, s) in enumerate(spec)})]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         CoolantFitter(max_nfev=2).fit(probs[:1])  # compile / warm caches

@@ -260,7 +260,8 @@ def test_catalyst_fit_through_the_lake(lake):
     import numpy as np
 
     from thermid.ident.cabin import load_day
-    from thermid.ident.catalyst import cooldown_problems
+    from thermid.ident.catalyst import cooldown_replays
+    from thermid.ident.days import Day
     from thermid.ident.diagnose.params import param_arrays
 
     root, keys = lake
@@ -274,7 +275,7 @@ def test_catalyst_fit_through_the_lake(lake):
     assert [p.day_id for p in fd.problems] == [f"{d}#off0" for d in ids]
     vehicle, test_day = ids[1].split("/")
     frame, _ = load_day(root / "lake", vehicle, test_day)
-    (pp,) = cooldown_problems(ids[1], frame.reset_index(drop=True))
+    (pp,) = cooldown_replays(Day(ids[1], frame.reset_index(drop=True)))
     vp = fd.problems[1]
     pa = param_arrays(fd.values, fd.template, vp.day_id)
     np.testing.assert_allclose(vp.simulate(pa), pp.simulate(pa), rtol=0, atol=1e-9)
@@ -310,7 +311,7 @@ def test_every_logged_channel_reaches_the_diagnosis(lake):
     import numpy as np
 
     from thermid.ident.cabin import load_day
-    from thermid.ident.catalyst import cooldown_problems
+    from thermid.ident.days import Day, catalyst_cooldowns
     from thermid.ident.diagnose.localise import cross_correlations, regime_error_map
     from thermid.ident.sim_problem import CABIN_SENSOR_CHANNELS
 
@@ -347,9 +348,11 @@ def test_every_logged_channel_reaches_the_diagnosis(lake):
     vehicle, day = cat.day_id.partition("#")[0].split("/")
     frame, _ = load_day(root / "lake", vehicle, day)
     assert len(cat.channels) == len(cat.inputs) and "coolant_temp_degC" in cat.channels
-    (seg,) = [q for q in cooldown_problems(cat.day_id.partition("#")[0], frame.reset_index(drop=True))
+    (seg,) = [q for q in catalyst_cooldowns(Day(cat.day_id.partition("#")[0],
+                                                frame.reset_index(drop=True)))
               if q.day_id == cat.day_id]
-    rows = seg.source_rows
+    rows = seg.rows
+    assert cat.problem.rows == rows
     assert rows.stop - rows.start == len(cat.channels)
     np.testing.assert_array_equal(cat.channels["coolant_temp_degC"].to_numpy(),
                                   frame["coolant_temp_degC"].to_numpy(float)[rows])

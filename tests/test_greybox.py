@@ -24,7 +24,7 @@ def _day(seed, **kw):
 
 
 class Wrapped:
-    """A DayProblem built on another one with a parameter transformation."""
+    """A replayable day built on another one with a parameter transformation."""
 
     def __init__(self, inner, transform, measured=None):
         self.inner, self.transform = inner, transform

@@ -31,7 +31,7 @@ def _day(seed):
 
 
 class Wrapped:
-    """A DayProblem over another one with a parameter transformation and, optionally, a
+    """A replayable day over another one with a parameter transformation and, optionally, a
     different data-based start of the per-day states."""
 
     def __init__(self, inner, transform, guess_offset=0.0):

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from thermid.cli import app
 from thermid.errors import ConfigError, VehicleSpecError
-from thermid.ident.sim_problem import SimDayProblem
+from thermid.ident.cabin import ThermalMassFitter
 from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
 from thermid.sim.geometry import vehicle_geometry
 from thermid.sim.layout import ALL_PARAMETERS
@@ -125,18 +125,23 @@ def _frame(n: int = 600, **cols) -> pd.DataFrame:
     return pd.DataFrame({**base, **cols})
 
 
+def _cabin_replay(frame: pd.DataFrame, day_id: str, effects=CABIN_EFFECTS_DEFAULT):
+    fitter = ThermalMassFitter(effects=effects, sky_temp="swinbank")
+    return fitter.replay(fitter.make_problem(frame, day_id=day_id))
+
+
 def test_heater_power_reaching_no_node_is_refused():
     with pytest.raises(ConfigError, match=r"channel heater_power_W logs 4000 W .* 100% of that heat "
                                           r"reaches no node.*switch on ptc_air"):
-        SimDayProblem.from_frame(_frame(), day_id="E01/d")
+        _cabin_replay(_frame(), "E01/d")
     # the PTC path takes it; a measured flow gives the supply-air path
-    p = SimDayProblem.from_frame(_frame(), day_id="E01/d", effects=CABIN_EFFECTS_DEFAULT + ("ptc_air",))
+    p = _cabin_replay(_frame(), "E01/d", effects=CABIN_EFFECTS_DEFAULT + ("ptc_air",))
     assert p.inputs["heater_power_W"].max() == 4000.0
-    q = SimDayProblem.from_frame(_frame(supply_air_flow_kg_s=np.full(600, 0.07)), day_id="E01/d")
+    q = _cabin_replay(_frame(supply_air_flow_kg_s=np.full(600, 0.07)), "E01/d")
     np.testing.assert_allclose(q.inputs["supply_mass_flow_kg_s"], 0.07)
     # an all-NaN flow column (a fused day of a car without the channel) leaves the blower curve
-    r = SimDayProblem.from_frame(_frame(supply_air_flow_kg_s=np.full(600, np.nan),
-                                        blower_pct=np.full(600, 50.0)), day_id="V01/d")
+    r = _cabin_replay(_frame(supply_air_flow_kg_s=np.full(600, np.nan),
+                             blower_pct=np.full(600, 50.0)), "V01/d")
     assert 0.04 < r.inputs["supply_mass_flow_kg_s"].min() < 0.08
 
 

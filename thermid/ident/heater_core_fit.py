@@ -41,8 +41,8 @@ from scipy import stats
 
 from thermid.errors import ConfigError
 from thermid.ident.base import Fitter
-from thermid.ident.lake_day import Day
 from thermid.ident.greybox import GreyBoxFitter
+from thermid.ident.lake_day import Day
 from thermid.ident.results import FitResult, to_jsonable, write_json_atomic
 from thermid.ident.sensor_lag import delag
 from thermid.sim.blower import BlowerCurve, blower_pct_to_setting
@@ -176,7 +176,7 @@ def measured_effectiveness(
 
 
 class HeaterCoreProblem:
-    """Static heater-core map as a :class:`~thermid.ident.problem.DayProblem` (one output,
+    """Static heater-core map as a :class:`~thermid.ident.problem.Replayable` (one output,
     ``supply_air_temp_degC``; parameter ``UA_hc`` [W K^-1])."""
 
     def __init__(self, day_id: str, time_s: np.ndarray, air_in_temp_degC: np.ndarray,
