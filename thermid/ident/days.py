@@ -73,7 +73,8 @@ class DayProblem:
     Attributes
     ----------
     day_id : ``"<vehicle>/<test_day>"`` (``"...#off<k>"`` for a catalyst segment)
-    time_s : uniform grid, shape (T,) [s], starting at 0
+    time_s : uniform grid, shape (T,) [s] since the first row of the day (or segment)
+        table (a cabin grid starts at half a step: the centre of the first window)
     inputs : model input name -> (T,) values [units in the names]; the simulator inputs
         (:data:`thermid.sim.layout.INPUT_NAMES`) must be finite, ``ambient_temp_degC``
         is required
