@@ -17,17 +17,19 @@ Initial states (in this order, a state set by an earlier rule is kept)
 ----------------------------------------------------------------------
 1. a per-day initial-state parameter passed to :meth:`DayReplay.simulate`
    (``initial_parameters``: name -> state, e.g. ``T_m0`` -> ``interior_mass_temp_degC``);
-2. with ``start_from_measurement``: every ``reset_states`` state at the first finite
-   sample of its measured channel;
-3. the ``soaked_states`` at the initial cabin-air temperature (a car soaked before the
-   test);
+2. with ``start_from_measurement``: every ``reset_states`` state of the structure the
+   replay was built with at the first finite sample of its measured channel (a model
+   changed later by :meth:`DayReplay.with_model` keeps these starts, so a candidate sensor
+   lag starts the sensor with the air instead of moving the day's start);
+3. the ``soaked_states`` and the cabin sensor (it sits in the air) at the initial
+   cabin-air temperature (a car soaked before the test);
 4. the other initial-parameter states at :meth:`DayReplay.initial_guess` (``"first"``:
    the first measurement of the state's channel, else the first cabin reading for the
    cabin states, else the first ambient sample; ``"before_engine"``: the median of the
    first (up to 5) measured samples before the engine first runs -- it heats the
    catalyst within seconds);
-5. the sensor state with the cabin air; the fixed ``initial`` states; every other state
-   at the first ambient sample (the simulator's default).
+5. the fixed ``initial`` states; every other state at the first ambient sample (the
+   simulator's default).
 
 Output sensor lag
 -----------------
@@ -139,7 +141,8 @@ class DayReplay:
         :data:`~thermid.ident.sim_problem.INITIAL_STATE_PARAMETERS`
     reset_states : state -> measured channel that resets it every ``k`` samples (and, with
         ``start_from_measurement``, sets it at the start); default every state among the
-        ``model_outputs``, and the cabin air when the sensor state is the output
+        ``model_outputs``, and the cabin air when the sensor state is the output (derived
+        again for the model of :meth:`with_model`)
     start_from_measurement : the reset states start at their first measurement (module
         docstring, rule 2)
     soaked_states : states starting at the initial cabin-air temperature unless set by
@@ -207,6 +210,9 @@ class DayReplay:
         self.k_step = k_step
         self.base_parameters = {k: float(v) for k, v in dict(base_parameters or {}).items()}
         self._configure()
+        # rule 2 belongs to the structure the replay was built with: a model changed later
+        # (with_model, e.g. a candidate sensor lag) keeps the day's start
+        self.start_states = dict(self.reset_states) if self.start_from_measurement else {}
 
     def _configure(self) -> None:
         """Derive the output map, the reset states and the checks of the current model."""
@@ -341,7 +347,7 @@ class DayReplay:
             if ok.size == 0:
                 ok = np.flatnonzero(np.isfinite(y))[:1]
             return None if ok.size == 0 else float(np.median(y[ok]))
-        for s, o in self.reset_states.items():
+        for s, o in self.start_states.items():
             if s == state and self._first.get(o) is not None:
                 return self._first[o]
         for o in self.output_names:
@@ -381,20 +387,17 @@ class DayReplay:
             else:
                 raise ConfigError(f"{self.day_id}: unknown parameter {k!r} (effects on: "
                                   f"{list(self.model.effects)})")
-        if self.start_from_measurement:
-            for s, o in self.reset_states.items():
-                if s not in init and self._first.get(o) is not None:
-                    init[s] = np.full(b, self._first[o])
+        for s, o in self.start_states.items():
+            if s not in init and self._first.get(o) is not None:
+                init[s] = np.full(b, self._first[o])
         if "cabin_air_temp_degC" in init:
-            for s in self.soaked_states:
+            for s in (*self.soaked_states, "cabin_sensor_temp_degC"):
                 init.setdefault(s, init["cabin_air_temp_degC"])
         for name, s in self.initial_parameters.items():
             if s not in init:
                 g = self.initial_guess(name)
                 if g is not None:
                     init[s] = np.full(b, g)
-        if "cabin_sensor_temp_degC" not in init and "cabin_air_temp_degC" in init:
-            init["cabin_sensor_temp_degC"] = init["cabin_air_temp_degC"]
         for s, v in self.initial.items():
             init.setdefault(s, np.full(b, v))
         if not model_p:
