@@ -319,8 +319,7 @@ class DayReplay:
     # ------------------------------------------------------------------ structure
     def with_model(self, model: VehicleModel) -> DayReplay:
         """The same day and rules with another model structure (e.g. a candidate effect on)."""
-        new = copy.copy(self)
-        new.__dict__.pop("_model_inputs", None)
+        new = copy.copy(self)  # shares the day's cached input tables
         new.model = model
         new._configure()
         return new
