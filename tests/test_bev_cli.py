@@ -162,7 +162,7 @@ def test_diagnose_rebuilds_the_fitted_vehicle_model_exactly(bev_run):
     import numpy as np
 
     from thermid.ident.diagnose.lakefit import fit_days, load_fit
-    from thermid.ident.diagnose.vehicle_problem import param_arrays
+    from thermid.ident.diagnose.params import param_arrays
 
     root, run = bev_run
     res = load_fit(run["path"])
