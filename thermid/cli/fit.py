@@ -49,6 +49,13 @@ def _supply_air_mode(supply_air: str, ua_core_nominal: float | None, heater_core
     return mode
 
 
+def _outdoor_sky(outdoor_sky: str) -> str:
+    """``"cloud"`` or ``"swinbank"``; ConfigError naming the option otherwise."""
+    if outdoor_sky not in ("cloud", "swinbank"):
+        raise ConfigError(f"--outdoor-sky must be 'cloud' or 'swinbank', got {outdoor_sky!r}")
+    return outdoor_sky
+
+
 @fit_app.command("cabin")
 def fit_cabin_cmd(
     lake: Lake = Path("lake"),
@@ -93,6 +100,10 @@ def fit_cabin_cmd(
                                             "simulator's m_coolant_core_kg_s"),
     capacity_margin_k: float = typer.Option(None, help="core at capacity while the cabin is "
                                             "more than this below its set-point [K]; default 3"),
+    outdoor_sky: str = typer.Option("cloud", help="sky of outdoor days: 'cloud' (Swinbank's "
+                                    "clear sky corrected for the cloud cover the logged GHI "
+                                    "implies) or 'swinbank' (always clear; UA_ew absorbs the "
+                                    "error on overcast days)"),
 ) -> None:
     """Cabin thermal masses and UA terms from characterisation days (§4.1, Table 4.1).
 
@@ -111,7 +122,8 @@ def fit_cabin_cmd(
         **({"initial_state_band_K": None} if free_initial_states else {}),
         ua_core_nominal_W_K=(ua_core_from_fit(heater_core_fit) if heater_core_fit is not None
                              else ua_core_nominal),
-        coolant_mass_flow_kg_s=coolant_flow_kg_s, capacity_margin_K=capacity_margin_k)
+        coolant_mass_flow_kg_s=coolant_flow_kg_s, capacity_margin_K=capacity_margin_k,
+        outdoor_sky_temp=_outdoor_sky(outdoor_sky))
     with working("fitting the cabin"):
         res = fit_cabin(checked_lake(lake), days, fitter=fitter, validate=validate, n_jobs=jobs)
     report_and_write(res, out)

@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -85,6 +86,7 @@ from thermid.sim.blower import BlowerCurve
 from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.parameters import ParameterSet
+from thermid.sim.solar import UNKNOWN_CLOUD_NOTE
 
 THERMAL_MASS_SCENARIO = "thermal_mass"
 THERMAL_MASS_FREE: tuple[str, ...] = ("C_i", "C_m", "C_w", "UA_ew")
@@ -139,7 +141,15 @@ class ThermalMassFitter(Fitter):
         listed in ``free``)
     effects : cabin effects switched on (default
         :data:`thermid.sim.builtin_effects.CABIN_EFFECTS_DEFAULT`)
-    sky_temp : ``"ambient"`` (indoors, the default for characterisation) or ``"swinbank"``
+    sky_temp : ``"ambient"`` (indoors, the default for characterisation), ``"cloud"`` or
+        ``"swinbank"`` (:data:`~thermid.ident.sim_problem.SKY_TEMP_MODES`): the sky of
+        :meth:`make_problem` when the caller gives none
+    outdoor_sky_temp : sky of the outdoor lake days (:func:`lake_problems`; indoor ones get
+        ``"ambient"``): ``"cloud"`` (default: Swinbank's clear sky corrected for the cloud
+        cover the logged GHI implies, :func:`thermid.sim.solar.cloudy_sky_temperature_degC`)
+        or ``"swinbank"`` (clear sky always; the exterior conductance ``UA_ew`` then
+        absorbs the overestimated long-wave loss on overcast days, said in the result's
+        ``warnings``)
     blower : blower curve for days with the blower on (default curve if ``None``)
     supply_air : ``"measured"`` (default): the model's supply air is the measured
         ``supply_air_temp_degC``; ``"heater_core"``: while the heater core runs at
@@ -179,6 +189,7 @@ class ThermalMassFitter(Fitter):
         sensor_lag: bool = False,
         effects: Sequence[str] = CABIN_EFFECTS_DEFAULT,
         sky_temp: str = "ambient",
+        outdoor_sky_temp: str = "cloud",
         blower: BlowerCurve | None = None,
         supply_air: str = "measured",
         ua_core_nominal_W_K: float | None = None,
@@ -202,6 +213,7 @@ class ThermalMassFitter(Fitter):
         self.sensor_lag = sensor_lag
         self.effects = effects
         self.sky_temp = sky_temp
+        self.outdoor_sky_temp = outdoor_sky_temp
         self.blower = blower
         self.supply_air = supply_air
         self.ua_core_nominal_W_K = ua_core_nominal_W_K
@@ -228,13 +240,27 @@ class ThermalMassFitter(Fitter):
         day_id : default from the manifest
         data_hash : hash written to the result (default: hash of ``frame``)
         sky_temp : override of the fitter's ``sky_temp``
+
+        The problem's ``sky_note`` says where the sky is assumed clear on an outdoor day
+        (``"swinbank"``, or ``"cloud"`` without GHI or site) and that ``UA_ew`` absorbs
+        the error (``None`` otherwise); :meth:`fit` writes it into the result's warnings.
         """
-        return SimDayProblem.from_frame(
-            frame, manifest, day_id=day_id, step_s=self.step_s, outputs=(CABIN_OUTPUT,),
-            effects=tuple(self.effects), sensor_lag=self.sensor_lag, blower=self.blower,
-            sky_temp=sky_temp or self.sky_temp, n_sub=self.n_sub, data_hash=data_hash,
-            soaked_states=() if self.vary_initial_states else SOAKED_STATES,
-            **self.supply_air_options())
+        sky = sky_temp or self.sky_temp
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            prob = SimDayProblem.from_frame(
+                frame, manifest, day_id=day_id, step_s=self.step_s, outputs=(CABIN_OUTPUT,),
+                effects=tuple(self.effects), sensor_lag=self.sensor_lag, blower=self.blower,
+                sky_temp=sky, n_sub=self.n_sub, data_hash=data_hash,
+                soaked_states=() if self.vary_initial_states else SOAKED_STATES,
+                **self.supply_air_options())
+        for w in caught:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        note = next((str(w.message) for w in caught if UNKNOWN_CLOUD_NOTE in str(w.message)),
+                    None)
+        prob.sky_note = note or (f"{prob.day_id}: {UNKNOWN_CLOUD_NOTE} (sky_temp='swinbank')"
+                                 if sky == "swinbank" else None)
+        return prob
 
     def supply_air_options(self) -> dict[str, Any]:
         """The supply-air keywords of :meth:`SimDayProblem.from_frame` (none with the
@@ -295,6 +321,7 @@ class ThermalMassFitter(Fitter):
             "fixed_values": {k: float(v) for k, v in sorted((self.fixed_values or {}).items())},
             "step_s": float(self.step_s), "n_sub": self.n_sub, "sensor_lag": bool(self.sensor_lag),
             "effects": list(self.effects), "sky_temp": self.sky_temp,
+            "outdoor_sky_temp": self.outdoor_sky_temp,
             "blower": None if self.blower is None else self.blower.source,
             **({} if self.blower is None else {"blower_curve": blower_curve_settings(self.blower)}),
             **({"bounds": {k: [float(lo), float(hi)] for k, (lo, hi) in sorted(self.bounds.items())}}
@@ -327,7 +354,8 @@ class ThermalMassFitter(Fitter):
             raise FitError("ThermalMassFitter.fit needs at least one day")
         fitter = self._grey_box(self.parameter_set(problems[0]))
         res = fitter.fit(problems, model_structure=self.model_structure(problems[0]))
-        self.result_ = replace(res, settings={**res.settings, "cabin": self.settings()})
+        self.result_ = replace(res, settings={**res.settings, "cabin": self.settings()},
+                               warnings=list(res.warnings) + sky_notes(problems))
         self.fitter_ = fitter
         self.problems_ = problems
         self.params_ = {p.name: p.value for p in self.result_.parameters.items_}
@@ -342,7 +370,8 @@ class ThermalMassFitter(Fitter):
         vr = leave_one_day_out(fitter, problems, n_jobs=n_jobs)
         full = replace(vr.fit, model_structure=self.model_structure(problems[0]),
                        settings={**vr.fit.settings, "cabin": self.settings(),
-                                 "validation": "leave_one_day_out"})
+                                 "validation": "leave_one_day_out"},
+                       warnings=list(vr.fit.warnings) + sky_notes(problems))
         vr = replace(vr, fit=full)
         self.result_ = full
         self.fitter_ = fitter
@@ -359,6 +388,19 @@ class ThermalMassFitter(Fitter):
     def measured(self, problem: SimDayProblem) -> np.ndarray:
         """Measured outputs (T, n_out) of a day [degC] (NaN = missing)."""
         return problem.measured
+
+
+def sky_notes(problems: Sequence[Any]) -> list[str]:
+    """The ``sky_note`` of every day problem that has one (:meth:`ThermalMassFitter.make_problem`):
+    where the sky was assumed clear and ``UA_ew`` absorbs the error."""
+    return [n for p in problems if (n := getattr(p, "sky_note", None))]
+
+
+def day_sky_temp(outdoor_sky_temp: str, report: Mapping[str, Any]) -> str:
+    """Sky mode of a lake day: ``"ambient"`` indoors (:func:`is_indoors`), else
+    ``outdoor_sky_temp`` (a fit's ``settings.cabin.outdoor_sky_temp``; fits written before
+    the option carry none and ran ``"swinbank"``)."""
+    return "ambient" if is_indoors(report) else outdoor_sky_temp
 
 
 def blower_curve_settings(curve: BlowerCurve) -> dict[str, Any]:
@@ -425,11 +467,12 @@ def is_indoors(report: Mapping[str, Any]) -> bool:
 def lake_problems(fitter: ThermalMassFitter, lake: str | Path,
                   days: Sequence[tuple[str, str]]) -> list[SimDayProblem]:
     """One :class:`SimDayProblem` per lake day, built with ``fitter``'s settings (indoor
-    scenarios get ``sky_temp="ambient"``, outdoor ones ``"swinbank"``)."""
+    scenarios get ``sky_temp="ambient"``, outdoor ones the fitter's ``outdoor_sky_temp``,
+    :func:`day_sky_temp`)."""
     probs = []
     for v, t in days:
         frame, rep = load_day(lake, v, t)
-        sky = "ambient" if is_indoors(rep) else "swinbank"
+        sky = day_sky_temp(fitter.outdoor_sky_temp, rep)
         prob = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=day_hash(rep),
                                    sky_temp=sky)
         prob.setpoint_degC = manifest_setpoint(rep)  # the set-point baseline's level [degC]
@@ -591,6 +634,7 @@ def validate_cabin(
         sensor_lag=bool(cab.get("sensor_lag", False)),
         effects=tuple(cab.get("effects", CABIN_EFFECTS_DEFAULT)),
         blower=blower if blower is not None else blower_from_settings(cab),
+        outdoor_sky_temp=str(cab.get("outdoor_sky_temp", "swinbank")),
         **supply_air_settings(cab))
     scen: dict[str, str] = {}
     if problems is None:
@@ -646,6 +690,6 @@ def validate_cabin(
 
 __all__ = ["CABIN_PARAMETERS", "INITIAL_STATE_BAND_K", "SOLAR_FREE", "THERMAL_MASS_FREE", "THERMAL_MASS_FREE_ALL",
            "THERMAL_MASS_PER_DAY", "THERMAL_MASS_PER_DAY_FREE",
-           "CabinValidation", "ThermalMassFitter", "fit_cabin", "lake_days", "lake_problems",
+           "CabinValidation", "ThermalMassFitter", "day_sky_temp", "fit_cabin", "lake_days", "lake_problems",
            "load_day", "supply_air_settings", "ua_core_from_fit",
            "validate_cabin"]

@@ -50,8 +50,10 @@ supply_mass_flow_kg_s      the measured flow ``supply_air_flow_kg_s`` (or a colu
                            the engine state, times the inlet-air density at ambient
 solar_wall_W, solar_glass_W  :func:`thermid.sim.solar.cabin_solar_inputs` from ``ghi_W_m2``,
                            the site and heading of the manifest (Eq. (3.9)-(3.12))
-sky_temp_degC              Swinbank clear sky from ambient, or ambient (``sky_temp=
-                           "ambient"``: indoors, the room walls are the "sky")
+sky_temp_degC              Swinbank clear sky from ambient corrected for the cloud cover
+                           the logged GHI implies (``sky_temp="cloud"``), Swinbank clear
+                           sky (``"swinbank"``), or ambient (``"ambient"``: indoors, the
+                           room walls are the "sky")
 occupants                  manifest ``occupants`` while the vehicle is on, else 0
 vehicle_on                 ``vehicle_on`` column, else 1 where any of the CAN channels
                            ``blower_pct``, ``vehicle_speed_m_s``, ``hv_battery_voltage_V``,
@@ -126,7 +128,7 @@ from thermid.sim.heater_core import heater_core
 from thermid.sim.layout import ALL_PARAMETERS, INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 from thermid.sim.model import VehicleModel
 from thermid.sim.parameters import Parameter, ParameterSet
-from thermid.sim.solar import cabin_solar_inputs, sky_temperature_degC
+from thermid.sim.solar import cabin_solar_inputs, cloudy_sky_temperature_degC, sky_temperature_degC
 
 CABIN_OUTPUT = "cabin_air_temp_degC"
 CABIN_SENSOR_CHANNELS: tuple[str, ...] = (
@@ -391,6 +393,11 @@ def heater_core_supply(
             "inlet_air_temp_degC": t_in, "core_inlet_temp_degC": t_core}
 
 
+SKY_TEMP_MODES: tuple[str, ...] = ("cloud", "swinbank", "ambient")
+"""Sky temperature of :func:`day_inputs`: cloud-corrected from the logged GHI, Swinbank's
+clear sky, or the ambient air (indoors)."""
+
+
 def day_inputs(
     frame: pd.DataFrame,
     manifest: Any = None,
@@ -413,7 +420,10 @@ def day_inputs(
     step_s : fit step [s]
     blower : blower curve for the supply mass flow; default
         :func:`thermid.sim.blower.default_blower_curve`
-    sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
+    sky_temp : ``"cloud"`` (outdoors: Swinbank's clear sky corrected for the cloud cover
+        the logged GHI implies, :func:`thermid.sim.solar.cloudy_sky_temperature_degC`;
+        clear sky with a warning where GHI or the site is missing), ``"swinbank"``
+        (outdoors, clear sky) or ``"ambient"`` (indoors)
     day_id : used in messages
     supply_air : ``"measured"`` (default): the supply-air input is the measured
         ``supply_air_temp_degC``; ``"heater_core"``: where the core runs at capacity it
@@ -432,8 +442,8 @@ def day_inputs(
     time_utc : (T,) UTC grid times, or ``None`` without a ``time_utc`` column
     inputs : input name -> (T,) values on the grid [channel units]
     """
-    if sky_temp not in ("swinbank", "ambient"):
-        raise ConfigError(f"sky_temp must be 'swinbank' or 'ambient', got {sky_temp!r}")
+    if sky_temp not in SKY_TEMP_MODES:
+        raise ConfigError(f"sky_temp must be one of {list(SKY_TEMP_MODES)}, got {sky_temp!r}")
     if supply_air not in SUPPLY_AIR_MODES:
         raise ConfigError(f"supply_air must be one of {list(SUPPLY_AIR_MODES)}, got {supply_air!r}")
     if not step_s > 0:
@@ -556,8 +566,13 @@ def day_inputs(
     else:
         u["solar_wall_W"] = np.zeros(n)
         u["solar_glass_W"] = np.zeros(n)
-    u["sky_temp_degC"] = (u["ambient_temp_degC"].copy() if sky_temp == "ambient"
-                          else sky_temperature_degC(u["ambient_temp_degC"]))
+    u["sky_temp_degC"] = (
+        u["ambient_temp_degC"].copy() if sky_temp == "ambient"
+        else sky_temperature_degC(u["ambient_temp_degC"]) if sky_temp == "swinbank"
+        else cloudy_sky_temperature_degC(
+            u["ambient_temp_degC"], mean("ghi_W_m2") if "ghi_W_m2" in cols else None,
+            None if time_utc is None else time_utc + pd.to_timedelta(step_s / 2.0, unit="s"),
+            site, where=day_id))
     for k, v in u.items():
         if k not in ("supply_air_temp_degC",):
             u[k] = _fill_input(k, np.asarray(v, dtype=float), day_id, 0.0)
@@ -875,7 +890,7 @@ class SimDayProblem:
             state ``cabin_sensor_temp_degC``, time constant ``tau_sensor_s`` [s])
         blower : blower curve for supply mass flow from ``blower_pct`` (default curve if
             ``None``)
-        sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
+        sky_temp : one of :data:`SKY_TEMP_MODES` (:func:`day_inputs`)
         n_sub : Euler sub-steps per step; default ceil(step_s / 2 s)
         base_parameters, initial_parameters, reset_states, soaked_states : see the class
         data_hash : default the sha256 of ``frame``

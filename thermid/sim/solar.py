@@ -3,15 +3,28 @@
 Sun position comes from :func:`pvlib.solarposition.get_solarposition` (not re-implemented).
 GHI is split into DHI and DNI with the Reindl decomposition, Eq. (B.1)-(B.2), and each
 surface's irradiance follows the transposition of Eq. (3.12) with Eq. (B.3)-(B.7).
+
+The effective sky temperature of the shell's long-wave exchange, Eq. (3.8), is Swinbank's
+clear sky (:func:`sky_temperature_degC`) or follows the cloud cover that the logged GHI
+implies (:func:`cloudy_sky_temperature_degC`): clear-sky index against pvlib's clear sky
+(:func:`clearsky_index_daylight`), cloud fraction by Kasten & Czeplak (1980)
+(:func:`cloud_fraction_kasten_czeplak`) carried through the night
+(:func:`carry_through_night`), all-sky emissivity by Crawford & Duchon (1999)
+(:func:`cloudy_sky_emissivity`) and ``T_sky = eps^0.25 T_a``
+(:func:`sky_temperature_from_emissivity_degC`).
 """
 
 from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pvlib
 
-from thermid.errors import ConfigError
+from thermid.errors import ConfigError, DataQualityWarning
 from thermid.sim.geometry import SOLAR_CONSTANT_W_M2, CabinGeometry, vehicle_geometry
 
 
@@ -152,10 +165,169 @@ def cabin_solar_inputs(
     return pd.DataFrame(out, index=time_utc)
 
 
+SWINBANK_COEFF_K_NEG_HALF = 0.0552
+"""Swinbank (1963): T_sky = 0.0552 T_a^1.5 [K^-0.5] (both temperatures in K)."""
+KASTEN_CZEPLAK_A = 0.75
+KASTEN_CZEPLAK_B = 3.4
+"""Kasten & Czeplak (1980): GHI / GHI_clear = 1 - A (N/8)^B, A = 0.75, B = 3.4 [-]."""
+MIN_SUN_ELEVATION_DEG = 10.0
+"""Below this sun elevation [deg] the clear-sky index is not used (horizon, cosine errors)."""
+MIN_CLEAR_GHI_W_M2 = 100.0
+"""Below this clear-sky GHI [W m^-2] the clear-sky index is not used."""
+UNKNOWN_CLOUD_NOTE = ("sky assumed clear (Swinbank): the long-wave loss to an overcast sky is "
+                      "overestimated and the exterior conductance UA_ew absorbs the error "
+                      "(log GHI with the day's site, or fit with sky_temp='ambient' indoors)")
+"""What a clear-sky assumption does to the fit, said where the cloud cover is unknown."""
+
+
 def sky_temperature_degC(ambient_temp_degC: np.ndarray | float) -> np.ndarray:
     """Clear-sky effective temperature by Swinbank (1963), T_sky = 0.0552 T_a^1.5 [K] -> degC."""
     ta = np.asarray(ambient_temp_degC, dtype=float) + 273.15
-    return 0.0552 * ta**1.5 - 273.15
+    return SWINBANK_COEFF_K_NEG_HALF * ta**1.5 - 273.15
+
+
+def clear_sky_emissivity_swinbank(ambient_temp_degC: np.ndarray | float) -> np.ndarray:
+    """Clear-sky emissivity equivalent to Swinbank (1963), eps_clr = (T_sky / T_a)^4 =
+    0.0552^4 T_a^2 = 9.28e-6 T_a^2 [-] (T_a [K]; Swinbank's own fit 9.2e-6 T_a^2).
+
+    No humidity is logged, so the dew-point forms (Berdahl & Martin 1984, Brutsaert 1975)
+    are not used; at clear sky the result equals :func:`sky_temperature_degC`.
+    """
+    ta = np.asarray(ambient_temp_degC, dtype=float) + 273.15
+    return SWINBANK_COEFF_K_NEG_HALF**4 * ta**2
+
+
+def clearsky_index_daylight(
+    ghi_W_m2: np.ndarray, ghi_clear_W_m2: np.ndarray, elevation_deg: np.ndarray, *,
+    min_elevation_deg: float = MIN_SUN_ELEVATION_DEG, min_clear_W_m2: float = MIN_CLEAR_GHI_W_M2,
+) -> np.ndarray:
+    """Clear-sky index kc = GHI_meas / GHI_clear [-] where the sun is high enough, NaN elsewhere.
+
+    kc is :func:`pvlib.irradiance.clearsky_index` (truncated to 0..2); it is kept only where
+    the sun stands above ``min_elevation_deg`` [deg], the clear-sky GHI exceeds
+    ``min_clear_W_m2`` [W m^-2] and the measurement is finite: at low sun the ratio of two
+    small numbers carries the pyranometer's cosine error and the clear-sky model's.
+    """
+    ghi = np.asarray(ghi_W_m2, dtype=float)
+    clear = np.asarray(ghi_clear_W_m2, dtype=float)
+    ok = (np.isfinite(ghi) & (np.asarray(elevation_deg, dtype=float) >= min_elevation_deg)
+          & (clear >= min_clear_W_m2))
+    kc = np.asarray(pvlib.irradiance.clearsky_index(np.where(ok, ghi, 0.0), np.where(ok, clear, 1.0)),
+                    dtype=float)
+    return np.where(ok, kc, np.nan)
+
+
+def cloud_fraction_kasten_czeplak(clearsky_index: np.ndarray | float) -> np.ndarray:
+    """Cloud fraction N/8 [-] from the clear-sky index by inverting Kasten & Czeplak (1980),
+    GHI / GHI_clear = 1 - 0.75 (N/8)^3.4.
+
+    kc >= 1 (clear, or cloud enhancement) gives 0; kc <= 0.25 gives 1 (overcast); NaN stays
+    NaN (unknown).
+    """
+    kc = np.asarray(clearsky_index, dtype=float)
+    deficit = np.clip((1.0 - kc) / KASTEN_CZEPLAK_A, 0.0, 1.0)
+    return np.where(np.isfinite(kc), deficit ** (1.0 / KASTEN_CZEPLAK_B), np.nan)
+
+
+def clearsky_index_kasten_czeplak(cloud_fraction: np.ndarray | float) -> np.ndarray:
+    """Clear-sky index GHI / GHI_clear = 1 - 0.75 N^3.4 [-] of a cloud fraction N [-]
+    (Kasten & Czeplak 1980; inverse of :func:`cloud_fraction_kasten_czeplak`)."""
+    n = np.clip(np.asarray(cloud_fraction, dtype=float), 0.0, 1.0)
+    return 1.0 - KASTEN_CZEPLAK_A * n**KASTEN_CZEPLAK_B
+
+
+def carry_through_night(time_s: np.ndarray, value: np.ndarray) -> np.ndarray:
+    """Fill the NaN of a daylight estimate along ``time_s`` [s]: linear interpolation in
+    time between finite values, held constant before the first and after the last one
+    (nights keep the cloud cover of the evening and of the next morning). All NaN stays
+    all NaN (nothing known)."""
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(value, dtype=float)
+    ok = np.isfinite(v)
+    if not ok.any():
+        return np.full(v.shape, np.nan)
+    return np.interp(t, t[ok], v[ok])
+
+
+def cloudy_sky_emissivity(clear_emissivity: np.ndarray | float,
+                          cloud_fraction: np.ndarray | float) -> np.ndarray:
+    """All-sky emissivity eps = clf + (1 - clf) eps_clr [-] (Crawford & Duchon 1999,
+    J. Appl. Meteor. 38, 474-480: the clouded part radiates as a black body at air
+    temperature); ``cloud_fraction`` clf in 0..1 [-]."""
+    clf = np.clip(np.asarray(cloud_fraction, dtype=float), 0.0, 1.0)
+    return clf + (1.0 - clf) * np.asarray(clear_emissivity, dtype=float)
+
+
+def sky_temperature_from_emissivity_degC(ambient_temp_degC: np.ndarray | float,
+                                         emissivity: np.ndarray | float) -> np.ndarray:
+    """Effective sky temperature T_sky = eps^0.25 T_a [K] -> degC, so that
+    sigma T_sky^4 = eps sigma T_a^4 is the downwelling long-wave irradiance of Eq. (3.8)."""
+    ta = np.asarray(ambient_temp_degC, dtype=float) + 273.15
+    return np.asarray(emissivity, dtype=float) ** 0.25 * ta - 273.15
+
+
+def sky_temperature_with_cloud_degC(ambient_temp_degC: np.ndarray | float,
+                                    cloud_fraction: np.ndarray | float) -> np.ndarray:
+    """Sky temperature [degC] of air at ``ambient_temp_degC`` under ``cloud_fraction`` [-]:
+    Swinbank's clear sky (:func:`clear_sky_emissivity_swinbank`) through Crawford & Duchon's
+    cloud correction (:func:`cloudy_sky_emissivity`); cloud fraction 0 gives
+    :func:`sky_temperature_degC`, 1 gives the air temperature."""
+    eps = cloudy_sky_emissivity(clear_sky_emissivity_swinbank(ambient_temp_degC), cloud_fraction)
+    return sky_temperature_from_emissivity_degC(ambient_temp_degC, eps)
+
+
+def cloud_fraction_from_ghi(
+    time_utc: pd.DatetimeIndex, ghi_W_m2: np.ndarray, latitude_deg: float, longitude_deg: float,
+    altitude_m: float = 0.0,
+) -> np.ndarray:
+    """Cloud fraction [-] at ``time_utc`` implied by the measured GHI [W m^-2]: clear-sky
+    index against :func:`clear_sky_ghi` where the sun is high (:func:`clearsky_index_daylight`),
+    Kasten & Czeplak (:func:`cloud_fraction_kasten_czeplak`), carried through the night
+    (:func:`carry_through_night`). All NaN where no daylight estimate exists (night-only
+    day, or no finite GHI with the sun up)."""
+    sp = sun_position(time_utc, latitude_deg, longitude_deg, altitude_m)
+    kc = clearsky_index_daylight(ghi_W_m2, clear_sky_ghi(time_utc, latitude_deg, longitude_deg,
+                                                         altitude_m),
+                                 sp["elevation_deg"].to_numpy())
+    t = (time_utc - time_utc[0]).total_seconds().to_numpy(dtype=float)
+    return carry_through_night(t, cloud_fraction_kasten_czeplak(kc))
+
+
+def cloudy_sky_temperature_degC(
+    ambient_temp_degC: np.ndarray, ghi_W_m2: np.ndarray | None,
+    time_utc: pd.DatetimeIndex | None, site: Mapping[str, Any] | None, *, where: str = "day",
+) -> np.ndarray:
+    """Sky temperature [degC] following the cloud cover the logged GHI implies.
+
+    :func:`cloud_fraction_from_ghi` at the ``site`` (``latitude_deg``, ``longitude_deg``,
+    optional ``altitude_m``) and times, then :func:`sky_temperature_with_cloud_degC`.
+    Without GHI, times or site, or on a day without a daylight estimate (night only), the
+    cloud cover is unknown: Swinbank's clear sky is kept and a
+    :class:`~thermid.errors.DataQualityWarning` names ``where``, the cause and the
+    parameter that absorbs the error (:data:`UNKNOWN_CLOUD_NOTE`).
+
+    Parameters
+    ----------
+    ambient_temp_degC : (T,) outside air temperature [degC]
+    ghi_W_m2 : (T,) measured GHI [W m^-2] (NaN = not logged), or ``None``
+    time_utc : (T,) tz-aware UTC times, or ``None``
+    site : the day's site, or ``None``
+    where : the day, for the warning
+    """
+    amb = np.asarray(ambient_temp_degC, dtype=float)
+    if ghi_W_m2 is None or time_utc is None or not site:
+        missing = ("GHI" if ghi_W_m2 is None else "UTC times" if time_utc is None
+                   else "site")
+        cause = f"no {missing} logged"
+    else:
+        clf = cloud_fraction_from_ghi(time_utc, ghi_W_m2, float(site["latitude_deg"]),
+                                      float(site["longitude_deg"]),
+                                      float(site.get("altitude_m", 0.0) or 0.0))
+        if np.isfinite(clf).all():
+            return sky_temperature_with_cloud_degC(amb, clf)
+        cause = "cloud cover unknown: no GHI with the sun above 10 deg (night-only day)"
+    warnings.warn(f"{where}: {cause}; {UNKNOWN_CLOUD_NOTE}", DataQualityWarning, stacklevel=2)
+    return sky_temperature_degC(amb)
 
 
 def clear_sky_ghi(

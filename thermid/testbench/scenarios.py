@@ -29,7 +29,11 @@ Conventions
   estimate, sun sensor); driving logs every channel.
 - Indoors (lab, dyno cell) there is no sun, the sky temperature equals the air
   temperature and no weather-station file is written. Outdoors the site's station
-  logs GHI (pvlib clear sky times a cloudiness factor), air temperature and albedo.
+  logs GHI (pvlib clear sky times a cloudiness factor), air temperature and albedo; the
+  truth's sky follows the same cloud cover: the factor is the clear-sky index, its cloud
+  fraction by Kasten & Czeplak and the sky temperature through Crawford & Duchon's cloudy
+  emissivity (:func:`thermid.sim.solar.sky_temperature_with_cloud_degC`). The model is not
+  told the cloud cover: it estimates it from the logged GHI.
 - The day seed only drives measurement noise (in the writer) and the small indoor
   temperature drift; vehicle parameters come from :class:`FleetVehicle`.
 - The ANL dyno days carry ``America/Chicago`` (Lemont, IL); all others
@@ -58,7 +62,13 @@ from thermid.sim.powertrain import (
     battery_power_W,
     traction_power_W,
 )
-from thermid.sim.solar import cabin_solar_inputs, clear_sky_ghi, sun_position
+from thermid.sim.solar import (
+    cabin_solar_inputs,
+    clear_sky_ghi,
+    cloud_fraction_kasten_czeplak,
+    sky_temperature_with_cloud_degC,
+    sun_position,
+)
 from thermid.testbench.hidden_effects import apply_hidden_effects
 from thermid.testbench.truth import (
     TRUTH_N_SUB,
@@ -160,11 +170,16 @@ def _index(start: pd.Timestamp, n: int) -> pd.DatetimeIndex:
 
 
 def _outdoor(start: pd.Timestamp, n: int, site: Mapping[str, Any], heading_deg: float,
-             cloud_factor: float, albedo: float = 0.2, step_s: int = 60) -> dict[str, np.ndarray]:
-    """Clear-sky GHI times ``cloud_factor`` and the cabin solar inputs [W m^-2, W, deg].
+             cloud_factor: float, ambient_degC: np.ndarray, albedo: float = 0.2,
+             step_s: int = 60) -> dict[str, np.ndarray]:
+    """Clear-sky GHI times ``cloud_factor``, the cabin solar inputs [W m^-2, W, deg] and
+    the sky temperature ``sky_temp_degC`` [degC] under that cloud cover.
 
-    Sun position and irradiance are computed every ``step_s`` seconds and interpolated
-    linearly to the 1 s grid (they are smooth; this keeps a 24 h day cheap)."""
+    ``cloud_factor`` is the clear-sky index; the truth's cloud fraction is its Kasten &
+    Czeplak inverse, all day and night, and the sky temperature that of
+    :func:`~thermid.sim.solar.sky_temperature_with_cloud_degC` at ``ambient_degC`` (1 s
+    grid) [degC]. Sun position and irradiance are computed every ``step_s`` seconds and
+    interpolated linearly to the 1 s grid (they are smooth; this keeps a 24 h day cheap)."""
     tc = np.arange(0.0, n + step_s, float(step_s))
     idx = _index(start, 1)[0] + pd.to_timedelta(tc, unit="s")
     idx = pd.DatetimeIndex(idx)
@@ -179,6 +194,8 @@ def _outdoor(start: pd.Timestamp, n: int, site: Mapping[str, Any], heading_deg: 
     t = np.arange(n, dtype=float)
     out = {"ghi_W_m2": np.interp(t, tc, ghi_c), "albedo": np.full(n, albedo)}
     out.update({k: np.interp(t, tc, v) for k, v in sol.items()})
+    out["sky_temp_degC"] = sky_temperature_with_cloud_degC(
+        ambient_degC, cloud_fraction_kasten_czeplak(float(cloud_factor)))
     return out
 
 
@@ -504,7 +521,7 @@ def solar_soak(
     h_local = start_hour + np.arange(n) / 3600.0
     mid, amp = 0.5 * (t_max_degC + t_min_degC), 0.5 * (t_max_degC - t_min_degC)
     amb = mid + amp * np.sin(2 * np.pi * (h_local - 10.0) / 24.0)
-    out = _outdoor(start, n, site, heading_deg, cloud_factor)
+    out = _outdoor(start, n, site, heading_deg, cloud_factor, amb)
     inputs = {"ambient_temp_degC": amb, "vehicle_on": np.zeros(n), "occupants": np.zeros(n), **out}
     a0 = float(amb[0])
     initial = {k: a0 for k in ("cabin_air_temp_degC", "interior_mass_temp_degC", "walls_temp_degC",
@@ -556,7 +573,7 @@ def coolant_cruise(
     presc = {**_prescribed_hvac_off(n), **_fresh_air(n, amb, fan_setting, fv, eng),
              "hv_battery_current_A": p_trac / VOLT_GEN2.battery_nominal_voltage_V}
     inputs = {"ambient_temp_degC": amb, "vehicle_speed_m_s": v, "occupants": np.full(n, float(occupants)),
-              "traction_battery_power_W": p_trac, **_outdoor(start, n, site, heading_deg, cloud_factor),
+              "traction_battery_power_W": p_trac, **_outdoor(start, n, site, heading_deg, cloud_factor, amb),
               **presc}
     rise_air, rise_wall = (0.0, 0.0) if soaked_cabin else (10.0, 5.0)
     initial = {"cabin_air_temp_degC": ambient_degC + rise_air, "interior_mass_temp_degC": ambient_degC + rise_air,
@@ -594,7 +611,7 @@ def _integrated_drive(*, scenario: str, day_name: str, date: str, local_start: s
     if indoor:
         inputs["sky_temp_degC"] = amb
     else:
-        inputs.update(_outdoor(start, n, site, heading_deg, cloud_factor))
+        inputs.update(_outdoor(start, n, site, heading_deg, cloud_factor, amb))
     return _run(scenario=scenario, day_name=day_name, date=date, local_start=local_start, site=site,
                 vehicle=vehicle, effects=effects, fleet_seed=fleet_seed, control="integrated",
                 inputs=inputs, initial=initial, bus_profile="drive", weather=not indoor,
@@ -673,7 +690,7 @@ def catalyst(
     eng = _engine_for(p_trac, on, probe)
     batt_W = np.where(on > 0.5, 0.0, p_trac)
     inputs = {"ambient_temp_degC": amb, "vehicle_speed_m_s": v, "occupants": np.ones(n),
-              "traction_battery_power_W": p_trac, **_outdoor(start, n, site, heading_deg, cloud_factor),
+              "traction_battery_power_W": p_trac, **_outdoor(start, n, site, heading_deg, cloud_factor, amb),
               **_prescribed_hvac_off(n),
               **{k: eng[k] for k in ("engine_on", "engine_speed_rpm", "fuel_rate_kg_s")},
               "hv_battery_current_A": batt_W / VOLT_GEN2.battery_nominal_voltage_V}

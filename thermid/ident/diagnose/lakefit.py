@@ -44,7 +44,7 @@ from thermid.errors import ConfigError, FitError
 from thermid.ident.cabin import (
     ThermalMassFitter,
     blower_from_settings,
-    is_indoors,
+    day_sky_temp,
     supply_air_settings,
 )
 from thermid.ident.catalyst import CATALYST_EFFECTS, CATALYST_SENSOR_TAU_S, cooldown_problems
@@ -368,12 +368,13 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         step_s=float(cab.get("step_s", res.model_structure.get("step_s", 10.0))),
         n_sub=cab.get("n_sub"), effects=effects,
         vary_initial_states=bool(cab.get("vary_initial_states", False)),
-        blower=blower_from_settings(cab), **supply_air_settings(cab))
+        blower=blower_from_settings(cab), **supply_air_settings(cab),
+        outdoor_sky_temp=str(cab.get("outdoor_sky_temp", "swinbank")))
     probs, scen = [], {}
     for v, t in keys:
         frame, rep = load_day(lake, v, t)
         sc = report_scenario(rep)
-        sky = "ambient" if is_indoors(rep) else "swinbank"
+        sky = day_sky_temp(fitter.outdoor_sky_temp, rep)
         sp = fitter.make_problem(frame, rep, day_id=f"{v}/{t}", data_hash=day_hash(rep),
                                  sky_temp=sky)
         tz = (rep.get("manifest", rep) or {}).get("timezone")
