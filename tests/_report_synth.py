@@ -119,19 +119,19 @@ def _diagnosis() -> dict:
                 {"day_id": "V01/2026-01-10_thermal_mass", "channel": "cabin_air_temp_degC",
                  "start_s": 0.0, "end_s": 1800.0, "label": "09:00-09:30",
                  "regime": "heater on, parked", "rmse": 0.3, "share": 0.05, "sse": 1.0}]},
-        "unknown_heat_flow": {
-            "node": "cabin_air",
-            "driver": {"name": "coolant_temp_degC - cabin_air_temp_degC", "unit": "K",
-                       "k": 8.0, "k_unit": "W/K", "form": "q = k (T_coolant - T_air)"},
-            "days": {"V01/2026-01-12_cooldown": {
-                "time_s": t.tolist(), "heat_flow_W": (8.0 * drv).tolist(),
-                "std_W": np.full(t.size, 5.0).tolist(), "driver": drv.tolist()}}},
-        "explain": {"verdict": "most of the unexplained heat follows coolant_temp_degC - "
-                               "T_air: q = k (T_coolant - T_air), k = 8 W/K",
-                    "drivers": [{"feature": "dT_coolant_air", "form": "q = k (T_coolant - T_air)",
-                                 "lag_s": 30.0, "partial_r": 0.83, "p_value": 1e-6,
-                                 "share": 0.6, "k": 8.0, "k_unit": "W/K", "k_ci95": [7.0, 9.0],
-                                 "sign_ok": True, "predicted_drop": 0.55}]},
+        "heat_flow_series": {"V01/2026-01-12_cooldown": {
+            "time_s": t.tolist(), "heat_flow_W": (8.0 * drv).tolist(),
+            "std_W": np.full(t.size, 5.0).tolist(), "driver_W": (8.0 * drv).tolist()}},
+        "explanation": {"node": "cabin_air",
+                        "verdict": "most of the unexplained heat follows coolant_temp_degC - "
+                                   "T_air: q = k (T_coolant - T_air), k = 8 W/K",
+                        "answer": None,
+                        "drivers": [{"feature": "dT_coolant_air",
+                                     "form": "q = k (T_coolant - T_air)",
+                                     "lag_s": 30.0, "partial_r": 0.83, "p_value": 1e-6,
+                                     "share": 0.6, "k": 8.0, "k_unit": "W/K",
+                                     "k_ci95": [7.0, 9.0], "sign_ok": True,
+                                     "predicted_drop": 0.55}]},
     }
 
 

@@ -79,6 +79,28 @@ def test_lm_fit_reaches_r_099_on_test_set(lm_fit):
     np.testing.assert_allclose(np.corrcoef(t, o)[0, 1], reg["test"].r, rtol=1e-12)
 
 
+def test_regression_points_are_written_small_and_deterministic(lm_fit):
+    """Fig. 3.9's data points in the fit JSON: every split, at most 2000 points by a fixed
+    stride, float32-rounded, the same bytes twice."""
+    pts = lm_fit.to_json_dict(include_history=False, include_points=True)["regression_points"]
+    assert set(pts) == {"train", "val", "test", "all"}
+    assert "regression_points" not in lm_fit.to_json_dict(include_history=False)
+    for split, d in pts.items():
+        t, o = lm_fit.regression_points(split)
+        step = -(-t.size // 2000)
+        assert len(d["target_W"]) == len(d["output_W"]) == min(t.size, -(-t.size // step))
+        np.testing.assert_array_equal(np.float32(d["target_W"]), np.float32(t[::step]))
+        np.testing.assert_array_equal(np.float32(d["output_W"]), np.float32(o[::step]))
+        np.testing.assert_allclose(d["output_W"], o[::step], rtol=2e-7, atol=1e-3)  # float32
+    small = lm_fit.regression_points_json(max_points=7)
+    assert all(len(d["target_W"]) <= 7 for d in small.values())
+    t_all = lm_fit.regression_points("all")[0]
+    assert small["all"]["target_W"][1] == float(str(np.float32(t_all[-(-t_all.size // 7)])))
+    assert json.dumps(pts) == json.dumps(lm_fit.regression_points_json())
+    with pytest.raises(ConfigError, match="max_points must be >= 1"):
+        lm_fit.regression_points_json(max_points=0)
+
+
 def test_lm_reaches_adam_validation_mse_in_fewer_epochs(lm_fit, adam_fit):
     target = adam_fit.history["val"].min()  # Adam's final (best-epoch) validation MSE
     np.testing.assert_allclose(adam_fit.mse_W2["val"], target, rtol=1e-9)

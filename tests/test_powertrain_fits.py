@@ -6,6 +6,7 @@ to the measured temperatures and the compressor power.
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 
@@ -168,6 +169,20 @@ def test_compressor_network(hot_days, tmp_path):
     assert np.allclose(p, ident.lm.network.power_W(day["ambient_temp_degC"], day["supply_air_temp_degC"],
                                                    day["cabin_air_temp_degC"], day["blower_pct"]))
     assert "Cross-validation" in ident.report()
+    # Fig. 3.9's data points travel in the fit JSON and the report draws them
+    from thermid.reports.inputs import ReportInputs
+    from thermid.reports.powertrain import fig_3_9
+
+    d = json.loads(json.dumps(ident.to_dict()))
+    pts = d["lm"]["regression_points"]
+    for split in ("test", "all"):
+        t = ident.lm.regression_points(split)[0]
+        np.testing.assert_allclose(pts[split]["target_W"], t[::-(-t.size // 2000)],
+                                   rtol=2e-7, atol=1e-3)  # decimated, float32-rounded
+    fig = fig_3_9(ReportInputs(tmp_path, tmp_path, fits={"compressor": d}))
+    dots = [ln for ln in fig.fig.axes[-1].get_lines() if ln.get_marker() == "o"]
+    assert len(dots) == 1 and dots[0].get_xdata().size == len(pts["all"]["target_W"])
+    assert "data points of each split are drawn" in fig.caption
 
 
 def test_switch_temperature_line_before_the_switch():

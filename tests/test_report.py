@@ -366,8 +366,11 @@ def test_diagnosis_figures_from_arrays():
                         for e in d["localise"]["cross_correlations"]])
     ticks = {t.get_text(): t.get_position()[1] for t in fig.axes[0].get_yticklabels()}
     assert len(fig.axes) == 1 and ticks["ghi_W_m2"] > ticks["ambient_temp_degC"]  # strongest on top
-    hf = d["unknown_heat_flow"]
-    fig = D.heat_flow_figure(hf["days"], hf["driver"]["name"], "K", k=8.0, k_unit="W/K")
+    hf = D.heat_flow_view(d)
+    assert (hf.node, hf.driver_name, hf.driver_unit, hf.k) == ("cabin_air", "dT_coolant_air", "K", 8.0)
+    day = hf.days["V01/2026-01-12_cooldown"]
+    np.testing.assert_allclose(day["driver"], np.asarray(day["heat_flow_W"]) / 8.0)  # driver_W / k
+    fig = D.heat_flow_figure(hf.days, hf.driver_name, hf.driver_unit, k=hf.k, k_unit=hf.k_unit)
     assert len(fig.axes) == 3 and check_figure(fig) == []
     lo, hi = fig.axes[2].get_ylim()  # the driver's twin axis: physical span >= 5 K
     assert hi - lo >= 10.0

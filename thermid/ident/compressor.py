@@ -201,7 +201,7 @@ class CompressorIdentification:
         d = {"schema_version": SCHEMA_VERSION, "kind": "thermid.compressor_identification",
              "reference": "thesis §3.8, §4.7, Figs. 3.8-3.10, 4.12", "code_version": code_version(),
              "input_decision": self.decision.to_dict(),
-             "lm": self.lm.to_json_dict(include_history=False),
+             "lm": self.lm.to_json_dict(include_history=False, include_points=True),
              "adam": None if self.adam is None else self.adam.to_json_dict(include_history=False),
              "lm_epochs_to_adam_val_mse": self.lm_epochs_to_adam,
              "cross_validation": None if self.cv is None else self.cv.to_json_dict(),

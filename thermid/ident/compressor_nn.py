@@ -69,6 +69,9 @@ DEFAULT_MAX_FAIL = {"lm": 6, "lbfgs": 6, "adam": 50}
 
 SPLITS = ("train", "val", "test")
 """Names of the data divisions (MATLAB ``dividerand``)."""
+REGRESSION_POINTS_MAX = 2000
+"""Most (target, output) points per split written for Fig. 3.9 (:meth:`CompressorFit.regression_points_json`)."""
+
 
 _UNIT_SUFFIXES = {
     "degC": "degC",
@@ -87,6 +90,12 @@ _UNIT_SUFFIXES = {
     "Pa": "Pa",
     "s": "s",
 }
+
+
+def float32_list(values: np.ndarray) -> list[float]:
+    """Values rounded to float32, each the shortest decimal that reads back to it (JSON
+    lists a third the size of float64 reprs, the same bytes for the same values)."""
+    return [float(str(v)) for v in np.asarray(values, dtype=np.float32)]
 
 
 def unit_from_name(name: str) -> str:
@@ -271,6 +280,30 @@ class CompressorFit:
         idx = self.indices[split]
         return self.targets_W[idx], self.outputs_W[idx]
 
+    def regression_points_json(self, max_points: int = REGRESSION_POINTS_MAX
+                               ) -> dict[str, dict[str, list[float]]]:
+        """The (target, output) points of every split for Fig. 3.9, small and deterministic.
+
+        Each split (``"train"``, ``"val"``, ``"test"``, ``"all"``) keeps at most
+        ``max_points`` points by a fixed stride over its stored order (no random draw), and
+        each value [W] is rounded to float32 and written with the shortest decimal that
+        reads back to it, so that the same fit gives the same bytes.
+
+        Returns
+        -------
+        ``{split: {"target_W": [...], "output_W": [...]}}`` [W]
+        """
+        if max_points < 1:
+            raise ConfigError(f"max_points must be >= 1, got {max_points}")
+        out: dict[str, dict[str, list[float]]] = {}
+        for split in (*SPLITS, "all"):
+            if split != "all" and split not in self.indices:
+                continue
+            t, y = self.regression_points(split)
+            sl = slice(0, t.size, max(1, -(-t.size // max_points)))
+            out[split] = {"target_W": float32_list(t[sl]), "output_W": float32_list(y[sl])}
+        return out
+
     def epochs_to_reach(self, mse_W2: float, split: str = "val") -> int | None:
         """First epoch whose MSE on ``split`` is at or below ``mse_W2`` [W^2], else ``None``."""
         if split not in SPLITS:
@@ -278,12 +311,15 @@ class CompressorFit:
         hits = np.flatnonzero(self.history[split] <= mse_W2)
         return int(hits[0]) if hits.size else None
 
-    def to_json_dict(self, *, include_history: bool = True) -> dict[str, Any]:
+    def to_json_dict(self, *, include_history: bool = True,
+                     include_points: bool = False) -> dict[str, Any]:
         """JSON-ready metrics of the fit (no weights).
 
         Parameters
         ----------
         include_history : add the per-epoch MSE curves [W^2]
+        include_points : add ``regression_points`` (:meth:`regression_points_json`), the
+            data points of Fig. 3.9 [W]
 
         Returns
         -------
@@ -328,6 +364,8 @@ class CompressorFit:
             d["options"]["max_time_s"] = None
         if include_history:
             d["history"] = {k: [float(x) for x in v] for k, v in self.history.items()}
+        if include_points:
+            d["regression_points"] = self.regression_points_json()
         return d
 
     def save(self, path: str | Path) -> Path:

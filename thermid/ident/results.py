@@ -54,6 +54,25 @@ from thermid.sim.parameters import Parameter, ParameterSet
 
 SCHEMA_VERSION = 1
 
+# The diagnosis JSON (``thermid diagnose``) as its writer
+# (:meth:`thermid.ident.diagnose.workflow.LakeDiagnosis.to_dict`) and its reader (the
+# report, :mod:`thermid.reports.diagnosis`) both name it.
+DIAGNOSIS_KIND = "thermid.diagnosis"
+"""``kind`` of a diagnosis JSON."""
+DIAGNOSIS_EXPLANATION = "explanation"
+"""Key of the data-driven explanation of the unknown heat flow (``null`` or
+:meth:`thermid.ident.diagnose.explain.Explanation.to_dict`: ``node``, ``drivers``,
+``answer``, ``verdict``, ...; each driver with ``feature``, ``form``, ``k``, ``k_unit``,
+``k_ci95``, ``sign_ok``)."""
+DIAGNOSIS_HEAT_FLOW_SERIES = "heat_flow_series"
+"""Key of the unknown heat flow over time: ``{day_id: {field: [...]}}`` with the fields of
+:data:`HEAT_FLOW_SERIES_FIELDS` (decimated, ``null`` where not finite)."""
+HEAT_FLOW_SERIES_FIELDS: tuple[str, ...] = ("time_s", "heat_flow_W", "std_W", "driver_W")
+"""Per-day arrays of :data:`DIAGNOSIS_HEAT_FLOW_SERIES`: time [s], the Kalman-smoothed
+unknown heat flow q [W] and its standard deviation [W], and the heat flow ``k x`` [W] of
+the explanation's lead driver (its ``answer``, else its first driver of physical sign;
+absent when there is none)."""
+
 
 # ----------------------------------------------------------------------------- json io
 def to_jsonable(obj: Any) -> Any:

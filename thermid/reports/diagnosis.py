@@ -12,15 +12,15 @@ figure function takes the arrays the diagnosis writes and returns a matplotlib f
   ``lags_s`` [s] + ``ccf`` [-] or only ``max_abs_ccf`` [-] at ``lag_s`` [s] (then one bar
   per channel);
 * :func:`heat_flow_figure` - the estimated unknown heat flow over time with its best driver
-  overlaid and a scatter against it: ``unknown_heat_flow`` =
-  ``{"node", "driver": {"name", "unit", "k", "k_unit", "k_ci95", "form"},
-  "days": {day_id: {"time_s", "heat_flow_W", "std_W", "driver"}}}`` (arrays per day; [s],
-  [W], [W], [driver unit]);
+  overlaid and a scatter against it, read by :func:`heat_flow_view` from the diagnosis
+  JSON as ``thermid diagnose`` writes it: :data:`~thermid.ident.results.DIAGNOSIS_HEAT_FLOW_SERIES`
+  (per day the arrays of :data:`~thermid.ident.results.HEAT_FLOW_SERIES_FIELDS`) and the
+  lead driver of :data:`~thermid.ident.results.DIAGNOSIS_EXPLANATION`;
 * :func:`regime_figure` - the regime map as a heat map: ``localise.regimes`` =
   ``{channel: [{"bin", "n", "rmse", "bias", "sse_share"}]}``.
 
 Tables: :func:`ranking_rows` (``rows``: the candidates), :func:`driver_rows`
-(``explain.drivers``: data-driven drivers of the unknown heat flow), :func:`segment_rows`
+(``explanation.drivers``: data-driven drivers of the unknown heat flow), :func:`segment_rows`
 (``localise.worst_segments``), :func:`day_rows` (``days``, each marked fit or held-out) and
 :func:`lineage_rows` (``results/lineage.jsonl``: each extension accepted or rejected, its
 test and the held-out error before and after).
@@ -31,10 +31,17 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from thermid.ident.results import (
+    DIAGNOSIS_EXPLANATION,
+    DIAGNOSIS_HEAT_FLOW_SERIES,
+    DIAGNOSIS_KIND,
+    HEAT_FLOW_SERIES_FIELDS,
+)
 from thermid.plotstyle import plt
 from thermid.reports.figures import ReportFigure, decimate, physical_limits, time_axis
 from thermid.reports.inputs import ReportInputs
@@ -312,13 +319,93 @@ def ranking_rows(d: Mapping[str, Any]) -> list[dict[str, str]]:
 
 
 def explanation(d: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The data-driven explanation of the unknown heat flow (``explain`` or
-    ``explanation`` in the diagnosis JSON), one dict, ``None`` if absent."""
-    e = d.get("explain") or d.get("explanation")
+    """The data-driven explanation of the unknown heat flow
+    (:data:`~thermid.ident.results.DIAGNOSIS_EXPLANATION` of the diagnosis JSON), one dict,
+    ``None`` if absent."""
+    e = d.get(DIAGNOSIS_EXPLANATION)
     if isinstance(e, dict) and "verdict" not in e and len(e) and all(
             isinstance(v, dict) for v in e.values()):
         e = e[sorted(e)[0]]  # one per node: the first node
     return e if isinstance(e, dict) else None
+
+
+@dataclass(frozen=True)
+class HeatFlowView:
+    """The unknown heat flow of a diagnosis JSON, ready for :func:`heat_flow_figure`.
+
+    Attributes
+    ----------
+    node : model node the heat flow enters
+    driver_name : the lead driver's feature (``"driver"`` without one)
+    driver_unit : its unit (from ``k_unit``: ``W/K`` -> ``K``; ``W`` -> on/off)
+    k : its coefficient [k_unit], ``None`` without a driver
+    k_unit : unit of ``k``
+    form : its heat-flow form, e.g. ``q = k (coolant_temp_degC - T_node)``
+    days : day_id -> ``{"time_s" [s], "heat_flow_W" [W], "std_W" [W], "driver"
+        [driver_unit]}`` (``driver`` = ``driver_W / k``, only with a driver)
+    """
+
+    node: str
+    driver_name: str
+    driver_unit: str
+    k: float | None
+    k_unit: str
+    form: str
+    days: dict[str, dict[str, list[float | None]]]
+
+
+def feature_unit(k_unit: str) -> str:
+    """Unit of a driver feature x from the unit of its ``k`` in ``q = k x`` [W]:
+    ``"W/K"`` -> ``"K"``, ``"W/(kg/s K)"`` -> ``"kg/s K"``, ``"W"`` (a flag) -> ``"on/off"``,
+    else ``"W/(<k_unit>)"``."""
+    u = (k_unit or "").strip()
+    if u == "W":
+        return "on/off"
+    if u.startswith("W/"):
+        rest = u[2:].strip()
+        return rest[1:-1] if rest.startswith("(") and rest.endswith(")") else rest
+    return f"W/({u})" if u else "-"
+
+
+def lead_driver(e: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """The driver whose ``k x`` the diagnosis writes beside the heat flow: the explanation's
+    ``answer``, else its first driver of physical sign (the writer's rule), else ``None``."""
+    e = e or {}
+    if isinstance(e.get("answer"), dict):
+        return e["answer"]
+    return next((x for x in e.get("drivers") or [] if isinstance(x, dict) and x.get("sign_ok")),
+                None)
+
+
+def heat_flow_view(d: Mapping[str, Any]) -> HeatFlowView | None:
+    """Read the unknown heat flow of a diagnosis JSON as ``thermid diagnose`` writes it
+    (:data:`~thermid.ident.results.DIAGNOSIS_HEAT_FLOW_SERIES` and the lead driver of
+    :data:`~thermid.ident.results.DIAGNOSIS_EXPLANATION`); ``None`` without a series.
+
+    The driver's values are ``driver_W / k`` [driver unit] (``driver_W`` = ``k x`` [W]);
+    with ``k`` 0 or missing the driver is not drawn.
+    """
+    series = d.get(DIAGNOSIS_HEAT_FLOW_SERIES)
+    if not isinstance(series, Mapping) or not series:
+        return None
+    e = explanation(d) or {}
+    drv = lead_driver(e) or {}
+    k = drv.get("k")
+    k = float(k) if isinstance(k, int | float) and math.isfinite(k) and k != 0.0 else None
+    time_s, heat, std, driver_w = HEAT_FLOW_SERIES_FIELDS
+    days: dict[str, dict[str, list[float | None]]] = {}
+    for day_id, s in sorted(series.items()):
+        if not isinstance(s, Mapping):
+            continue
+        out = {time_s: list(s.get(time_s) or []), heat: list(s.get(heat) or []),
+               std: list(s.get(std) or [])}
+        if k is not None and s.get(driver_w):
+            out["driver"] = [None if v is None else float(v) / k for v in s[driver_w]]
+        days[str(day_id)] = out
+    return HeatFlowView(
+        node=str(e.get("node") or ""), driver_name=str(drv.get("feature") or "driver"),
+        driver_unit=feature_unit(str(drv.get("k_unit") or "")), k=k,
+        k_unit=str(drv.get("k_unit") or ""), form=str(drv.get("form") or ""), days=days)
 
 
 def driver_rows(e: Mapping[str, Any] | None, top: int = 10) -> list[dict[str, str]]:
@@ -375,7 +462,7 @@ def segments_by_day(diagnoses: Mapping[str, Mapping[str, Any]]
 
 def is_diagnosis(d: Any) -> bool:
     """A ``thermid diagnose`` result (not e.g. a comparison written beside it)."""
-    return isinstance(d, dict) and (d.get("kind") == "thermid.diagnosis" or (
+    return isinstance(d, dict) and (d.get("kind") == DIAGNOSIS_KIND or (
         not d.get("kind") and ("rows" in d or "localise" in d)))
 
 
@@ -447,22 +534,21 @@ def section(inp: ReportInputs) -> tuple[list[dict[str, Any]], list[ReportFigure]
                 f"input against its 95 % band; outside the band: {', '.join(sig) or 'none'}. "
                 "An input outside its band drives error the model does not explain.",
                 "diagnosis", f))
-        hf = d.get("unknown_heat_flow") or {}
-        drv = hf.get("driver") or {}
-        if hf.get("days"):
-            f = heat_flow_figure(hf["days"], str(drv.get("name", "driver")),
-                                 str(drv.get("unit", "-")), k=drv.get("k"),
-                                 k_unit=str(drv.get("k_unit", "")), node=str(hf.get("node", "")),
+        hf = heat_flow_view(d)
+        if hf is not None:
+            f = heat_flow_figure(hf.days, hf.driver_name, hf.driver_unit, k=hf.k,
+                                 k_unit=hf.k_unit, node=hf.node,
                                  title=f"{model}: estimated unknown heat flow")
             if f is not None:
+                lead = (f"with its best driver {hf.driver_name} overlaid; right: heat flow "
+                        "against the driver" + (f" and the fitted {hf.form}" if hf.form else "")
+                        if hf.k is not None else
+                        "no driver of physical sign was found to overlay")
                 mine.append(ReportFigure(
                     _key("diag", name, "heat-flow"), "diagnosis",
                     f"{model}: unknown heat flow and its best driver",
-                    f"Unknown heat flow on {hf.get('node', 'the node')} estimated by the "
-                    "Kalman smoother (+-2 sigma band), with its best driver "
-                    f"{drv.get('name', '')} overlaid; right: heat flow against the driver"
-                    + (f" and the fitted {drv.get('form')}" if drv.get("form") else "") + ".",
-                    "diagnosis", f))
+                    f"Unknown heat flow on {hf.node or 'the node'} estimated by the "
+                    f"Kalman smoother (+-2 sigma band), {lead}.", "diagnosis", f))
         f = regime_figure(loc.get("regimes") or {}, unit=_unit(model),
                           title=f"{model}: regime map")
         if f is not None:
@@ -487,6 +573,7 @@ def section(inp: ReportInputs) -> tuple[list[dict[str, Any]], list[ReportFigure]
     return entries, figs
 
 
-__all__ = ["acf_figure", "ccf_figure", "day_kind", "day_rows", "driver_rows", "explanation",
-           "heat_flow_figure", "is_diagnosis", "lineage_rows", "ranking_rows", "regime_figure", "section",
+__all__ = ["HeatFlowView", "acf_figure", "ccf_figure", "day_kind", "day_rows", "driver_rows",
+           "explanation", "feature_unit", "heat_flow_figure", "heat_flow_view", "is_diagnosis",
+           "lead_driver", "lineage_rows", "ranking_rows", "regime_figure", "section",
            "segment_rows", "segments_by_day"]

@@ -43,7 +43,13 @@ from thermid.ident.diagnose.localise import (
 from thermid.ident.diagnose.rank import Diagnosis, diagnose
 from thermid.ident.diagnose.vehicle_problem import param_arrays
 from thermid.ident.provenance import EFFECT_FILES, effect_file_records
-from thermid.ident.results import FitResult, to_jsonable
+from thermid.ident.results import (
+    DIAGNOSIS_EXPLANATION,
+    DIAGNOSIS_HEAT_FLOW_SERIES,
+    DIAGNOSIS_KIND,
+    FitResult,
+    to_jsonable,
+)
 from thermid.ident.vehicle_fits import KIND as VEHICLE_FITS
 
 
@@ -100,7 +106,7 @@ class FitDiagnosis:
         vehicle : the vehicle of a per-vehicle fit file, recorded as given
         """
         fd = self.fit_days
-        doc = {"schema_version": 1, "kind": "thermid.diagnosis", "fit": str(fit),
+        doc = {"schema_version": 1, "kind": DIAGNOSIS_KIND, "fit": str(fit),
                "vehicle": vehicle,
                "days": [{"id": p.day_id, "hash": p.data_hash,
                          "scenario": fd.scenarios.get(p.day_id, "")} for p in fd.problems],
@@ -111,11 +117,11 @@ class FitDiagnosis:
                             "cross_correlations": self.cross_correlations,
                             "whiteness": self.whiteness.to_dict()},
                "verdict": self.verdict,
-               "explanation": (None if self.explained.explanation is None
-                               else self.explained.explanation.to_dict()),
+               DIAGNOSIS_EXPLANATION: (None if self.explained.explanation is None
+                                       else self.explained.explanation.to_dict()),
                "proposal": (None if self.explained.proposal is None
                             else self.explained.proposal.to_dict()),
-               "heat_flow_series": self.explained.series}
+               DIAGNOSIS_HEAT_FLOW_SERIES: self.explained.series}
         return to_jsonable(doc)
 
     def figures(self) -> dict[str, Any]:
