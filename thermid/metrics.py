@@ -72,6 +72,17 @@ def nrmse_fit_percent(measured: np.ndarray, predicted: np.ndarray) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y - yh) / den))
 
 
+def _guideline14(measured: np.ndarray, predicted: np.ndarray, n_params: int
+                 ) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """(y, yhat, n - p) of the finite pairs for the ASHRAE Guideline 14 statistics, or
+    ``None`` where they are undefined (n <= p, or mean(y) = 0)."""
+    y, yh = _pair(measured, predicted)
+    dof = y.size - n_params
+    if dof <= 0 or y.mean() == 0.0:
+        return None
+    return y, yh, dof
+
+
 def cv_rmse_percent(measured: np.ndarray, predicted: np.ndarray, n_params: int = 1) -> float:
     """Coefficient of variation of the RMSE, ASHRAE Guideline 14 [%].
 
@@ -82,11 +93,11 @@ def cv_rmse_percent(measured: np.ndarray, predicted: np.ndarray, n_params: int =
     measured, predicted : y and yhat [unit]
     n_params : p, number of model parameters [-] (Guideline 14 default 1)
     """
-    y, yh = _pair(measured, predicted)
-    n = y.size
-    if n - n_params <= 0 or y.mean() == 0.0:
+    g = _guideline14(measured, predicted, n_params)
+    if g is None:
         return float("nan")
-    return float(100.0 * np.sqrt(np.sum((y - yh) ** 2) / (n - n_params)) / y.mean())
+    y, yh, dof = g
+    return float(100.0 * np.sqrt(np.sum((y - yh) ** 2) / dof) / y.mean())
 
 
 def nmbe_percent(measured: np.ndarray, predicted: np.ndarray, n_params: int = 1) -> float:
@@ -99,11 +110,11 @@ def nmbe_percent(measured: np.ndarray, predicted: np.ndarray, n_params: int = 1)
     measured, predicted : y and yhat [unit]
     n_params : p, number of model parameters [-] (Guideline 14 default 1)
     """
-    y, yh = _pair(measured, predicted)
-    n = y.size
-    if n - n_params <= 0 or y.mean() == 0.0:
+    g = _guideline14(measured, predicted, n_params)
+    if g is None:
         return float("nan")
-    return float(100.0 * np.sum(y - yh) / ((n - n_params) * y.mean()))
+    y, yh, dof = g
+    return float(100.0 * np.sum(y - yh) / (dof * y.mean()))
 
 
 def cumulative_energy_error_percent(
