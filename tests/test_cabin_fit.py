@@ -84,7 +84,7 @@ def test_heldout_mae_cold_drive_and_soak():
     held = []
     for sc in ("cold_drive", "cool_down", "solar_soak"):
         f2, r2 = synthetic_cabin_day(sc, seed=7)
-        held.append(fitter.make_problem(f2, r2, sky_temp="swinbank"))
+        held.append(fitter.make_problem(f2, r2, sky_temp="cloud"))  # the sky the GHI implies
     val = validate_cabin(None, fit, problems=held)
     for day, m in val.metrics.items():
         assert m["cabin_air_temp_degC"]["mae"] <= 0.6, (day, m)
