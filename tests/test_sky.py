@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from _fleets import build_testbench_lake
 
-from thermid.errors import DataQualityWarning
+from thermid.errors import ConfigError, DataQualityWarning
 from thermid.ident.cabin import CABIN_PARAMETERS, ThermalMassFitter, fit_cabin
 from thermid.ident.days import load_day
 from thermid.ident.sim_problem import day_inputs
@@ -26,6 +26,8 @@ from thermid.sim.solar import (
     clear_sky_ghi,
     clearsky_index_daylight,
     clearsky_index_kasten_czeplak,
+    cloud_fraction_crawford_duchon,
+    cloud_fraction_from_clearsky_index,
     cloud_fraction_from_ghi,
     cloud_fraction_kasten_czeplak,
     cloudy_sky_emissivity,
@@ -33,12 +35,13 @@ from thermid.sim.solar import (
     sky_temperature_degC,
     sky_temperature_from_emissivity_degC,
     sky_temperature_with_cloud_degC,
+    smooth_in_time,
 )
 from thermid.testbench.scenarios import SITES
 
 KRC = SITES["krc"]
 CLOUD_FACTOR = 0.3
-"""Overcast: GHI 30 % of clear sky (cloud fraction 0.98 by Kasten & Czeplak)."""
+"""Overcast: GHI 30 % of clear sky (cloud fraction 0.7 by Crawford & Duchon)."""
 
 
 # ----------------------------------------------------------------------------- pure functions
@@ -53,6 +56,12 @@ def test_kasten_czeplak_inverse_on_values():
     assert np.isnan(cloud_fraction_kasten_czeplak(np.nan))
     assert float(cloud_fraction_kasten_czeplak(CLOUD_FACTOR)) == pytest.approx(
         (0.7 / 0.75) ** (1 / 3.4), rel=1e-12)
+    # Crawford & Duchon: clf = 1 - s, linear, clipped; the default
+    np.testing.assert_allclose(cloud_fraction_crawford_duchon(np.array([1.2, 1.0, 0.3, -0.1])),
+                               [0.0, 0.0, 0.7, 1.0], atol=1e-12)
+    np.testing.assert_allclose(cloud_fraction_from_clearsky_index(0.3), 0.7, atol=1e-12)
+    with pytest.raises(ConfigError, match="cloud fraction method must be one of"):
+        cloud_fraction_from_clearsky_index(0.3, "okta")
 
 
 def test_crawford_duchon_emissivity_and_sky_temperature():
@@ -68,10 +77,12 @@ def test_crawford_duchon_emissivity_and_sky_temperature():
     np.testing.assert_allclose(eps, 0.5 + 0.5 * eps_clr, rtol=1e-12)
     np.testing.assert_allclose(sky_temperature_from_emissivity_degC(amb, eps),
                                eps**0.25 * (amb + 273.15) - 273.15, atol=1e-9)
-    # at 5 degC: clear sky -17.1 degC, the overcast test day's sky -0.4 K below the air
+    # at 5 degC: clear sky -17.1 degC; the overcast test day's sky (clf 0.7) 6.1 K below the air
     assert float(sky_temperature_degC(5.0)) == pytest.approx(-17.08, abs=0.01)
-    assert float(sky_temperature_with_cloud_degC(
-        5.0, cloud_fraction_kasten_czeplak(CLOUD_FACTOR))) == pytest.approx(4.61, abs=0.01)
+    eps = 0.7 + 0.3 * 0.0552**4 * 278.15**2
+    assert float(sky_temperature_with_cloud_degC(5.0, cloud_fraction_from_clearsky_index(
+        CLOUD_FACTOR))) == pytest.approx(eps**0.25 * 278.15 - 273.15, abs=1e-9)
+    assert eps**0.25 * 278.15 - 273.15 == pytest.approx(-1.07, abs=0.01)
 
 
 def test_carry_through_night_interpolates_and_holds():
@@ -79,6 +90,20 @@ def test_carry_through_night_interpolates_and_holds():
     v = np.array([np.nan, 0.2, np.nan, np.nan, 0.8, np.nan])
     np.testing.assert_allclose(carry_through_night(t, v), [0.2, 0.2, 0.4, 0.6, 0.8, 0.8], atol=1e-12)
     assert np.isnan(carry_through_night(t, np.full(6, np.nan))).all()
+
+
+def test_smooth_in_time_averages_finite_neighbours():
+    t = np.arange(7.0) * 600.0
+    v = np.array([1.0, np.nan, 0.97, 1.03, 1.0, np.nan, np.nan])
+    # 30 min window: +-15 min, i.e. the sample and its neighbours 600 s away
+    np.testing.assert_allclose(smooth_in_time(t, v, 1800.0),
+                               [1.0, np.nan, 1.0, 1.0, 1.015, np.nan, np.nan], atol=1e-12)
+    # noise of 1 % around a clear sky reads as clear once averaged; Kasten & Czeplak's
+    # steep inverse would read it as broken cloud (why Crawford & Duchon is the default)
+    rng = np.random.default_rng(0)
+    kc = smooth_in_time(np.arange(3600.0), 1.0 + 0.01 * rng.standard_normal(3600), 1800.0)
+    assert np.max(cloud_fraction_crawford_duchon(kc)) < 0.001
+    assert np.mean(cloud_fraction_kasten_czeplak(kc)) > 0.05
 
 
 def test_clearsky_index_only_with_the_sun_up():
@@ -93,10 +118,13 @@ def test_clearsky_index_only_with_the_sun_up():
 def test_cloud_fraction_from_ghi_recovers_a_known_cloud_cover():
     t = pd.date_range("2026-04-11 16:00", periods=48 * 6, freq="10min", tz="UTC")
     lat, lon, alt = KRC["latitude_deg"], KRC["longitude_deg"], KRC["altitude_m"]
-    ghi = clear_sky_ghi(t, lat, lon, alt) * clearsky_index_kasten_czeplak(0.6)
-    clf = cloud_fraction_from_ghi(t, ghi, lat, lon, alt)
-    # day and night (carried): the cloud fraction the GHI was made with
-    np.testing.assert_allclose(clf, 0.6, atol=1e-9)
+    clear = clear_sky_ghi(t, lat, lon, alt)
+    # day and night (carried): the cloud fraction the GHI was made with, by either method
+    np.testing.assert_allclose(cloud_fraction_from_ghi(t, clear * 0.4, lat, lon, alt), 0.6,
+                               atol=1e-9)
+    np.testing.assert_allclose(cloud_fraction_from_ghi(
+        t, clear * clearsky_index_kasten_czeplak(0.6), lat, lon, alt, method="kasten_czeplak"),
+        0.6, atol=1e-9)
 
 
 def test_unknown_cloud_cover_keeps_clear_sky_and_names_UA_ew():
@@ -132,12 +160,12 @@ def test_truth_sky_follows_the_cloud_factor_and_the_model_estimates_it(overcast)
         _, _, cloud = day_inputs(frame, rep, sky_temp="cloud")
         _, _, clear = day_inputs(frame, rep, sky_temp="swinbank")
     amb = cloud["ambient_temp_degC"]
-    truth_sky = sky_temperature_with_cloud_degC(amb, cloud_fraction_kasten_czeplak(CLOUD_FACTOR))
+    truth_sky = sky_temperature_with_cloud_degC(amb, cloud_fraction_from_clearsky_index(CLOUD_FACTOR))
     # estimated from the logged GHI (1 % noise), day and night: within 0.3 K of the truth's
     assert np.max(np.abs(cloud["sky_temp_degC"] - truth_sky)) < 0.3
-    # the clear sky the old model assumed is 14-25 K colder
+    # the clear sky the old model assumed is 10-20 K colder
     gap = truth_sky - clear["sky_temp_degC"]
-    assert 14.0 < gap.min() and gap.max() < 25.0
+    assert 10.0 < gap.min() and gap.max() < 20.0
 
 
 def _fit(lake, keys, params, sky):

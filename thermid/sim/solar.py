@@ -7,8 +7,9 @@ surface's irradiance follows the transposition of Eq. (3.12) with Eq. (B.3)-(B.7
 The effective sky temperature of the shell's long-wave exchange, Eq. (3.8), is Swinbank's
 clear sky (:func:`sky_temperature_degC`) or follows the cloud cover that the logged GHI
 implies (:func:`cloudy_sky_temperature_degC`): clear-sky index against pvlib's clear sky
-(:func:`clearsky_index_daylight`), cloud fraction by Kasten & Czeplak (1980)
-(:func:`cloud_fraction_kasten_czeplak`) carried through the night
+(:func:`clearsky_index_daylight`), cloud fraction by Crawford & Duchon (1999), clf = 1 - kc
+(:func:`cloud_fraction_from_clearsky_index`; Kasten & Czeplak's (1980) inverse as the
+alternative) carried through the night
 (:func:`carry_through_night`), all-sky emissivity by Crawford & Duchon (1999)
 (:func:`cloudy_sky_emissivity`) and ``T_sky = eps^0.25 T_a``
 (:func:`sky_temperature_from_emissivity_degC`).
@@ -170,10 +171,19 @@ SWINBANK_COEFF_K_NEG_HALF = 0.0552
 KASTEN_CZEPLAK_A = 0.75
 KASTEN_CZEPLAK_B = 3.4
 """Kasten & Czeplak (1980): GHI / GHI_clear = 1 - A (N/8)^B, A = 0.75, B = 3.4 [-]."""
-MIN_SUN_ELEVATION_DEG = 10.0
-"""Below this sun elevation [deg] the clear-sky index is not used (horizon, cosine errors)."""
-MIN_CLEAR_GHI_W_M2 = 100.0
+MIN_SUN_ELEVATION_DEG = 5.0
+"""Below this sun elevation [deg] the clear-sky index is not used (horizon, cosine errors;
+a winter morning drive at 42 deg N sees the sun at 3-9 deg)."""
+MIN_CLEAR_GHI_W_M2 = 25.0
 """Below this clear-sky GHI [W m^-2] the clear-sky index is not used."""
+CLEARSKY_INDEX_WINDOW_S = 1800.0
+"""Centred window [s] over which the clear-sky index is averaged before it is turned into
+a cloud fraction (pyranometer noise, passing cloud edges)."""
+CLOUD_FRACTION_METHODS: tuple[str, ...] = ("crawford_duchon", "kasten_czeplak")
+"""Cloud fraction from the clear-sky index: Crawford & Duchon's clf = 1 - kc (default; the
+fraction their all-sky emissivity was fitted with, linear, so noise on kc stays noise) or
+the inverse of Kasten & Czeplak (1980) (steep near kc = 1: kc 0.98 reads as N = 0.34, so a
+2 % clear-sky-model error is read as broken cloud)."""
 UNKNOWN_CLOUD_NOTE = ("sky assumed clear (Swinbank): the long-wave loss to an overcast sky is "
                       "overestimated and the exterior conductance UA_ew absorbs the error "
                       "(log GHI with the day's site, or fit with sky_temp='ambient' indoors)")
@@ -229,6 +239,25 @@ def cloud_fraction_kasten_czeplak(clearsky_index: np.ndarray | float) -> np.ndar
     return np.where(np.isfinite(kc), deficit ** (1.0 / KASTEN_CZEPLAK_B), np.nan)
 
 
+def cloud_fraction_crawford_duchon(clearsky_index: np.ndarray | float) -> np.ndarray:
+    """Cloud fraction clf = 1 - s [-] of Crawford & Duchon (1999), s the ratio of measured
+    to clear-sky solar irradiance (here the clear-sky index kc), clipped to 0..1; NaN stays
+    NaN (unknown)."""
+    kc = np.asarray(clearsky_index, dtype=float)
+    return np.where(np.isfinite(kc), np.clip(1.0 - kc, 0.0, 1.0), np.nan)
+
+
+def cloud_fraction_from_clearsky_index(clearsky_index: np.ndarray | float,
+                                       method: str = "crawford_duchon") -> np.ndarray:
+    """Cloud fraction [-] of a clear-sky index [-] by ``method`` (:data:`CLOUD_FRACTION_METHODS`)."""
+    if method == "crawford_duchon":
+        return cloud_fraction_crawford_duchon(clearsky_index)
+    if method == "kasten_czeplak":
+        return cloud_fraction_kasten_czeplak(clearsky_index)
+    raise ConfigError(f"cloud fraction method must be one of {list(CLOUD_FRACTION_METHODS)}, "
+                      f"got {method!r}")
+
+
 def clearsky_index_kasten_czeplak(cloud_fraction: np.ndarray | float) -> np.ndarray:
     """Clear-sky index GHI / GHI_clear = 1 - 0.75 N^3.4 [-] of a cloud fraction N [-]
     (Kasten & Czeplak 1980; inverse of :func:`cloud_fraction_kasten_czeplak`)."""
@@ -276,13 +305,30 @@ def sky_temperature_with_cloud_degC(ambient_temp_degC: np.ndarray | float,
     return sky_temperature_from_emissivity_degC(ambient_temp_degC, eps)
 
 
+def smooth_in_time(time_s: np.ndarray, value: np.ndarray, window_s: float) -> np.ndarray:
+    """Centred running mean of the finite values within ``window_s`` [s] along ``time_s``
+    [s] (NaN stays NaN; a sample with no finite neighbour in its window stays NaN)."""
+    t = np.asarray(time_s, dtype=float)
+    v = np.asarray(value, dtype=float)
+    ok = np.isfinite(v)
+    c = np.r_[0.0, np.cumsum(np.where(ok, v, 0.0))]
+    k = np.r_[0, np.cumsum(ok)]
+    lo = np.searchsorted(t, t - window_s / 2.0, side="left")
+    hi = np.searchsorted(t, t + window_s / 2.0, side="right")
+    n = k[hi] - k[lo]
+    mean = (c[hi] - c[lo]) / np.maximum(n, 1)
+    return np.where(ok & (n > 0), mean, np.nan)
+
+
 def cloud_fraction_from_ghi(
     time_utc: pd.DatetimeIndex, ghi_W_m2: np.ndarray, latitude_deg: float, longitude_deg: float,
-    altitude_m: float = 0.0,
+    altitude_m: float = 0.0, *, window_s: float = CLEARSKY_INDEX_WINDOW_S,
+    method: str = "crawford_duchon",
 ) -> np.ndarray:
     """Cloud fraction [-] at ``time_utc`` implied by the measured GHI [W m^-2]: clear-sky
     index against :func:`clear_sky_ghi` where the sun is high (:func:`clearsky_index_daylight`),
-    Kasten & Czeplak (:func:`cloud_fraction_kasten_czeplak`), carried through the night
+    averaged over ``window_s`` [s] (:func:`smooth_in_time`), turned into a cloud fraction by
+    ``method`` (:func:`cloud_fraction_from_clearsky_index`), carried through the night
     (:func:`carry_through_night`). All NaN where no daylight estimate exists (night-only
     day, or no finite GHI with the sun up)."""
     sp = sun_position(time_utc, latitude_deg, longitude_deg, altitude_m)
@@ -290,7 +336,8 @@ def cloud_fraction_from_ghi(
                                                          altitude_m),
                                  sp["elevation_deg"].to_numpy())
     t = (time_utc - time_utc[0]).total_seconds().to_numpy(dtype=float)
-    return carry_through_night(t, cloud_fraction_kasten_czeplak(kc))
+    return carry_through_night(t, cloud_fraction_from_clearsky_index(
+        smooth_in_time(t, kc, window_s), method))
 
 
 def cloudy_sky_temperature_degC(
@@ -325,7 +372,8 @@ def cloudy_sky_temperature_degC(
                                       float(site.get("altitude_m", 0.0) or 0.0))
         if np.isfinite(clf).all():
             return sky_temperature_with_cloud_degC(amb, clf)
-        cause = "cloud cover unknown: no GHI with the sun above 10 deg (night-only day)"
+        cause = (f"cloud cover unknown: no GHI with the sun above {MIN_SUN_ELEVATION_DEG:g} deg "
+                 "(night-only day)")
     warnings.warn(f"{where}: {cause}; {UNKNOWN_CLOUD_NOTE}", DataQualityWarning, stacklevel=2)
     return sky_temperature_degC(amb)
 

@@ -31,8 +31,8 @@ Conventions
   temperature and no weather-station file is written. Outdoors the site's station
   logs GHI (pvlib clear sky times a cloudiness factor), air temperature and albedo; the
   truth's sky follows the same cloud cover: the factor is the clear-sky index, its cloud
-  fraction by Kasten & Czeplak and the sky temperature through Crawford & Duchon's cloudy
-  emissivity (:func:`thermid.sim.solar.sky_temperature_with_cloud_degC`). The model is not
+  fraction and the sky temperature those of Crawford & Duchon (clf = 1 - kc, cloudy
+  emissivity) (:func:`thermid.sim.solar.sky_temperature_with_cloud_degC`). The model is not
   told the cloud cover: it estimates it from the logged GHI.
 - The day seed only drives measurement noise (in the writer) and the small indoor
   temperature drift; vehicle parameters come from :class:`FleetVehicle`.
@@ -65,7 +65,7 @@ from thermid.sim.powertrain import (
 from thermid.sim.solar import (
     cabin_solar_inputs,
     clear_sky_ghi,
-    cloud_fraction_kasten_czeplak,
+    cloud_fraction_from_clearsky_index,
     sky_temperature_with_cloud_degC,
     sun_position,
 )
@@ -175,8 +175,8 @@ def _outdoor(start: pd.Timestamp, n: int, site: Mapping[str, Any], heading_deg: 
     """Clear-sky GHI times ``cloud_factor``, the cabin solar inputs [W m^-2, W, deg] and
     the sky temperature ``sky_temp_degC`` [degC] under that cloud cover.
 
-    ``cloud_factor`` is the clear-sky index; the truth's cloud fraction is its Kasten &
-    Czeplak inverse, all day and night, and the sky temperature that of
+    ``cloud_factor`` is the clear-sky index; the truth's cloud fraction is
+    :func:`~thermid.sim.solar.cloud_fraction_from_clearsky_index` of it, all day and night, and the sky temperature that of
     :func:`~thermid.sim.solar.sky_temperature_with_cloud_degC` at ``ambient_degC`` (1 s
     grid) [degC]. Sun position and irradiance are computed every ``step_s`` seconds and
     interpolated linearly to the 1 s grid (they are smooth; this keeps a 24 h day cheap)."""
@@ -195,7 +195,7 @@ def _outdoor(start: pd.Timestamp, n: int, site: Mapping[str, Any], heading_deg: 
     out = {"ghi_W_m2": np.interp(t, tc, ghi_c), "albedo": np.full(n, albedo)}
     out.update({k: np.interp(t, tc, v) for k, v in sol.items()})
     out["sky_temp_degC"] = sky_temperature_with_cloud_degC(
-        ambient_degC, cloud_fraction_kasten_czeplak(float(cloud_factor)))
+        ambient_degC, cloud_fraction_from_clearsky_index(float(cloud_factor)))
     return out
 
 

@@ -33,7 +33,7 @@ from thermid.sim.model import VehicleModel
 from thermid.sim.solar import (
     cabin_solar_inputs,
     clear_sky_ghi,
-    cloud_fraction_kasten_czeplak,
+    cloud_fraction_from_clearsky_index,
     sky_temperature_degC,
     sky_temperature_with_cloud_degC,
 )
@@ -169,7 +169,7 @@ def synthetic_cabin_day(
         mdot = supply_mass_flow_from_blower(blower, default_blower_curve(),
                                             inlet_air_temp_degC=amb)
         t_utc = t0_utc + pd.to_timedelta(t, unit="s")
-        kc = 0.6  # GHI 60 % of clear sky: the sky follows that cloud cover (Kasten & Czeplak)
+        kc = 0.6  # GHI 60 % of clear sky: the sky follows that cloud cover (Crawford & Duchon)
         ghi = np.clip(clear_sky_ghi(pd.DatetimeIndex(t_utc), SYNTH_SITE["latitude_deg"],
                                     SYNTH_SITE["longitude_deg"]) * kc, 0, None)
         sol = cabin_solar_inputs(pd.DatetimeIndex(t_utc), ghi, SYNTH_SITE["latitude_deg"],
@@ -179,7 +179,7 @@ def synthetic_cabin_day(
              "occupants": np.full(n, float(occ)), "vehicle_on": np.ones(n),
              "solar_wall_W": sol["solar_wall_W"].to_numpy(),
              "solar_glass_W": sol["solar_glass_W"].to_numpy(),
-             "sky_temp_degC": sky_temperature_with_cloud_degC(amb, cloud_fraction_kasten_czeplak(kc))}
+             "sky_temp_degC": sky_temperature_with_cloud_degC(amb, cloud_fraction_from_clearsky_index(kc))}
         cols = {"ambient_temp_degC": amb, "supply_air_temp_degC": sup, "blower_pct": blower,
                 "vehicle_speed_m_s": speed, "ghi_W_m2": ghi, "albedo_frac": np.full(n, 0.2)}
     elif scenario == "solar_soak":
