@@ -56,7 +56,7 @@ from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.model import VehicleModel
 from thermid.sim.parameters import Parameter, ParameterSet
 from thermid.sim.powertrain import VOLT_GEN2, battery_power_W, traction_power_W
-from thermid.sim.solar import sky_temperature_degC
+from thermid.sim.solar import cloudy_sky_temperature_degC, sky_temperature_degC
 
 HEATER_SCENARIOS: tuple[str, ...] = ("cold_mtudc",)
 """Manifest scenarios of charge-depleting cold drives used for the heater rules."""
@@ -327,16 +327,25 @@ def recover_heater_rules(days: Mapping[str, pd.DataFrame], *, seed: int = 0,
 
 
 # ----------------------------------------------------------------------------- energy
-def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: int = 1) -> pd.DataFrame:
+def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: int = 1,
+                 site: Mapping[str, Any] | None = None) -> pd.DataFrame:
     """Integrated-model inputs of a measured drive: ambient, speed, traction power from the
-    speed trace (road load of :mod:`thermid.sim.powertrain`), set-point, occupants."""
+    speed trace (road load of :mod:`thermid.sim.powertrain`), set-point, occupants; the sky
+    follows the cloud cover the logged GHI implies at ``site`` (the manifest's site,
+    :func:`thermid.sim.solar.cloudy_sky_temperature_degC`), Swinbank's clear sky without
+    a site or GHI."""
     t = day_time_s(day)
     v = pd.to_numeric(day["vehicle_speed_m_s"], errors="coerce").fillna(0).clip(lower=0).to_numpy(float)
     a = np.gradient(v, t) if v.size > 1 else np.zeros_like(v)
     amb = pd.to_numeric(day["ambient_temp_degC"], errors="coerce").interpolate(limit_direction="both").to_numpy(float)
     n = v.size
+    sky = sky_temperature_degC(amb)
+    if site and "ghi_W_m2" in day.columns and "time_utc" in day.columns:
+        sky = cloudy_sky_temperature_degC(
+            amb, pd.to_numeric(day["ghi_W_m2"], errors="coerce").to_numpy(float),
+            pd.DatetimeIndex(pd.to_datetime(day["time_utc"], utc=True)), site, where="drive")
     return pd.DataFrame({
-        "ambient_temp_degC": amb, "sky_temp_degC": sky_temperature_degC(amb), "vehicle_speed_m_s": v,
+        "ambient_temp_degC": amb, "sky_temp_degC": sky, "vehicle_speed_m_s": v,
         "occupants": np.full(n, float(occupants)), "vehicle_on": np.ones(n),
         "setpoint_degC": np.full(n, float(setpoint_degC)),
         "traction_battery_power_W": battery_power_W(traction_power_W(v, a, 0.0, VOLT_GEN2), VOLT_GEN2, aux_W=0.0),
@@ -345,7 +354,7 @@ def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: i
 
 def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, float], *,
                           params: Mapping[str, float] | None = None, setpoint_degC: float = 22.0,
-                          occupants: int = 1) -> dict[str, Any]:
+                          occupants: int = 1, site: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Cumulative heater energy of a drive: integrated model with the rules vs CAN (Fig. 4.11).
 
     Parameters
@@ -356,6 +365,7 @@ def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, f
     params : further parameter values (e.g. cabin and coolant fits) [their units]
     setpoint_degC : cabin set-point [degC]
     occupants : number of occupants [-]
+    site : the day's site (manifest ``site``), for the cloud-following sky (:func:`drive_inputs`)
 
     Returns
     -------
@@ -364,7 +374,7 @@ def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, f
     """
     vals = rules.values() if isinstance(rules, HeaterRules) else dict(rules)
     vals.update(params or {})
-    u = drive_inputs(day, setpoint_degC=setpoint_degC, occupants=occupants)
+    u = drive_inputs(day, setpoint_degC=setpoint_degC, occupants=occupants, site=site)
     t = day_time_s(day)
     dt = float(np.median(np.diff(t)))
 
@@ -400,7 +410,8 @@ def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, f
 def validate_heater_energy(rules: HeaterRules, days: Mapping[str, pd.DataFrame], *,
                            params: Mapping[str, float] | None = None,
                            setpoints: Mapping[str, float] | None = None,
-                           series: dict[str, dict[str, np.ndarray]] | None = None) -> HeaterRules:
+                           series: dict[str, dict[str, np.ndarray]] | None = None,
+                           sites: Mapping[str, Mapping[str, Any] | None] | None = None) -> HeaterRules:
     """Fill ``rules.heldout`` with the cumulative-energy comparison of each held-out drive.
 
     Parameters
@@ -411,10 +422,12 @@ def validate_heater_energy(rules: HeaterRules, days: Mapping[str, pd.DataFrame],
     setpoints : day_id -> cabin set-point [degC] (default 22)
     series : if given, filled with day_id -> ``{time_s, measured, predicted}`` heater
         power (T,) [s, W, W]
+    sites : day_id -> the day's site (manifest ``site``; cloud-following sky)
     """
     for d, df in days.items():
         sp = (setpoints or {}).get(d, 22.0)
-        r = predict_heater_energy(df, rules, params=params, setpoint_degC=sp)
+        r = predict_heater_energy(df, rules, params=params, setpoint_degC=sp,
+                                  site=(sites or {}).get(d))
         rules.heldout[d] = {"measured_J": r["measured_J"], "predicted_J": r["predicted_J"],
                             "error_percent": r["error_percent"]}
         if series is not None:
@@ -527,7 +540,8 @@ class HeaterRulesFitter(Fitter):
         rules = validate_heater_energy(self._rules(), {d.day_id: d.frame for d in days},
                                        params=self.coolant_parameters,
                                        setpoints={d.day_id: self._setpoint(d) for d in days},
-                                       series=series)
+                                       series=series,
+                                       sites={d.day_id: d.manifest.get("site") for d in days})
         self.result_ = replace(self.result_, heldout_metrics=dict(rules.heldout),
                                heldout_series=series)
         return self
@@ -536,7 +550,8 @@ class HeaterRulesFitter(Fitter):
         """Heater power (T, 1) [W] of a drive run through the integrated model with the rules."""
         self._check_fitted("predict")
         r = predict_heater_energy(problem.frame, self._rules(), params=self.coolant_parameters,
-                                  setpoint_degC=self._setpoint(problem))
+                                  setpoint_degC=self._setpoint(problem),
+                                  site=problem.manifest.get("site"))
         return r["predicted_W"].reshape(-1, 1)
 
     def measured(self, problem: Day) -> np.ndarray:
