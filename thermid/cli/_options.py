@@ -105,6 +105,12 @@ HeldOut = Annotated[str | None, typer.Option(
     "leave-one-day-out) and thermid validate replays them")]
 """``--held-out`` of ``thermid fit cabin``."""
 
+OutdoorSky = Annotated[str, typer.Option(
+    help="sky of outdoor days: 'cloud' (Swinbank's clear sky corrected for the cloud cover "
+    "the logged GHI implies) or 'swinbank' (always clear; UA_ew absorbs the error on "
+    "overcast days)")]
+"""``--outdoor-sky`` of ``thermid fit cabin``."""
+
 
 # ---------------------------------------------------------------- the per-vehicle fits
 FitVehicles = Annotated[str | None, typer.Option(

@@ -23,6 +23,7 @@ from thermid.cli._options import (
     HeaterCoreFit,
     HeldOut,
     Lake,
+    OutdoorSky,
     SensorLag,
     SensorTau,
     UaCoreNominal,
@@ -67,6 +68,13 @@ def _supply_air_mode(supply_air: str, ua_core_nominal: float | None, heater_core
     return mode
 
 
+def _outdoor_sky(outdoor_sky: str) -> str:
+    """``"cloud"`` or ``"swinbank"``; ConfigError naming the option otherwise."""
+    if outdoor_sky not in ("cloud", "swinbank"):
+        raise ConfigError(f"--outdoor-sky must be 'cloud' or 'swinbank', got {outdoor_sky!r}")
+    return outdoor_sky
+
+
 @fit_app.command("cabin")
 def fit_cabin_cmd(
     lake: Lake = Path("lake"),
@@ -99,6 +107,7 @@ def fit_cabin_cmd(
     vehicle: VehicleName = None,
     vehicles_dir: VehiclesDir = None,
     held_out: HeldOut = None,
+    outdoor_sky: OutdoorSky = "cloud",
 ) -> None:
     """Cabin thermal masses and UA terms from characterisation days (§4.1, Table 4.1), or
     from every day of a --vehicle's cars.
@@ -123,7 +132,8 @@ def fit_cabin_cmd(
         **({"initial_state_band_K": None} if free_initial_states else {}),
         ua_core_nominal_W_K=(ua_core_from_fit(heater_core_fit) if heater_core_fit is not None
                              else ua_core_nominal),
-        coolant_mass_flow_kg_s=coolant_flow_kg_s, capacity_margin_K=capacity_margin_k)
+        coolant_mass_flow_kg_s=coolant_flow_kg_s, capacity_margin_K=capacity_margin_k,
+        outdoor_sky_temp=_outdoor_sky(outdoor_sky))
     with progress_callback("fitting the cabin (all days, then one fold per day)") as tick:
         res = fit_cabin(lake, list(plan.days), fitter=fitter,
                         validate=validate and not plan.held_out, n_jobs=jobs, progress=tick)

@@ -93,6 +93,8 @@ class DayProblem:
     scenario : the manifest scenario (``""`` if not given)
     setpoint_degC : climate-control set-point of the day [degC] (the set-point baseline's
         level), ``None`` if it has none
+    notes : assumptions made when the day was built that a fit result must repeat (e.g.
+        a clear sky assumed on an outdoor day without GHI, so ``UA_ew`` absorbs the error)
 
     Derived: ``dt_s`` [s] (the grid step).
     """
@@ -110,6 +112,7 @@ class DayProblem:
     start_hour: float | None = None
     scenario: str = ""
     setpoint_degC: float | None = None
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         day_id = str(self.day_id)
@@ -143,7 +146,7 @@ class DayProblem:
                 raise ConfigError(f"{day_id}: channels have {len(ch)} rows, the grid {n}")
         for k, v in {"day_id": day_id, "time_s": t, "measured": measured, "output_names": names,
                      "inputs": inputs, "channels": ch, "heldout": bool(self.heldout),
-                     "dt_s": dt_s}.items():
+                     "notes": tuple(self.notes), "dt_s": dt_s}.items():
             object.__setattr__(self, k, v)
 
     @property

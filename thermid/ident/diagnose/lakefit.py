@@ -46,7 +46,7 @@ from thermid.errors import ConfigError, FitError
 from thermid.ident.cabin import (
     ThermalMassFitter,
     blower_from_settings,
-    is_indoors,
+    day_sky_temp,
     supply_air_settings,
 )
 from thermid.ident.catalyst import CATALYST_EFFECTS, CATALYST_SENSOR_TAU_S
@@ -257,11 +257,12 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         step_s=float(cab.get("step_s", res.model_structure.get("step_s", 10.0))),
         n_sub=cab.get("n_sub"), effects=effects,
         vary_initial_states=bool(cab.get("vary_initial_states", False)),
-        blower=blower_from_settings(cab), **supply_air_settings(cab))
+        blower=blower_from_settings(cab), **supply_air_settings(cab),
+        outdoor_sky_temp=str(cab.get("outdoor_sky_temp", "swinbank")))
     days = read_days(lake, keys)
     probs = []
     for day in days.values():
-        sky = "ambient" if is_indoors({"manifest": day.manifest}) else "swinbank"
+        sky = day_sky_temp(fitter.outdoor_sky_temp, {"manifest": day.manifest})
         dp = fitter.make_problem(day, sky_temp=sky)
         probs.append(fitter.replay(dp, k_step="free_run"))
     scen = {d.day_id: d.scenario for d in days.values()}
