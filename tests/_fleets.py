@@ -48,7 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from thermid.pipelines.ingest import ingest_all
-from thermid.testbench.fleet import make_day
+from thermid.testbench.fleet import make_day, make_sample
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = REPO / "thermid"
@@ -316,3 +316,16 @@ def build_testbench_lake(root: Path, days: list) -> dict:
     return {"groups": [[json.loads(g), keys] for g, keys in groups.items()],
             "reports": [[f"{r.vehicle_id}/{r.test_day}", r.status, r.error]
                         for r in summary.reports]}
+
+
+def build_sample(root: Path, vehicles: list, scenarios: list, seed: int) -> dict:
+    """Builder: the demo sample fleet in ``root/raw``, as ``thermid testbench make-sample
+    --seed <seed> --vehicles <vehicles> --scenarios <scenarios>`` writes it
+    (:func:`thermid.testbench.fleet.make_sample`, its default hidden effects).
+
+    Returns
+    -------
+    ``{"days": ["<vehicle>/<test_day>", ...]}`` in writing order.
+    """
+    written = make_sample(root / "raw", seed=seed, vehicles=vehicles, scenarios=scenarios)
+    return {"days": [f"{d.vehicle_id}/{d.test_day}" for d in written]}

@@ -22,14 +22,13 @@ from pathlib import Path
 
 import pytest
 import yaml
+from _fleets import build_testbench_lake, copy_of
 
 from thermid.ident.model_file import (
     cabin_model_file,
     read_model_file,
     write_model_file,
 )
-from thermid.pipelines.ingest import ingest_all
-from thermid.testbench.fleet import make_day
 from thermid.testbench.hidden_effects import BASE_FIT_EFFECTS
 
 pytestmark = pytest.mark.slow
@@ -77,18 +76,18 @@ def _dvc_yaml(fit_days: str, held_day: str) -> dict:
 
 
 @pytest.fixture(scope="module")
-def repo(tmp_path_factory):
-    """A fresh git + DVC repo: the lake, models/cabin.yaml (base model) and dvc.yaml."""
+def repo(shared_fleet, tmp_path_factory):
+    """A fresh git + DVC repo: the lake (a copy of the session's cached fleet),
+    models/cabin.yaml (base model) and dvc.yaml."""
     if DVC is None:
         pytest.skip("dvc is not installed")
-    root = tmp_path_factory.mktemp("loop")
-    raw = root / "raw"
-    days = [make_day(raw, "thermal_mass", ("thermocouple_lag",), seed=1 + i, vehicle="V01",
-                     **{**TM, "date": d}) for i, d in enumerate(DATES)]
-    repo = root / "repo"
+    days = [["loop", {"scenario": "thermal_mass", "effects": ["thermocouple_lag"], "seed": 1 + i,
+                      "vehicle": "V01", **TM, "date": d}] for i, d in enumerate(DATES)]
+    entry, meta = shared_fleet("pipeline_loop", build_testbench_lake, days=days)
+    ((_, ids),) = meta["groups"]
+    repo = tmp_path_factory.mktemp("loop") / "repo"
     repo.mkdir()
-    ingest_all(days, repo / "lake")
-    ids = [f"{d.parent.name}/{d.name}" for d in days]
+    copy_of(entry / "lake", repo / "lake")
     write_model_file(repo / "models" / "cabin.yaml",
                      cabin_model_file(BASE_FIT_EFFECTS["cabin"], ("C_i", "C_m", "C_w", "UA_ew")))
     (repo / "dvc.yaml").write_text(yaml.safe_dump(_dvc_yaml(",".join(ids[:2]), ids[2]),
