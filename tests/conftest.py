@@ -29,13 +29,24 @@ def shared_fleet():
 
 
 GROUPED = {
-    # module: its module-scoped fixtures that compute (not cached), so its tests share a worker
+    # module: its module- or session-scoped fixtures that compute (not cached), so its tests
+    # share a worker
     "test_compressor_nn.py": "the LM and Adam network trainings",
+    "test_damaged_days.py": "the good lake",
     "test_diagnose_cli.py": "the cabin fit",
+    "test_diagnose_everywhere.py": "the days, fits and diagnoses of every model",
+    "test_diagnose_explain.py": "the rich-truth defrost lake, its fit and diagnosis",
+    "test_import_decode.py": "the logger trip",
+    "test_lake_faults.py": "the fault-injection world (days and reference lakes)",
+    "test_lake_ingest.py": "the two days",
     "test_powertrain_fits.py": "the simulated coolant, catalyst, drive and hot days",
     "test_powertrain_testbench.py": "the coolant, catalyst and heater fits",
+    "test_rebuild_exact.py": "the lake and the fits the tests share (written beside it)",
     "test_report.py": "the synthetic project and its two reports",
     "test_report_browser.py": "the synthetic project and its report",
+    "test_sim_trip.py": "the cold trip",
+    "test_vehicles.py": "the BEV lake",
+    "test_writers.py": "the written days",
 }
 """Modules whose tests run on one xdist worker (``--dist loadgroup``): their module
 fixtures compute on every worker that runs one of the tests. The other modules' tests
