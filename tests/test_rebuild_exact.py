@@ -6,13 +6,12 @@ import json
 
 import numpy as np
 import pytest
+from _fleets import build_testbench_lake, view
 from typer.testing import CliRunner
 
 from thermid.cli import app
 from thermid.ident.diagnose.lakefit import fit_days, load_fit
 from thermid.ident.diagnose.vehicle_problem import param_arrays
-from thermid.pipelines.ingest import ingest_all
-from thermid.testbench.fleet import make_day
 
 SHORT = {"lead_s": 60.0, "heat_s": 600.0, "cool_s": 300.0}
 
@@ -35,13 +34,14 @@ register_effect(Effect("rebuild_test", "test: k test_heater_power_W", "cabin_air
 '''
 
 
-@pytest.fixture(scope="session")
-def lake(tmp_path_factory):
-    root = tmp_path_factory.mktemp("rebuild")
-    days = [make_day(root / "raw", "thermal_mass", ("thermocouple_lag",), seed=s,
-                     date=f"2026-02-1{s}", **SHORT) for s in (1, 2)]
-    ingest_all(days, root / "lake")
-    return root
+@pytest.fixture(scope="module")
+def lake(shared_fleet, tmp_path_factory):
+    """Two short characterisation days with the hidden thermocouple lag, ingested (the
+    shared fleet, read-only; the fits are written beside it in this module's folder)."""
+    entry, _ = shared_fleet("rebuild_exact", build_testbench_lake, days=[
+        [s, {"scenario": "thermal_mass", "effects": ["thermocouple_lag"], "seed": s,
+             "date": f"2026-02-1{s}", **SHORT}] for s in (1, 2)])
+    return view(entry, tmp_path_factory.mktemp("rebuild"))
 
 
 def _fit(root, name, *args):
@@ -79,9 +79,13 @@ def test_rebuilt_with_a_plug_in_effect(lake, tmp_path):
     eff = tmp_path / "rebuild_effect.py"
     eff.write_text(EFFECT)
     ext = tmp_path / "ext.json"
-    r = CliRunner().invoke(app, ["extend", "--lake", str(lake / "lake"), "--fit", str(_fit(lake, "default")),
-                                 "--effect-file", str(eff), "--out", str(ext),
+    fit = _fit(lake, "default")
+    # one day: a plug-in effect runs on the Python stepping model (the refit's cost)
+    day = sorted(load_fit(fit).residuals)[0]
+    r = CliRunner().invoke(app, ["extend", "--lake", str(lake / "lake"), "--fit", str(fit),
+                                 "--days", day, "--effect-file", str(eff), "--out", str(ext),
                                  "--lineage", str(tmp_path / "lin.jsonl")])
     assert r.exit_code == 0, (r.output, r.exception)
     assert json.loads(ext.read_text())["settings"]["effect_files"][0]["effects"] == ["rebuild_test"]
+    assert sorted(load_fit(ext).residuals) == [day]
     _assert_rebuilt(lake, ext)
