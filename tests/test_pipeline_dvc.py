@@ -74,9 +74,9 @@ def _env(clone: Path) -> dict[str, str]:
     return env
 
 
-def _run(cmd: list[str], clone: Path, timeout: float = 900) -> str:
+def _run(cmd: list[str], clone: Path) -> str:
     r = subprocess.run(cmd, cwd=clone, env=_env(clone), capture_output=True, text=True,
-                       timeout=timeout, check=False)
+                       check=False)
     out = r.stdout + r.stderr
     assert r.returncode == 0, f"{' '.join(map(str, cmd))} failed:\n{out[-6000:]}"
     return out

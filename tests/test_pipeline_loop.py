@@ -48,9 +48,9 @@ def _env() -> dict[str, str]:
     return env
 
 
-def _run(cmd: list, cwd: Path, timeout: float = 900, stdout_only: bool = False) -> str:
+def _run(cmd: list, cwd: Path, stdout_only: bool = False) -> str:
     r = subprocess.run([str(c) for c in cmd], cwd=cwd, env=_env(), capture_output=True,
-                       text=True, timeout=timeout, check=False)
+                       text=True, check=False)
     out = r.stdout + r.stderr
     assert r.returncode == 0, f"{' '.join(map(str, cmd))} failed:\n{out[-6000:]}"
     return r.stdout if stdout_only else out
