@@ -117,8 +117,9 @@ def test_extend_with_the_effect_then_validate(defrost, tmp_path):
                                  "--out", str(val)])
     assert r.exit_code == 0, (r.output, r.exception)
     assert 0 < json.loads(val.read_text())["metrics"]["overall"]["cabin_air_temp_degC"]["rmse"] < 2.0
-    # the extended fit is diagnosed with its effect loaded from the record
-    r = CliRunner().invoke(app, ["compare", "--lake", str(lake), "--fit", str(ext),
+    # the extended fit is diagnosed with its effect loaded from the record (one day: the
+    # plug-in effect runs on the Python stepping model)
+    r = CliRunner().invoke(app, ["compare", "--lake", str(lake), "--fit", str(ext), "--days", day,
                                  "--out", str(tmp_path / "c.json")])
     assert r.exit_code == 0, (r.output, r.exception)
     # a changed file is refused, naming both hashes
