@@ -53,23 +53,25 @@ fixtures compute on every worker that runs one of the tests. The other modules' 
 are spread one by one (their fixtures are cheap or come from :func:`shared_fleet`)."""
 
 COST_S = {
-    "test_pipeline_dvc.py": 170.0, "test_diagnose_testbench.py": 68.0, "test_diagnose.py": 61.0,
-    "test_report.py": 60.0, "test_diagnose_explain.py": 45.0, "test_rebuild_exact.py": 35.0,
-    "test_lake_faults.py": 33.0, "test_pipeline_loop.py": 20.0,
-    "test_diagnose_fouling_testbench.py": 20.0, "test_diagnose_cli.py": 16.0,
-    "test_lake_ingest.py": 12.0, "test_diagnose_everywhere.py": 10.0,
-    "test_report_browser.py": 8.0, "test_decode.py": 8.0, "test_powertrain_fits.py": 8.0,
-    "test_cabin_testbench.py": 6.0, "test_chapter5.py": 6.0, "test_import_decode.py": 5.0,
-    "test_compressor_nn.py": 5.0, "test_sim_trip.py": 4.0, "test_testbench.py": 3.0,
-    "test_cabin_fit.py": 3.0, "test_powertrain_testbench.py": 3.0, "test_heater_core_fit.py": 2.0,
+    "test_pipeline_dvc.py": 201.0, "test_diagnose_testbench.py": 123.0, "test_diagnose.py": 85.0,
+    "test_report.py": 58.0, "test_sim_kernel.py": 52.0, "test_diagnose_explain.py": 45.0,
+    "test_lake_faults.py": 33.0, "test_pipeline_loop.py": 29.0, "test_rebuild_exact.py": 22.0,
+    "test_diagnose_fouling_testbench.py": 21.0, "test_report_browser.py": 13.0,
+    "test_diagnose_cli.py": 13.0, "test_lake_ingest.py": 12.0, "test_chapter5.py": 10.0,
+    "test_compressor_nn.py": 10.0, "test_powertrain_fits.py": 9.0, "test_bad_input.py": 9.0,
+    "test_decode.py": 8.0, "test_damaged_days.py": 8.0, "test_cabin_fit.py": 7.0,
+    "test_diagnose_everywhere.py": 6.0, "test_sim_trip.py": 6.0, "test_testbench.py": 5.0,
+    "test_cabin_testbench.py": 5.0, "test_explain.py": 4.0, "test_powertrain_testbench.py": 3.0,
+    "test_heater_core_fit.py": 2.0,
 }
-"""Cost of each heavy module [s] on a quiet machine: the sum of its tests' durations in
-the ``-n 2 --durations=60`` run of 2026-12-16 21:45 (warm fleet cache, load < 2), less
-what the speed-ups since then removed (the DVC pipeline test 343 -> ~170 s). The run
-starts with the costliest so that neither worker is left with a long test at the end
-(longest-first list scheduling); the single DVC pipeline test is the longest. Modules not
-listed count 0 s and keep their collection order. ``THERMID_TEST_CPU_LOG`` (below)
-measures them again."""
+"""Cost of each heavy module [s]: its tests' CPU seconds (set-up, call, tear-down, their
+waited-for subprocesses) in the ``THERMID_TEST_CPU_LOG`` of the ``-n 2`` run of
+2026-12-16 22:57 (load 8 -> 3). Work in forkserver children is not counted there, so
+``test_lake_faults.py`` (its kills) and ``test_decode.py`` (real files, absent in that
+run) keep their wall seconds of the 21:45 run. The run starts with the costliest so that
+neither worker is left with a long test at the end (longest-first list scheduling); the
+single DVC pipeline test is the longest. Modules not listed count 0 s and keep their
+collection order."""
 
 
 def pytest_collection_modifyitems(config, items):
