@@ -29,32 +29,49 @@ def shared_fleet():
 
 
 GROUPED = {
-    # module: its module-scoped fixtures that compute (not cached), so its tests share a worker
+    # module: its module- or session-scoped fixtures that compute (not cached), so its tests
+    # share a worker
     "test_compressor_nn.py": "the LM and Adam network trainings",
+    "test_damaged_days.py": "the good lake",
     "test_diagnose_cli.py": "the cabin fit",
+    "test_diagnose_everywhere.py": "the days, fits and diagnoses of every model",
+    "test_diagnose_explain.py": "the rich-truth defrost lake, its fit and diagnosis",
+    "test_import_decode.py": "the logger trip",
+    "test_lake_faults.py": "the fault-injection world (days and reference lakes)",
+    "test_lake_ingest.py": "the two days",
     "test_powertrain_fits.py": "the simulated coolant, catalyst, drive and hot days",
     "test_powertrain_testbench.py": "the coolant, catalyst and heater fits",
+    "test_rebuild_exact.py": "the lake and the fits the tests share (written beside it)",
     "test_report.py": "the synthetic project and its two reports",
     "test_report_browser.py": "the synthetic project and its report",
+    "test_sim_trip.py": "the cold trip",
+    "test_vehicles.py": "the BEV lake",
+    "test_writers.py": "the written days",
 }
 """Modules whose tests run on one xdist worker (``--dist loadgroup``): their module
 fixtures compute on every worker that runs one of the tests. The other modules' tests
 are spread one by one (their fixtures are cheap or come from :func:`shared_fleet`)."""
 
 COST_S = {
-    "test_pipeline_dvc.py": 1549.0, "test_diagnose_testbench.py": 764.0,
-    "test_cabin_testbench.py": 203.0, "test_diagnose.py": 202.0,
-    "test_diagnose_fouling_testbench.py": 186.0, "test_sim_trip.py": 148.0,
-    "test_powertrain_testbench.py": 142.0, "test_report.py": 122.0,
-    "test_lake_ingest.py": 111.0, "test_diagnose_cli.py": 89.0, "test_testbench.py": 80.0,
-    "test_sim_kernel.py": 38.0, "test_powertrain_fits.py": 36.0, "test_heater_core_fit.py": 35.0,
-    "test_cabin_fit.py": 27.0, "test_can_readers.py": 12.0,
+    "test_pipeline_dvc.py": 201.0, "test_diagnose_testbench.py": 123.0, "test_diagnose.py": 85.0,
+    "test_report.py": 58.0, "test_sim_kernel.py": 52.0, "test_diagnose_explain.py": 45.0,
+    "test_lake_faults.py": 33.0, "test_pipeline_loop.py": 29.0, "test_rebuild_exact.py": 22.0,
+    "test_diagnose_fouling_testbench.py": 21.0, "test_report_browser.py": 13.0,
+    "test_diagnose_cli.py": 13.0, "test_lake_ingest.py": 12.0, "test_chapter5.py": 10.0,
+    "test_compressor_nn.py": 10.0, "test_powertrain_fits.py": 9.0, "test_bad_input.py": 9.0,
+    "test_decode.py": 8.0, "test_damaged_days.py": 8.0, "test_cabin_fit.py": 7.0,
+    "test_diagnose_everywhere.py": 6.0, "test_sim_trip.py": 6.0, "test_testbench.py": 5.0,
+    "test_cabin_testbench.py": 5.0, "test_explain.py": 4.0, "test_powertrain_testbench.py": 3.0,
+    "test_heater_core_fit.py": 2.0,
 }
-"""Cost of each heavy module [s]: the wall time of its tests in the ``--durations=60``
-run of 2026-12-16 (``-n 2 --dist loadfile``, load average 8-14 on the 2 cores, so only
-the order matters). The run starts with the costliest so that neither worker is left
-with a long test at the end (longest-first list scheduling); the single DVC pipeline
-test is the longest. Modules not listed count 0 s and keep their collection order."""
+"""Cost of each heavy module [s]: its tests' CPU seconds (set-up, call, tear-down, their
+waited-for subprocesses) in the ``THERMID_TEST_CPU_LOG`` of the ``-n 2`` run of
+2026-12-16 22:57 (load 8 -> 3). Work in forkserver children is not counted there, so
+``test_lake_faults.py`` (its kills) and ``test_decode.py`` (real files, absent in that
+run) keep their wall seconds of the 21:45 run. The run starts with the costliest so that
+neither worker is left with a long test at the end (longest-first list scheduling); the
+single DVC pipeline test is the longest. Modules not listed count 0 s and keep their
+collection order."""
 
 
 def pytest_collection_modifyitems(config, items):
