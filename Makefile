@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 export DVC_NO_ANALYTICS := 1
 export PYTHONHASHSEED := 0
 
-.PHONY: demo test bench lint install clean-data
+.PHONY: demo test test-controls bench lint install clean-data
 
 $(BIN)/thermid: pyproject.toml
 	@command -v $(PY) >/dev/null 2>&1 || { echo "python3.11 not found; set PY=/path/to/python3.11"; exit 1; }
@@ -26,6 +26,11 @@ THERMID_TEST_CACHE ?= $(CURDIR)/.test-cache
 export THERMID_TEST_CACHE
 test: install
 	$(BIN)/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -p no:cacheprovider
+
+## test-controls: the long statistical controls too (the 20-set rich-truth control of the
+## out-of-library diagnosis, ~7 CPU min), -m stats
+test-controls: install
+	THERMID_LONG_CONTROLS=1 $(BIN)/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder -p no:cacheprovider -m stats
 
 ## bench: benchmark scripts (ratios against peers measured in the same run)
 bench: install

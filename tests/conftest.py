@@ -31,11 +31,17 @@ def shared_fleet():
 GROUPED = {
     # module: its module- or session-scoped fixtures that compute (not cached), so its tests
     # share a worker
+    "test_bev_cli.py": "the BEV logger fleet's CLI fits (clean and with infiltration hidden)",
     "test_compressor_nn.py": "the LM and Adam network trainings",
     "test_damaged_days.py": "the good lake",
     "test_diagnose_cli.py": "the cabin fit",
     "test_diagnose_everywhere.py": "the days, fits and diagnoses of every model",
     "test_diagnose_explain.py": "the rich-truth defrost lake, its fit and diagnosis",
+    "test_diagnose_out_of_library.py": "the rich-truth cases' fits, diagnoses and extensions",
+    "test_days.py": "the lake days",
+    "test_family_baselines.py": "the coolant and catalyst fits",
+    "test_report_diagnosis.py": "the real diagnosis of the diagnose_cli fleet",
+    "test_sky.py": "the overcast soaks and their fits",
     "test_import_decode.py": "the logger trip",
     "test_lake_faults.py": "the fault-injection world (days and reference lakes)",
     "test_lake_ingest.py": "the two days",
@@ -63,6 +69,9 @@ COST_S = {
     "test_diagnose_everywhere.py": 6.0, "test_sim_trip.py": 6.0, "test_testbench.py": 5.0,
     "test_cabin_testbench.py": 5.0, "test_explain.py": 4.0, "test_powertrain_testbench.py": 3.0,
     "test_heater_core_fit.py": 2.0,
+    # added after that run, from the branches' single-module runs under load (CPU estimates)
+    "test_diagnose_out_of_library.py": 150.0, "test_bev_cli.py": 90.0, "test_sky.py": 10.0,
+    "test_report_diagnosis.py": 10.0, "test_family_baselines.py": 4.0, "test_days.py": 3.0,
 }
 """Cost of each heavy module [s]: its tests' CPU seconds (set-up, call, tear-down, their
 waited-for subprocesses) in the ``THERMID_TEST_CPU_LOG`` of the ``-n 2`` run of

@@ -13,6 +13,7 @@ effect causes is the base fit's held-out squared error with it less without it.
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -227,8 +228,16 @@ CONTROL_TWO_ALARMS = (
     "mis-sized structure, not as alarms (docs/diagnosis.md)")
 
 
+LONG_CONTROLS = os.environ.get("THERMID_LONG_CONTROLS") == "1"
+"""The 20-set control fits and diagnoses 40 rich-truth days (about 7 CPU minutes quiet,
+more than the rest of ``make test`` can spare): it runs with ``THERMID_LONG_CONTROLS=1``
+(``make test-controls``)."""
+
+
 @pytest.mark.stats
 @pytest.mark.slow
+@pytest.mark.skipif(not LONG_CONTROLS, reason="20-set rich-truth control: make test-controls "
+                    "(THERMID_LONG_CONTROLS=1)")
 @pytest.mark.xfail(strict=True, reason=CONTROL_TWO_ALARMS)
 def test_control_nothing_hidden_at_most_one_false_alarm(control):
     """A false alarm names a missing effect or driver (library or data); a finding of the
