@@ -14,9 +14,6 @@ from thermid.sim.powertrain import (
     ENGINE_MAP_POWER_W,
     FUEL_DENSITY_KG_L,
     FUEL_LHV_J_KG,
-    VEHICLE_PARAMETERS,
-    VOLT_GEN2,
-    VehicleParams,
     aerodynamic_drag_N,
     battery_power_W,
     engine_efficiency,
@@ -26,12 +23,16 @@ from thermid.sim.powertrain import (
     rolling_resistance_N,
     soc_change,
     traction_power_W,
+    vehicle_params,
 )
+
+VOLT = vehicle_params("volt_gen2")
+"""The Volt's road-load and powertrain parameters, from its vehicle file."""
 
 
 def test_default_parameters():
-    p = VOLT_GEN2
-    assert VEHICLE_PARAMETERS["volt_gen2"] is p
+    p = VOLT
+    assert vehicle_params() is p and p.name == "volt_gen2"  # the default vehicle, read once
     assert p.test_mass_kg == 1755.0 and p.curb_mass_kg == 1607.0
     assert p.drag_area_m2 == pytest.approx(0.28 * 2.2)
     assert p.rolling_resistance_coeff == 0.0083
@@ -66,7 +67,7 @@ def test_road_load_at_100_kmh():
 
 
 def test_grade_and_inertia_terms():
-    m = VOLT_GEN2.test_mass_kg
+    m = VOLT.test_mass_kg
     f_flat = road_load_force_N(10.0, 0.0)
     f_up = road_load_force_N(10.0, 0.0, grade_rad=0.05)
     assert f_up - f_flat == pytest.approx(m * 9.80665 * np.sin(0.05), rel=1e-3)
@@ -99,7 +100,7 @@ def test_udds_energy_per_km_at_battery():
     kwh_per_km = pb.sum() * 1.0 / 3.6e6 / (c.distance_m / 1e3)
     assert 0.10 <= kwh_per_km <= 0.16
     # a usable window covers a plausible electric range on the UDDS
-    range_km = VOLT_GEN2.usable_energy_J / 3.6e6 / kwh_per_km
+    range_km = VOLT.usable_energy_J / 3.6e6 / kwh_per_km
     assert 80 <= range_km <= 140
 
 
@@ -138,7 +139,7 @@ def test_interp_helper_matches_numpy():
 
 
 def test_fuel_flow():
-    idle = VOLT_GEN2.idle_fuel_flow_kg_s
+    idle = VOLT.idle_fuel_flow_kg_s
     assert fuel_flow_kg_s(0.0) == pytest.approx(idle)
     assert fuel_flow_kg_s(-5e3) == pytest.approx(idle)
     assert fuel_flow_kg_s(30e3) == pytest.approx(30e3 / (0.375 * 43.42e6))
@@ -157,5 +158,5 @@ def test_fuel_flow():
 
 def test_soc_change():
     assert soc_change(18.4 * 3.6e6) == pytest.approx(1.0)
-    custom = VehicleParams(battery_capacity_kWh=10.0)
+    custom = replace(VOLT, battery_capacity_kWh=10.0)
     assert soc_change(3.6e6, custom) == pytest.approx(0.1)

@@ -193,18 +193,18 @@ def test_hot_trip_cools_without_heating():
 
 def test_trip_powertrain_comes_from_the_vehicle_file(tmp_path, monkeypatch):
     """TripConditions names its vehicle; the road load and powertrain are the
-    ``powertrain_parameters`` of that vehicle.yaml (equal to the dataclass defaults for the
-    Volt, so every result is unchanged); a vehicle file without the section is refused."""
-    from dataclasses import fields
+    ``powertrain_parameters`` of that vehicle.yaml (the dataclass has no defaults of its own);
+    a vehicle file without the section is refused."""
+    from dataclasses import fields, replace
 
     from thermid.errors import ConfigError
-    from thermid.sim.powertrain import VOLT_GEN2, VehicleParams, vehicle_params
+    from thermid.sim.powertrain import VehicleParams, vehicle_params
 
     cond = TripConditions()
-    assert cond.vehicle == "volt_gen2" and cond.powertrain() == vehicle_params("volt_gen2") == VOLT_GEN2
+    assert cond.vehicle == "volt_gen2" and cond.powertrain() == vehicle_params("volt_gen2")
     assert {f.name for f in fields(VehicleParams)} - {"name"} == set(
         vehicle_params("volt_gen2").__dict__) - {"name"}
-    own = VehicleParams(test_mass_kg=2000.0)
+    own = replace(vehicle_params("volt_gen2"), test_mass_kg=2000.0)
     heavy = trip_input_arrays(TripConditions(vehicle=own, duration_s=300.0))["traction_battery_power_W"]
     base = trip_input_arrays(TripConditions(duration_s=300.0))["traction_battery_power_W"]
     assert heavy.max() > base.max() * 1.05

@@ -66,12 +66,13 @@ ENGINE_MAP_POWER_W.setflags(write=False)
 ENGINE_MAP_EFFICIENCY.setflags(write=False)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class VehicleParams:
     """Longitudinal and powertrain parameters of one vehicle.
 
-    Defaults are the Chevrolet Volt Gen II (2016-2019) PHEV used in the thesis
-    (§2.1, MY2017).
+    Every value comes from a vehicle file's ``powertrain_parameters:`` section
+    (:func:`vehicle_params`); the figures quoted below are the Chevrolet Volt Gen II
+    (2016-2019) PHEV of the thesis (§2.1, MY2017, ``vehicles/volt_gen2/vehicle.yaml``).
 
     Attributes
     ----------
@@ -113,30 +114,30 @@ class VehicleParams:
     name : label of this parameter set
     """
 
-    test_mass_kg: float = 1755.0
-    curb_mass_kg: float = 1607.0
-    rotating_mass_factor: float = 1.03
-    drag_coefficient: float = 0.28
-    frontal_area_m2: float = 2.2
-    air_density_kg_m3: float = 1.2
-    rolling_resistance_coeff: float = 0.0083
-    rolling_resistance_speed_coeff_s_m: float = 4.0e-5
-    wheel_radius_m: float = 0.334
-    drivetrain_efficiency: float = 0.90
-    motor_inverter_efficiency: float = 0.90
-    regen_fraction: float = 0.6
-    max_regen_power_W: float = 60e3
-    battery_capacity_kWh: float = 18.4
-    battery_nominal_voltage_V: float = 350.0
-    soc_min: float = 0.15
-    soc_max: float = 0.91
-    aux_power_W: float = 300.0
-    engine_max_power_W: float = 75e3
-    engine_displacement_L: float = 1.5
-    idle_fuel_flow_kg_s: float = 1.2e-4
-    fuel_lhv_J_kg: float = FUEL_LHV_J_KG
-    fuel_density_kg_L: float = FUEL_DENSITY_KG_L
-    name: str = "volt_gen2"
+    test_mass_kg: float
+    curb_mass_kg: float
+    rotating_mass_factor: float
+    drag_coefficient: float
+    frontal_area_m2: float
+    air_density_kg_m3: float
+    rolling_resistance_coeff: float
+    rolling_resistance_speed_coeff_s_m: float
+    wheel_radius_m: float
+    drivetrain_efficiency: float
+    motor_inverter_efficiency: float
+    regen_fraction: float
+    max_regen_power_W: float
+    battery_capacity_kWh: float
+    battery_nominal_voltage_V: float
+    soc_min: float
+    soc_max: float
+    aux_power_W: float
+    engine_max_power_W: float
+    engine_displacement_L: float
+    idle_fuel_flow_kg_s: float
+    fuel_lhv_J_kg: float
+    fuel_density_kg_L: float
+    name: str = ""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -187,13 +188,9 @@ def vehicle_params(vehicle: str = DEFAULT_VEHICLE) -> VehicleParams:
     return VehicleParams(**pp.model_dump(), name=spec.name)
 
 
-VOLT_GEN2 = VehicleParams()
-"""The dataclass defaults: the Chevrolet Volt Gen II of ``vehicles/volt_gen2/vehicle.yaml``
-(equal to ``vehicle_params("volt_gen2")``, tests/test_sim_trip.py); trips take theirs from
-the vehicle file they name (:class:`thermid.sim.trip.TripConditions`)."""
-
-VEHICLE_PARAMETERS: dict[str, VehicleParams] = {"volt_gen2": VOLT_GEN2}
-"""The dataclass default sets by vehicle name; :func:`vehicle_params` reads a vehicle file."""
+def _params(params: VehicleParams | None) -> VehicleParams:
+    """``params``, or the default vehicle's (:func:`vehicle_params`) when ``None``."""
+    return vehicle_params() if params is None else params
 
 
 def interp(x: np.ndarray | float, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
@@ -219,7 +216,7 @@ def interp(x: np.ndarray | float, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
 # road load
 # --------------------------------------------------------------------------------------
 def aerodynamic_drag_N(
-    speed_m_s: np.ndarray | float, params: VehicleParams = VOLT_GEN2
+    speed_m_s: np.ndarray | float, params: VehicleParams | None = None
 ) -> np.ndarray:
     """Aerodynamic drag in still air, ``0.5 rho CdA v^2`` [N].
 
@@ -228,6 +225,7 @@ def aerodynamic_drag_N(
     speed_m_s : vehicle speed, >= 0 [m s^-1]
     params : vehicle parameters
     """
+    params = _params(params)
     v = np.asarray(speed_m_s, dtype=float)
     return 0.5 * params.air_density_kg_m3 * params.drag_area_m2 * v * v
 
@@ -235,7 +233,7 @@ def aerodynamic_drag_N(
 def rolling_resistance_N(
     speed_m_s: np.ndarray | float,
     grade_rad: np.ndarray | float = 0.0,
-    params: VehicleParams = VOLT_GEN2,
+    params: VehicleParams | None = None,
 ) -> np.ndarray:
     """Tyre rolling resistance, ``m g cos(grade) (c0 + c1 v)`` while moving, 0 at rest [N].
 
@@ -245,6 +243,7 @@ def rolling_resistance_N(
     grade_rad : road grade angle, positive uphill [rad]
     params : vehicle parameters
     """
+    params = _params(params)
     v = np.asarray(speed_m_s, dtype=float)
     crr = params.rolling_resistance_coeff + params.rolling_resistance_speed_coeff_s_m * v
     normal = params.test_mass_kg * GRAVITY_M_S2 * np.cos(grade_rad)
@@ -255,7 +254,7 @@ def road_load_force_N(
     speed_m_s: np.ndarray | float,
     accel_m_s2: np.ndarray | float,
     grade_rad: np.ndarray | float = 0.0,
-    params: VehicleParams = VOLT_GEN2,
+    params: VehicleParams | None = None,
 ) -> np.ndarray:
     """Tractive force the wheels must deliver (negative when braking is needed) [N].
 
@@ -278,6 +277,7 @@ def road_load_force_N(
     -------
     ndarray, broadcast shape of the inputs [N]
     """
+    params = _params(params)
     a = np.asarray(accel_m_s2, dtype=float)
     m = params.test_mass_kg
     return (
@@ -292,7 +292,7 @@ def traction_power_W(
     speed_m_s: np.ndarray | float,
     accel_m_s2: np.ndarray | float,
     grade_rad: np.ndarray | float = 0.0,
-    params: VehicleParams = VOLT_GEN2,
+    params: VehicleParams | None = None,
 ) -> np.ndarray:
     """Power at the wheels, ``F v``: positive driving, negative braking [W].
 
@@ -303,6 +303,7 @@ def traction_power_W(
     grade_rad : road grade angle, positive uphill [rad]
     params : vehicle parameters
     """
+    params = _params(params)
     v = np.asarray(speed_m_s, dtype=float)
     return road_load_force_N(v, accel_m_s2, grade_rad, params) * v
 
@@ -312,7 +313,7 @@ def traction_power_W(
 # --------------------------------------------------------------------------------------
 def battery_power_W(
     traction_W: np.ndarray | float,
-    params: VehicleParams = VOLT_GEN2,
+    params: VehicleParams | None = None,
     *,
     aux_W: np.ndarray | float | None = None,
 ) -> np.ndarray:
@@ -334,6 +335,7 @@ def battery_power_W(
     -------
     ndarray shaped like ``traction_W`` (broadcast with ``aux_W``) [W]
     """
+    params = _params(params)
     p = np.asarray(traction_W, dtype=float)
     eta = params.drivetrain_efficiency * params.motor_inverter_efficiency
     aux = params.aux_power_W if aux_W is None else np.asarray(aux_W, dtype=float)
@@ -342,7 +344,7 @@ def battery_power_W(
 
 
 def soc_change(
-    battery_energy_J: np.ndarray | float, params: VehicleParams = VOLT_GEN2
+    battery_energy_J: np.ndarray | float, params: VehicleParams | None = None
 ) -> np.ndarray:
     """State-of-charge drop for a battery energy drawn at nominal capacity [-].
 
@@ -351,13 +353,14 @@ def soc_change(
     battery_energy_J : energy taken from the battery (negative when charged) [J]
     params : vehicle parameters
     """
+    params = _params(params)
     return np.asarray(battery_energy_J, dtype=float) / (params.battery_capacity_kWh * 3.6e6)
 
 
 # --------------------------------------------------------------------------------------
 # engine
 # --------------------------------------------------------------------------------------
-def engine_efficiency(power_W: np.ndarray | float, params: VehicleParams = VOLT_GEN2) -> np.ndarray:
+def engine_efficiency(power_W: np.ndarray | float, params: VehicleParams | None = None) -> np.ndarray:
     """Brake thermal efficiency of the engine on its operating line at output ``power_W`` [-].
 
     Linear interpolation in (:data:`ENGINE_MAP_POWER_W`, :data:`ENGINE_MAP_EFFICIENCY`);
@@ -369,12 +372,13 @@ def engine_efficiency(power_W: np.ndarray | float, params: VehicleParams = VOLT_
     power_W : engine brake (shaft) power [W]
     params : vehicle parameters
     """
+    params = _params(params)
     return interp(power_W, ENGINE_MAP_POWER_W, ENGINE_MAP_EFFICIENCY)
 
 
 def fuel_flow_kg_s(
     engine_power_W: np.ndarray | float,
-    params: VehicleParams = VOLT_GEN2,
+    params: VehicleParams | None = None,
     *,
     engine_on: np.ndarray | bool | None = None,
 ) -> np.ndarray:
@@ -395,6 +399,7 @@ def fuel_flow_kg_s(
     -------
     ndarray shaped like ``engine_power_W`` (broadcast with ``engine_on``) [kg s^-1]
     """
+    params = _params(params)
     p = np.asarray(engine_power_W, dtype=float)
     eta = engine_efficiency(p, params)
     pos = p > 0.0

@@ -58,9 +58,9 @@ from thermid.sim.model import VehicleModel
 from thermid.sim.powertrain import (
     ENGINE_MAP_EFFICIENCY,
     ENGINE_MAP_POWER_W,
-    VOLT_GEN2,
     battery_power_W,
     traction_power_W,
+    vehicle_params,
 )
 from thermid.sim.solar import (
     cabin_solar_inputs,
@@ -222,7 +222,7 @@ def _cruise(speed_m_s: float, duration_s: float, ramp_s: float = 30.0) -> np.nda
 
 def _traction_W(v: np.ndarray) -> np.ndarray:
     a = np.gradient(v) if v.size > 1 else np.zeros_like(v)
-    return battery_power_W(traction_power_W(v, a, 0.0, VOLT_GEN2), VOLT_GEN2, aux_W=0.0)
+    return battery_power_W(traction_power_W(v, a, 0.0, vehicle_params()), vehicle_params(), aux_W=0.0)
 
 
 def _engine_for(p_trac_W: np.ndarray, engine_on: np.ndarray, model: VehicleModel) -> dict[str, np.ndarray]:
@@ -571,7 +571,7 @@ def coolant_cruise(
     eng = np.zeros(n)
     p_trac = _traction_W(v)
     presc = {**_prescribed_hvac_off(n), **_fresh_air(n, amb, fan_setting, fv, eng),
-             "hv_battery_current_A": p_trac / VOLT_GEN2.battery_nominal_voltage_V}
+             "hv_battery_current_A": p_trac / vehicle_params().battery_nominal_voltage_V}
     inputs = {"ambient_temp_degC": amb, "vehicle_speed_m_s": v, "occupants": np.full(n, float(occupants)),
               "traction_battery_power_W": p_trac, **_outdoor(start, n, site, heading_deg, cloud_factor, amb),
               **presc}
@@ -693,7 +693,7 @@ def catalyst(
               "traction_battery_power_W": p_trac, **_outdoor(start, n, site, heading_deg, cloud_factor, amb),
               **_prescribed_hvac_off(n),
               **{k: eng[k] for k in ("engine_on", "engine_speed_rpm", "fuel_rate_kg_s")},
-              "hv_battery_current_A": batt_W / VOLT_GEN2.battery_nominal_voltage_V}
+              "hv_battery_current_A": batt_W / vehicle_params().battery_nominal_voltage_V}
     name = f"catalyst_{_tag(ambient_degC)}_" + ("idle" if speed_kmh <= 0 else f"{_tag(speed_kmh)}kmh")
     return _run(
         scenario="catalyst", day_name=name, date=date, local_start="11:00:00", site=site,
