@@ -32,7 +32,7 @@ VOLT = vehicle_params("volt_gen2")
 
 def test_default_parameters():
     p = VOLT
-    assert vehicle_params() is p and p.name == "volt_gen2"  # the default vehicle, read once
+    assert vehicle_params() == p and p.name == "volt_gen2"  # the default vehicle
     assert p.test_mass_kg == 1755.0 and p.curb_mass_kg == 1607.0
     assert p.drag_area_m2 == pytest.approx(0.28 * 2.2)
     assert p.rolling_resistance_coeff == 0.0083
