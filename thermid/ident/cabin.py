@@ -93,6 +93,7 @@ from thermid.ident.validate import ValidationResult, leave_one_day_out
 from thermid.metrics import channel_metrics
 from thermid.sim.blower import BlowerCurve
 from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
+from thermid.sim.geometry import CabinGeometry, Surface
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.parameters import ParameterSet
 from thermid.sim.solar import UNKNOWN_CLOUD_NOTE
@@ -160,6 +161,10 @@ class ThermalMassFitter(Fitter):
         absorbs the overestimated long-wave loss on overcast days, said in the result's
         ``warnings``)
     blower : blower curve for days with the blower on (default curve if ``None``)
+    geometry : the vehicle's cabin surfaces (areas [m^2], tilts and azimuths [deg]) that
+        turn the logged GHI into the solar inputs (:func:`thermid.sim.geometry.geometry_of`
+        of a vehicle file; ``thermid fit cabin --vehicle`` passes it); default the default
+        vehicle's. Recorded by value in :meth:`settings` (only when given)
     supply_air : ``"measured"`` (default): the model's supply air is the measured
         ``supply_air_temp_degC``; ``"heater_core"``: while the heater core runs at
         capacity (cabin more than ``capacity_margin_K`` below the set-point) it is the
@@ -204,6 +209,7 @@ class ThermalMassFitter(Fitter):
         ua_core_nominal_W_K: float | None = None,
         coolant_mass_flow_kg_s: float | None = None,
         capacity_margin_K: float | None = None,
+        geometry: CabinGeometry | None = None,
         loss: str = "linear",
         f_scale: float = 1.0,
         ci_method: str = "ess",
@@ -228,6 +234,7 @@ class ThermalMassFitter(Fitter):
         self.ua_core_nominal_W_K = ua_core_nominal_W_K
         self.coolant_mass_flow_kg_s = coolant_mass_flow_kg_s
         self.capacity_margin_K = capacity_margin_K
+        self.geometry = geometry
         self.loss = loss
         self.f_scale = f_scale
         self.ci_method = ci_method
@@ -261,7 +268,8 @@ class ThermalMassFitter(Fitter):
             warnings.simplefilter("always")
             prob = cabin_day(frame, manifest, day_id=day_id, step_s=self.step_s,
                              outputs=(CABIN_OUTPUT,), blower=self.blower, sky_temp=sky,
-                             data_hash=data_hash, **self.supply_air_options())
+                             data_hash=data_hash, geometry=self.geometry,
+                             **self.supply_air_options())
         for w in caught:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         note = next((str(w.message) for w in caught if UNKNOWN_CLOUD_NOTE in str(w.message)),
@@ -370,6 +378,7 @@ class ThermalMassFitter(Fitter):
             **({} if self.blower is None else {"blower_curve": blower_curve_settings(self.blower)}),
             **({"bounds": {k: [float(lo), float(hi)] for k, (lo, hi) in sorted(self.bounds.items())}}
                if self.bounds else {}),
+            **({} if self.geometry is None else {"geometry": geometry_settings(self.geometry)}),
             **extra,
         }
 
@@ -471,6 +480,27 @@ def blower_from_settings(cab: Mapping[str, Any]) -> BlowerCurve | None:
     return BlowerCurve(tuple(float(x) for x in bc["fan_settings"]),
                        {k: tuple(float(x) for x in v) for k, v in bc["flows_m3_s"].items()},
                        source=str(bc.get("source", "fit")))
+
+
+def geometry_settings(geometry: CabinGeometry) -> dict[str, Any]:
+    """JSON-ready values of a cabin geometry (areas [m^2], tilt and azimuth offset [deg]
+    per surface), so that a fit rebuilds its solar inputs without the vehicle file."""
+    return {"shell_area_m2": float(geometry.shell_area_m2),
+            "interior_mass_area_m2": float(geometry.interior_mass_area_m2),
+            "surfaces": [{"name": x.name, "area_m2": float(x.area_m2), "tilt_deg": float(x.tilt_deg),
+                          "azimuth_offset_deg": float(x.azimuth_offset_deg), "glass": bool(x.glass)}
+                         for x in geometry.surfaces]}
+
+
+def geometry_from_settings(cab: Mapping[str, Any]) -> CabinGeometry | None:
+    """The cabin geometry a fit's cabin settings record (:func:`geometry_settings`);
+    ``None`` for a fit made with the default vehicle's."""
+    g = cab.get("geometry")
+    if not g:
+        return None
+    return CabinGeometry(float(g["shell_area_m2"]), float(g["interior_mass_area_m2"]), tuple(
+        Surface(str(x["name"]), float(x["area_m2"]), float(x["tilt_deg"]),
+                float(x["azimuth_offset_deg"]), bool(x["glass"])) for x in g["surfaces"]))
 
 
 def supply_air_settings(cab: Mapping[str, Any]) -> dict[str, Any]:
@@ -688,7 +718,7 @@ def validate_cabin(
         effects=tuple(cab.get("effects", CABIN_EFFECTS_DEFAULT)),
         blower=blower if blower is not None else blower_from_settings(cab),
         outdoor_sky_temp=str(cab.get("outdoor_sky_temp", "swinbank")),
-        **supply_air_settings(cab))
+        geometry=geometry_from_settings(cab), **supply_air_settings(cab))
     scen: dict[str, str] = {}
     if problems is None:
         keys = parse_days(days)

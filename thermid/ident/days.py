@@ -58,6 +58,7 @@ from thermid.ident.sim_problem import (
     measured_outputs,
 )
 from thermid.sim.blower import BlowerCurve
+from thermid.sim.geometry import CabinGeometry
 from thermid.sim.layout import INPUT_NAMES
 
 COOLANT_OUTPUT = "coolant_temp_degC"
@@ -210,6 +211,7 @@ def cabin_day(
     ua_core_nominal_W_K: float | None = None,
     coolant_mass_flow_kg_s: float | None = None,
     capacity_margin_K: float | None = None,
+    geometry: CabinGeometry | None = None,
 ) -> DayProblem:
     """The cabin problem of a day on a ``step_s`` grid (§4.1).
 
@@ -229,11 +231,14 @@ def cabin_day(
     step_s : fit step [s]
     outputs : measured channel names
     blower : blower curve for the supply mass flow (default curve if ``None``)
-    sky_temp : ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
+    sky_temp : ``"cloud"``, ``"swinbank"`` (outdoors) or ``"ambient"`` (indoors)
+        (:data:`~thermid.ident.sim_problem.SKY_TEMP_MODES`)
     data_hash : default the day's hash, else the sha256 of the table
         (:func:`~thermid.ident.sim_problem.frame_hash`)
     supply_air, ua_core_nominal_W_K, coolant_mass_flow_kg_s, capacity_margin_K : the
         supply-air source (:func:`~thermid.ident.sim_problem.day_inputs`)
+    geometry : the vehicle's cabin surfaces for the solar inputs; default the default
+        vehicle's (:func:`~thermid.ident.sim_problem.day_inputs`)
     """
     d = _day_of(day, manifest, day_id)
     frame, m = d.frame, manifest_dict(d.manifest)
@@ -242,7 +247,7 @@ def cabin_day(
                           day_id=d.day_id, supply_air=supply_air,
                           ua_core_nominal_W_K=ua_core_nominal_W_K,
                           coolant_mass_flow_kg_s=coolant_mass_flow_kg_s,
-                          capacity_margin_K=capacity_margin_K)
+                          capacity_margin_K=capacity_margin_K, geometry=geometry)
     y = measured_outputs(frame, names, step_s=step_s)
     logged = grid_channels(frame, step_s, exclude=names + CABIN_SENSOR_CHANNELS)
     logged = logged[[c for c in logged.columns if c not in u]]

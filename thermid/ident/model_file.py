@@ -57,6 +57,7 @@ from thermid.ident.results import FitResult
 from thermid.pipelines.lake import list_days, read_day_report
 from thermid.sim.builtin_effects import CABIN_EFFECTS_DEFAULT
 from thermid.sim.effects import load_effect_file
+from thermid.sim.geometry import geometry_of
 from thermid.sim.model import vehicle_effects
 from thermid.vehicles.spec import VehicleSpec, load_vehicle
 
@@ -368,10 +369,12 @@ def vehicle_fitter_keywords(spec: VehicleSpec) -> dict[str, Any]:
     vehicle: its cabin effects (heat paths by heater architecture,
     :func:`thermid.sim.model.vehicle_effects`), its fixed values (geometry areas, loads and
     priors, :meth:`VehicleSpec.parameter_values`, also the start values of the free ones),
-    its bounds (:func:`vehicle_bounds`) and its default free set (:func:`vehicle_free`)."""
+    its bounds (:func:`vehicle_bounds`), its default free set (:func:`vehicle_free`) and
+    its cabin surfaces for the solar inputs (:func:`thermid.sim.geometry.geometry_of`)."""
     return {"effects": vehicle_effects(spec, cabin_only=True), "free": vehicle_free(spec),
             "fixed_values": dict(spec.parameter_values()),
-            "bounds": vehicle_bounds(spec) or None, "sensor_lag": False}
+            "bounds": vehicle_bounds(spec) or None, "sensor_lag": False,
+            "geometry": geometry_of(spec)}
 
 
 def cabin_fitter_keywords(path: str | Path | None, *, free: Sequence[str] = (),
@@ -420,6 +423,7 @@ def cabin_fitter_keywords(path: str | Path | None, *, free: Sequence[str] = (),
             file_kw["bounds"] = {**(kw.get("bounds") or {}), **(file_kw.get("bounds") or {})} or None
             if not file_kw["free"]:
                 file_kw["free"] = kw["free"]
+            file_kw["geometry"] = kw["geometry"]  # the car's surfaces whatever the model
         kw = file_kw
     if free:
         kw["free"] = tuple(free)

@@ -110,7 +110,7 @@ from thermid.sim.blower import (
     blower_pct_to_setting,
     default_blower_curve,
 )
-from thermid.sim.geometry import CP_AIR_J_KG_K
+from thermid.sim.geometry import CP_AIR_J_KG_K, CabinGeometry
 from thermid.sim.heater_core import heater_core
 from thermid.sim.layout import ALL_PARAMETERS, INPUT_NAMES
 from thermid.sim.parameters import Parameter
@@ -398,6 +398,7 @@ def day_inputs(
     ua_core_nominal_W_K: float | None = None,
     coolant_mass_flow_kg_s: float | None = None,
     capacity_margin_K: float | None = None,
+    geometry: CabinGeometry | None = None,
 ) -> tuple[np.ndarray, pd.DatetimeIndex | None, dict[str, np.ndarray]]:
     """Model inputs of a fused day on the fit grid (table in the module docstring).
 
@@ -423,6 +424,9 @@ def day_inputs(
         default the simulator's ``m_coolant_core_kg_s``
     capacity_margin_K : at-capacity margin below the set-point [K] (``"heater_core"``);
         default :data:`~thermid.ident.heater_core_fit.CAPACITY_MARGIN_K`
+    geometry : the vehicle's cabin surfaces for the solar inputs (areas [m^2], tilts and
+        azimuths [deg], :func:`thermid.sim.geometry.geometry_of` of its vehicle file);
+        default the default vehicle's
 
     Returns
     -------
@@ -548,7 +552,8 @@ def day_inputs(
         mid = time_utc + pd.to_timedelta(step_s / 2.0, unit="s")
         sol = cabin_solar_inputs(mid, np.clip(ghi, 0.0, None), float(site["latitude_deg"]),
                                  float(site["longitude_deg"]), float(m.get("heading_deg", 0.0) or 0.0),
-                                 alb, altitude_m=float(site.get("altitude_m", 0.0) or 0.0))
+                                 alb, geometry=geometry,
+                                 altitude_m=float(site.get("altitude_m", 0.0) or 0.0))
         u["solar_wall_W"] = sol["solar_wall_W"].to_numpy()
         u["solar_glass_W"] = sol["solar_glass_W"].to_numpy()
     else:

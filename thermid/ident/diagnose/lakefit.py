@@ -47,6 +47,7 @@ from thermid.ident.cabin import (
     ThermalMassFitter,
     blower_from_settings,
     day_sky_temp,
+    geometry_from_settings,
     supply_air_settings,
 )
 from thermid.ident.catalyst import CATALYST_EFFECTS, CATALYST_SENSOR_TAU_S
@@ -257,7 +258,8 @@ def fit_days(lake: str | Path, fit: FitResult | str | Path,
         step_s=float(cab.get("step_s", res.model_structure.get("step_s", 10.0))),
         n_sub=cab.get("n_sub"), effects=effects,
         vary_initial_states=bool(cab.get("vary_initial_states", False)),
-        blower=blower_from_settings(cab), **supply_air_settings(cab),
+        blower=blower_from_settings(cab), geometry=geometry_from_settings(cab),
+        **supply_air_settings(cab),
         outdoor_sky_temp=str(cab.get("outdoor_sky_temp", "swinbank")))
     days = read_days(lake, keys)
     probs = []
