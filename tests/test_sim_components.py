@@ -194,3 +194,11 @@ def test_effect_file_reload_and_no_shadowing(tmp_path):
     with pytest.raises(EffectError, match="already registered by thermid"):
         load_effect_file(g)
     assert get_effect("occupants").origin == "thermid"
+    h = tmp_path / "other" / "seat.py"  # another user file of the same name: the last one loaded
+    h.parent.mkdir()
+    h.write_text(f.read_text().replace("100.0", "150.0"))
+    load_effect_file(h)
+    assert get_effect("seat_heater_t").origin == str(h.resolve())
+    assert get_effect("seat_heater_t").parameters[0].value == 150.0
+    load_effect_file(f)
+    assert get_effect("seat_heater_t").origin == str(f.resolve())

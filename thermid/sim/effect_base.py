@@ -124,8 +124,12 @@ _CURRENT_ORIGIN = ["thermid"]  # origin given to effects registered right now (a
 def register_effect(obj: Effect | Callable[[], Effect]) -> Effect | Callable[[], Effect]:
     """Add an effect (or a zero-argument factory returning one) to the registry.
 
-    Usable as a decorator on a factory. Re-registering a name replaces the earlier entry
-    only if it comes from the same origin; a user effect cannot shadow a built-in.
+    Usable as a decorator on a factory. A user effect cannot shadow a built-in (nor a
+    built-in a user effect). A user effect file may replace an effect of the same name from
+    another user file: the file loaded last is the one in use (a fit records its plug-in
+    files by content hash and reloads them when it is rebuilt,
+    :mod:`thermid.ident.provenance`), so one process can diagnose two lakes whose
+    proposals share a name.
     """
     eff = obj() if callable(obj) and not isinstance(obj, Effect) else obj
     if not isinstance(eff, Effect):
@@ -133,7 +137,7 @@ def register_effect(obj: Effect | Callable[[], Effect]) -> Effect | Callable[[],
     if eff.origin == "thermid" and _CURRENT_ORIGIN[-1] != "thermid":
         object.__setattr__(eff, "origin", _CURRENT_ORIGIN[-1])
     old = _REGISTRY.get(eff.name)
-    if old is not None and old.origin != eff.origin:
+    if old is not None and old.origin != eff.origin and "thermid" in (old.origin, eff.origin):
         raise EffectError(
             f"effect {eff.name!r} already registered by {old.origin}; choose another name"
         )

@@ -71,11 +71,13 @@ def load_effect_file(path: str | Path) -> list[Effect]:
     digest = hashlib.sha256(str(p).encode() + p.read_bytes()).hexdigest()[:12]
     modname = f"thermid_user_effects_{digest}"
     if modname in sys.modules:  # same file, same content: already loaded
-        return [e for e in _REGISTRY.values() if e.origin == str(p)]
+        effs = list(getattr(sys.modules[modname], "_thermid_effects", ()))
+        for e in effs:  # in use again if another file of the same name was loaded since
+            _REGISTRY[e.name] = e
+        return effs
     # a changed file replaces the effects it registered before
     for name in [n for n, e in _REGISTRY.items() if e.origin == str(p)]:
         del _REGISTRY[name]
-    before = set(_REGISTRY)
     spec = importlib.util.spec_from_file_location(modname, p)
     if spec is None or spec.loader is None:
         raise EffectError(f"cannot import effect file {p}")
@@ -92,10 +94,12 @@ def load_effect_file(path: str | Path) -> list[Effect]:
         raise EffectError(f"effect file {p} failed to import: {exc!r}") from exc
     finally:
         _CURRENT_ORIGIN.pop()
-    new = [n for n in _REGISTRY if n not in before]
+    new = [e for e in _REGISTRY.values() if e.origin == str(p)]
     if not new:
+        sys.modules.pop(modname, None)
         raise EffectError(f"effect file {p} registered no effect (use @register_effect)")
-    return [_REGISTRY[n] for n in new]
+    module._thermid_effects = tuple(new)
+    return new
 
 
 __all__ = ["NODES", "Effect", "HeatFlowFn", "get_effect", "load_effect_file", "register_effect",
