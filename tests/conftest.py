@@ -8,6 +8,7 @@ the tests: the session fails at its end when a test changed it.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -15,6 +16,29 @@ from pathlib import Path
 
 import _fleets
 import pytest
+
+from thermid.ident.greybox import single_threaded_blas
+
+# One OpenBLAS thread in the test processes and their children (dvc stages, CLI and ingest
+# subprocesses, forkserver workers): two xdist workers on two cores leave no core for a
+# second BLAS thread, which then spins. Measured on this machine under load: the BEV CLI
+# diagnosis (test_bev_cli, its lstsq/QR calls) 32 s CPU with the default two threads and
+# 15 s with one; a tall lstsq + QR loop 17 s against 1.1 s. An OPENBLAS_NUM_THREADS given
+# by the caller is kept.
+_BLAS_THREADS_GIVEN = "OPENBLAS_NUM_THREADS" in os.environ
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+_SESSION = contextlib.ExitStack()
+
+
+def pytest_configure(config):
+    """Set this process's OpenBLAS to one thread: numpy is loaded (by a plugin) before
+    this file, too early for the variable above to reach it."""
+    if not _BLAS_THREADS_GIVEN:
+        _SESSION.enter_context(single_threaded_blas())
+
+
+def pytest_unconfigure(config):
+    _SESSION.close()
 
 
 @pytest.fixture(scope="session")

@@ -25,13 +25,15 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cantools
 import yaml
 
 from thermid.errors import ConfigError
 from thermid.vehicles.spec import find_vehicle_dir, vehicle_search_path
+
+if TYPE_CHECKING:
+    import cantools
 
 __all__ = ["vehicle_dir", "load_channel_map", "load_vehicle_dbc", "available_vehicles"]
 
@@ -111,6 +113,11 @@ def load_channel_map(model: str) -> dict[str, Any]:
 
 @lru_cache(maxsize=16)
 def _load_dbc_cached(path: str, mtime_ns: int) -> cantools.database.Database:
+    # deferred on purpose: cantools imports python-can, which imports asammdf and sympy
+    # (~0.8 s CPU), and every command that reads this package's vehicle files (fit,
+    # validate, diagnose, report) would pay it without decoding a CAN frame
+    import cantools
+
     return cantools.database.load_file(path, strict=True)
 
 
