@@ -54,21 +54,25 @@ def project(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def built(project):
+    """The project's report written twice: by the library, then by ``thermid report``
+    (same settings by default)."""
     root, results, lake = project
     out1, out2 = root / "a" / "report.html", root / "b" / "report.html"
     rep = write_report(out1, results, lake, root=root)
-    write_report(out2, results, lake, root=root)
-    return rep, out1, out2
+    r = CliRunner().invoke(app, ["report", "--results", str(results), "--lake", str(lake),
+                                 "--out", str(out2), "--root", str(root), "--no-progress"])
+    assert r.exit_code == 0, r.output
+    return rep, out1, out2, r.output
 
 
 def test_report_is_byte_identical_across_runs(built):
-    rep, out1, out2 = built
+    rep, out1, out2, _ = built
     assert out1.read_bytes() == out2.read_bytes()
     assert len(rep.figures) >= 13
 
 
 def test_every_image_is_inlined(built):
-    _, out1, _ = built
+    _, out1, _, _ = built
     html = out1.read_text(encoding="utf-8")
     srcs = re.findall(r"<img[^>]*\ssrc=\"([^\"]*)\"", html)
     assert srcs and all(s.startswith("data:image/svg+xml;base64,") for s in srcs)
@@ -77,7 +81,7 @@ def test_every_image_is_inlined(built):
 
 
 def test_every_figure_has_a_caption_naming_its_thesis_figure(built):
-    _, out1, _ = built
+    _, out1, _, _ = built
     html = out1.read_text(encoding="utf-8")
     figs = FIG_RE.findall(html)
     assert len(figs) >= 13
@@ -104,7 +108,7 @@ def test_figures_have_unit_labels_and_legends(project):
 
 
 def test_report_sections_and_numbers(built):
-    rep, out1, _ = built
+    rep, out1, _, _ = built
     html = out1.read_text(encoding="utf-8")
     for text in ("Summary against the thesis", "Provenance", "Data coverage",
                  "Table 4.1: cabin thermal masses", "Held-out days", "Diagnosis and lineage",
@@ -161,17 +165,14 @@ def test_dvc_lock_hash_ignores_the_report_stage(tmp_path):
     assert dvc_lock_hash(tmp_path) != h1
 
 
-def test_cli_report_and_metrics(tmp_path):
-    results, lake = make_project(tmp_path)
+def test_cli_report_and_metrics(built, project, tmp_path):
+    _, results, lake = project
     r = CliRunner().invoke(app, ["metrics", "--results", str(results), "--lake", str(lake),
                                  "--out", str(tmp_path / "m.json")])
     assert r.exit_code == 0, r.output
     assert "wrote" in r.output and (tmp_path / "m.json").is_file()
-    out = tmp_path / "rep" / "report.html"
-    r = CliRunner().invoke(app, ["report", "--results", str(results), "--lake", str(lake),
-                                 "--out", str(out), "--root", str(tmp_path), "--no-progress"])
-    assert r.exit_code == 0, r.output
-    assert f"wrote {out}" in r.output and "Fig. 4.12" in r.output
+    _, _, out, output = built  # the report written by ``thermid report``
+    assert f"wrote {out}" in output and "Fig. 4.12" in output
     assert out.read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
 
 
@@ -244,7 +245,7 @@ def _visible_text(html: str) -> str:
 
 
 def test_no_raw_json_in_the_visible_text(built):
-    _, out1, _ = built
+    _, out1, _, _ = built
     html = out1.read_text(encoding="utf-8")
     text = _visible_text(html)
     assert '{"' not in text and "[{" not in text and "{'" not in text
@@ -255,7 +256,7 @@ def test_no_raw_json_in_the_visible_text(built):
 
 
 def test_heldout_worst_first_and_fit_days_never_heldout(built, project):
-    _, out1, _ = built
+    _, out1, _, _ = built
     _, results, lake = project
     inp = load_inputs(results, lake)
     rows = heldout_index(inp)["cabin"]
@@ -330,7 +331,7 @@ def test_cli_report_takes_a_truth_folder(tmp_path):
 
 
 def test_diagnosis_section_pictures_and_tables(built):
-    _, out1, _ = built
+    _, out1, _, _ = built
     html = out1.read_text(encoding="utf-8")
     diag = html[html.index('<h2 id="diagnosis">'):html.index('<h2 id="chapter5">')]
     for key in ("diag-cabin-acf", "diag-cabin-ccf", "diag-cabin-heat-flow",
@@ -433,7 +434,7 @@ def test_fig_3_9_points_and_fig_3_10_verdict(project, tmp_path):
 
 
 def test_page_never_needs_more_than_its_width(built):
-    _, out1, _ = built
+    _, out1, _, _ = built
     html = out1.read_text(encoding="utf-8")
     css = html[html.index("<style>"):html.index("</style>")]
     assert re.search(r"table \{[^}]*display: block;[^}]*overflow-x: auto;", css)
