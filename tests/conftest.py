@@ -83,27 +83,28 @@ fixtures compute on every worker that runs one of the tests. The other modules' 
 are spread one by one (their fixtures are cheap or come from :func:`shared_fleet`)."""
 
 COST_S = {
-    "test_pipeline_dvc.py": 201.0, "test_diagnose_testbench.py": 123.0, "test_diagnose.py": 85.0,
-    "test_report.py": 58.0, "test_sim_kernel.py": 52.0, "test_diagnose_explain.py": 45.0,
-    "test_lake_faults.py": 33.0, "test_pipeline_loop.py": 29.0, "test_rebuild_exact.py": 22.0,
-    "test_diagnose_fouling_testbench.py": 21.0, "test_report_browser.py": 13.0,
-    "test_diagnose_cli.py": 13.0, "test_lake_ingest.py": 12.0, "test_chapter5.py": 10.0,
-    "test_compressor_nn.py": 10.0, "test_powertrain_fits.py": 9.0, "test_bad_input.py": 9.0,
-    "test_decode.py": 8.0, "test_damaged_days.py": 8.0, "test_cabin_fit.py": 7.0,
-    "test_diagnose_everywhere.py": 6.0, "test_sim_trip.py": 6.0, "test_testbench.py": 5.0,
-    "test_cabin_testbench.py": 5.0, "test_explain.py": 4.0, "test_powertrain_testbench.py": 3.0,
-    "test_heater_core_fit.py": 2.0,
-    # added after that run, from the branches' single-module runs under load (CPU estimates)
-    "test_diagnose_out_of_library.py": 150.0, "test_bev_cli.py": 90.0, "test_sky.py": 10.0,
-    "test_report_diagnosis.py": 10.0, "test_family_baselines.py": 4.0, "test_days.py": 3.0,
+    "test_pipeline_dvc.py": 149.0, "test_diagnose_out_of_library.py": 96.0,
+    "test_diagnose_testbench.py": 77.0, "test_diagnose_explain.py": 69.0,
+    "test_diagnose.py": 53.0, "test_diagnose_fouling_testbench.py": 45.0, "test_report.py": 42.0,
+    "test_lake_faults.py": 33.0, "test_pipeline_loop.py": 27.0, "test_bev_cli.py": 24.0,
+    "test_rebuild_exact.py": 17.0, "test_lake_ingest.py": 13.0, "test_diagnose_cli.py": 11.0,
+    "test_diagnose_everywhere.py": 11.0, "test_damaged_days.py": 8.0, "test_chapter5.py": 8.0,
+    "test_compressor_nn.py": 8.0, "test_decode.py": 8.0, "test_powertrain_fits.py": 7.0,
+    "test_import_decode.py": 7.0, "test_cabin_testbench.py": 6.0, "test_cabin_fit.py": 6.0,
+    "test_bad_input.py": 6.0, "test_sim_trip.py": 5.0, "test_testbench.py": 4.0,
+    "test_explain.py": 3.0, "test_sim_kernel.py": 3.0, "test_fitter_contract.py": 3.0,
+    "test_report_diagnosis.py": 2.0, "test_sky.py": 2.0, "test_powertrain_testbench.py": 2.0,
+    "test_vehicles.py": 2.0, "test_greybox.py": 2.0, "test_thesis_case.py": 2.0,
+    "test_cli_start.py": 2.0,
 }
 """Cost of each heavy module [s]: its tests' CPU seconds (set-up, call, tear-down, their
-waited-for subprocesses) in the ``THERMID_TEST_CPU_LOG`` of the ``-n 2`` run of
-2026-12-16 22:57 (load 8 -> 3). Work in forkserver children is not counted there, so
-``test_lake_faults.py`` (its kills) and ``test_decode.py`` (real files, absent in that
-run) keep their wall seconds of the 21:45 run. The run starts with the costliest so that
-neither worker is left with a long test at the end (longest-first list scheduling); the
-single DVC pipeline test is the longest. Modules not listed count 0 s and keep their
+waited-for subprocesses) in the ``THERMID_TEST_CPU_LOG`` of the ``-n 2`` run of branch
+suitefast on 2026-12-24 (one OpenBLAS thread; load 8-10, fleets partly built in that run).
+Work in forkserver children is not counted there, so ``test_lake_faults.py`` (its kills)
+keeps its wall seconds of the 2026-12-16 21:45 run and ``test_decode.py`` (real files,
+absent beside that worktree) its earlier estimate. The run starts with the costliest so
+that neither worker is left with a long test at the end (longest-first list scheduling);
+the single DVC pipeline test is the longest. Modules not listed count 0 s and keep their
 collection order."""
 
 
