@@ -513,25 +513,67 @@ class VehicleModel:
             else:
                 pvals[n] = np.full(B, self.parameters[n].value)
         X = K.input_terms(U)  # the input-only terms, as the fast path uses them
+        u, fill_u, UE, jd = _stepping_inputs(U, extra_cols, B)
+        fill_d = fill_u[UE.shape[1]:]
+        # views of S: integrate_step writes S in place, so they follow the states
+        temps = {node: S[:, idx] for node, idx in NODE_STATE.items()}
+        col = {node: i for i, node in enumerate(NODES)}
+        for e in py_heat:  # the keys of u are the same at every step: check them once
+            missing = [c for c in e.inputs if c not in u]
+            if missing:
+                raise EffectError(f"effect {e.name} needs input channels {missing}; available: {sorted(u)}")
+        flows = [(e.name, e.heat_flow) for e in py_heat]
         for k in range(U.shape[0]):
             for j in range(n_sub):
                 K.controller_step(k, h, integrated, S, M, P, U, X, D, fan_grid, flow_off, flow_on, pw, eff)
                 if j == 0 and record:
                     OUT[:, k, :NS] = S
                     OUT[:, k, NS:] = D
-                temps = {node: S[:, idx] for node, idx in NODE_STATE.items()}
-                u = {name: np.full(B, U[k, i]) for name, i in IIDX.items()}
-                for i, name in enumerate(DERIVED_NAMES):
-                    u[name] = D[:, i].copy()
-                for name, v in extra_cols.items():
-                    u[name] = np.full(B, v[k])
+                # refilled at every sub-step: an effect that writes into its inputs changes
+                # nothing the next step sees, as with fresh arrays
+                fill_u[:UE.shape[1]] = UE[k][:, None]
+                fill_d[...] = D[:, jd].T
                 QX[:] = 0.0
-                for e in py_heat:
-                    for node, q in e.evaluate(pvals, temps, u).items():
-                        QX[:, NODES.index(node)] += np.broadcast_to(q, (B,))
+                for name, fn in flows:
+                    out = fn(pvals, temps, u)
+                    for node, q in out.items():
+                        if node not in col:
+                            raise EffectError(f"effect {name} returned heat for unknown nodes "
+                                              f"{sorted(set(out) - set(NODES))}")
+                        q = np.asarray(q, dtype=np.float64)
+                        QX[:, col[node]] += q if q.shape == (B,) else np.broadcast_to(q, (B,))
                 K.integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm, Y)
         Y[:, SUMMARY_NAMES.index("final_soc_frac")] = S[:, SIDX["soc_frac"]]
         Y[:, SUMMARY_NAMES.index("final_coolant_degC")] = S[:, SIDX["coolant_temp_degC"]]
+
+
+def _stepping_inputs(U: np.ndarray, extra: Mapping[str, np.ndarray],
+                     B: int) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
+    """The input mapping the numpy effects of the stepping path read, built once.
+
+    Its keys and order are those of a dict of the input channels (:data:`IIDX`), then the
+    derived signals (a derived signal replaces an input of its name), then the extra
+    columns; every value is a (B,) row of one buffer, so a step fills them all with two
+    array assignments instead of allocating one array per channel.
+
+    Returns ``(u, buffer, UE, jd)``: the mapping; the (n, B) buffer whose first
+    ``UE.shape[1]`` rows take ``UE[k]`` (the (T, n) table of the input and extra channels
+    at each sample) and whose other rows take ``D[:, jd].T`` (the derived signals D (B, ND)).
+    """
+    src: dict[str, tuple[int, int]] = {name: (0, i) for name, i in IIDX.items()}
+    src.update({name: (1, i) for i, name in enumerate(DERIVED_NAMES)})
+    src.update({name: (2, i) for i, name in enumerate(extra)})
+    columns = list(extra.values())
+    table = [n for n, (kind, _) in src.items() if kind != 1]
+    derived = [n for n, (kind, _) in src.items() if kind == 1]
+    UE = np.empty((U.shape[0], len(table)))
+    for c, n in enumerate(table):
+        kind, i = src[n]
+        UE[:, c] = U[:, i] if kind == 0 else columns[i]
+    jd = np.array([src[n][1] for n in derived], dtype=np.int64)
+    buffer = np.empty((len(table) + len(derived), B))
+    row = {n: r for r, n in enumerate(table + derived)}
+    return {n: buffer[row[n]] for n in src}, buffer, UE, jd
 
 
 def builtin_numpy_equivalent(name: str) -> Effect:
