@@ -235,28 +235,77 @@ class _Objective:
         self.n = start
         self.nfev = 0
         self.njev = 0
+        self.n_simulated = 0  # parameter sets simulated (cache misses), for the checks
+        # Per day: outputs of the parameter sets simulated last (their row's bytes -> the
+        # (T * n_out) outputs), so the Jacobian's base point, the final residuals and
+        # predictions are not simulated again. A member of a batch has the numbers of a
+        # simulation of it alone (both sim paths: tests/test_stepping_speed_paths.py).
+        # The sets of the call before are kept too: the final residuals are at the last
+        # accepted point, which a rejected trial step may have followed.
+        self._cache: list[dict[bytes, np.ndarray]] = [{} for _ in layout.problems]
+        self._previous: list[dict[bytes, np.ndarray]] = [{} for _ in layout.problems]
+        # A day whose batch costs about as much as one parameter set (the numpy stepping
+        # path, ``batch_cheap``) simulates the Jacobian's sets with every residual
+        # evaluation: the Jacobian least_squares asks for next, at an accepted step, is
+        # then read from the cache.
+        self._speculate = [bool(getattr(p, "batch_cheap", False)) for p in layout.problems]
+
+    def _outputs(self, d: int, X: np.ndarray) -> np.ndarray:
+        """(B, T * n_out) outputs of day ``d`` for its parameter columns ``X`` (B, m),
+        simulating only the rows not in the cache, in one batch."""
+        cache, previous = self._cache[d], self._previous[d]
+        keys = [row.tobytes() for row in X]
+        known = {k: cache.get(k, previous.get(k)) for k in keys}
+        todo = [i for i, k in enumerate(keys) if known[k] is None]
+        if todo:
+            prob = self.L.problems[d]
+            out = np.asarray(prob.simulate(self.L.day_params(d, X[todo])), dtype=np.float64)
+            t, n_out = prob.measured.shape
+            if out.shape != (len(todo), t, n_out):
+                raise FitError(
+                    f"{prob.day_id}: simulate returned shape {out.shape}, expected "
+                    f"({len(todo)}, {t}, {n_out})"
+                )
+            self.n_simulated += len(todo)
+            known.update({keys[i]: row for i, row in zip(todo, out.reshape(len(todo), -1), strict=True)})
+            self._previous[d], self._cache[d] = cache, known
+        return np.stack([known[k] for k in keys])
 
     def _simulate(self, d: int, X: np.ndarray) -> np.ndarray:
-        prob = self.L.problems[d]
-        out = np.asarray(prob.simulate(self.L.day_params(d, X)), dtype=np.float64)
-        t, n_out = prob.measured.shape
-        if out.shape != (X.shape[0], t, n_out):
-            raise FitError(
-                f"{prob.day_id}: simulate returned shape {out.shape}, expected "
-                f"({X.shape[0]}, {t}, {n_out})"
-            )
-        return out.reshape(X.shape[0], -1)[:, self.valid[d]]
+        return self._outputs(d, X)[:, self.valid[d]]
 
-    def residuals_x(self, x: np.ndarray) -> np.ndarray:
+    def predict(self, d: int, x: np.ndarray) -> np.ndarray:
+        """Free-run outputs (T, n_out) of day ``d`` at the parameters ``x`` [their units]."""
+        return self._outputs(d, x[self.L.day_cols[d]][None, :])[0].reshape(self.L.problems[d].measured.shape)
+
+    def _jac_points(self, d: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The forward-difference parameter sets of day ``d`` at ``x``: ``X`` (m + 1, m),
+        row 0 the point itself, row i + 1 column i moved by ``h[i]`` (inward at an upper
+        bound; steps exactly representable)."""
+        L = self.L
+        cols = L.day_cols[d]
+        xd = x[cols]
+        m = xd.size
+        h = self.diff_step * np.maximum(np.abs(xd), L.scale[cols])
+        up = xd + h > L.ub[cols]
+        h = np.where(up, -h, h)
+        X = np.repeat(xd[None, :], m + 1, axis=0)
+        X[np.arange(1, m + 1), np.arange(m)] += h
+        return X, X[np.arange(1, m + 1), np.arange(m)] - xd
+
+    def residuals_x(self, x: np.ndarray, *, speculate: bool = False) -> np.ndarray:
         r = np.empty(self.n)
         for d, cols in enumerate(self.L.day_cols):
-            sim = self._simulate(d, x[cols][None, :])[0]
+            if speculate and self._speculate[d] and cols.size:
+                sim = self._simulate(d, self._jac_points(d, x)[0])[0]
+            else:
+                sim = self._simulate(d, x[cols][None, :])[0]
             r[self.rows[d]] = (sim - self.y[d]) * self.w[d]
         return r
 
     def fun(self, z: np.ndarray) -> np.ndarray:
         self.nfev += 1
-        r = self.residuals_x(z * self.L.scale)
+        r = self.residuals_x(z * self.L.scale, speculate=True)
         bad = ~np.isfinite(r)
         if bad.any():
             if self.nfev == 1:
@@ -272,16 +321,9 @@ class _Objective:
         L = self.L
         J = np.zeros((self.n, L.n_free))
         for d, cols in enumerate(L.day_cols):
-            xd = x[cols]
-            m = xd.size
-            if m == 0:
+            if cols.size == 0:
                 continue
-            h = self.diff_step * np.maximum(np.abs(xd), L.scale[cols])
-            up = xd + h > L.ub[cols]
-            h = np.where(up, -h, h)
-            X = np.repeat(xd[None, :], m + 1, axis=0)
-            X[np.arange(1, m + 1), np.arange(m)] += h
-            h = X[np.arange(1, m + 1), np.arange(m)] - xd  # exactly representable steps
+            X, h = self._jac_points(d, x)
             sim = self._simulate(d, X)
             D = (sim[1:] - sim[0]) / h[:, None]
             J[self.rows[d], cols] = D.T * self.w[d][:, None]
@@ -587,7 +629,7 @@ class GreyBoxFitter:
         row_factor = np.empty(n)
         n_eff_total, rhos = 0.0, []
         for d, prob in enumerate(problems):
-            pred = np.asarray(prob.simulate(L.day_params(d, x[L.day_cols[d]][None, :])))[0]
+            pred = obj.predict(d, x)
             preds[prob.day_id] = pred
             e = pred - prob.measured
             resid[prob.day_id] = e

@@ -251,6 +251,14 @@ class DayReplay:
 
     # ------------------------------------------------------------------ the day's data
     @property
+    def batch_cheap(self) -> bool:
+        """Whether a batch of parameter sets costs about as much as one: on the numpy
+        stepping path (a plug-in effect) the per-step work is shared by the members, so
+        the fit engine simulates the Jacobian's sets with each residual evaluation
+        (:class:`~thermid.ident.greybox.GreyBoxFitter`)."""
+        return self._numpy_path or bool(self.model.python_effects)
+
+    @property
     def day_id(self) -> str:
         """The day id of the problem."""
         return self.problem.day_id
