@@ -8,7 +8,10 @@ states) get one copy per day, named ``"<name>@<day_id>"`` in the result.
 
 The Jacobian is a forward finite difference computed as ONE batched ``simulate`` call per
 day (batch of ``1 + n_shared_free + n_day_free`` parameter sets; per-day columns of
-other days are zero) and handed to ``scipy.optimize.least_squares(method="trf")``.
+other days are zero) and handed to ``scipy.optimize.least_squares(method="trf")``. Sets
+simulated by the call before are not simulated again (the base point, usually just
+evaluated as a residual); a day on the numpy stepping path (``batch_cheap``), where a
+batch costs about one set, simulates the whole batch with each residual evaluation.
 
 Uncertainty: ``cov = s^2 (J^T J)^-1`` corrected for autocorrelated residuals, either by
 the effective sample size of an AR(1) fit to the residuals (``ci_method="ess"``), or by
