@@ -188,3 +188,49 @@ def test_keep_warm_off_is_the_default_and_changes_nothing():
     b = simulate_trip(cond, params={"engine_keep_warm_mode": 0.0}).table
     assert ALL_PARAMETERS["engine_keep_warm_mode"].value == 0.0
     assert a.equals(b)
+
+
+def _cli_energy(tmp_path, name: str, *extra: str) -> tuple[dict, str]:
+    """``thermid simulate`` on the Table 5.3 conditions (22 degC, warmed-up vehicle, SOC 0.91,
+    7,800 s) with ``extra`` options: energy.json's figures and the printed line."""
+    args = ["simulate", "--ambient-c", "22", "--warm-start", "--soc", "0.91", "--duration-s", "7800",
+            "--out", str(tmp_path / name), *extra]
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 0, r.output
+    return json.loads((tmp_path / name / "energy.json").read_text())["energy"], r.output
+
+
+@pytest.mark.parametrize("row, option", [(0, "coolant"), (1, "catalyst"), (2, "pre-cs")])
+def test_cli_keep_warm_reports_the_table_5_3_figures(tmp_path, table_5_3_doc, row, option):
+    """``thermid simulate --keep-warm`` runs the Table 5.3 case the API runs: fuel, total
+    energy [MJ] and engine-on events of the API's row, printed with the command's name."""
+    ref = table_5_3_doc["rows"][row]
+    e, out = _cli_energy(tmp_path, option, "--keep-warm", option)
+    assert e["fuel_MJ"] == pytest.approx(ref["fuel_MJ"], rel=1e-12)
+    assert e["total_MJ"] == pytest.approx(ref["total_MJ"], rel=1e-12)
+    assert e["engine_on_events"] == ref["engine_on_events"]
+    assert f"{ref['engine_on_events']} engine-on events (keep-warm {option})" in out
+    assert f"fuel {ref['fuel_MJ']:.2f} MJ" in out
+
+
+def test_cli_keep_warm_thresholds_and_default_off(tmp_path, table_5_3_doc):
+    """Without ``--keep-warm`` the §3.4 rules act alone (the API's trip without the command:
+    no engine start in charge-depleting operation at 22 degC, fewer events than the coolant
+    rule); ``--keep-warm-off-c`` [degC] reaches the kernel's ``T_keep_warm_off_degC``; an
+    unknown command is refused with the choices."""
+    from thermid.sim.chapter5 import TABLE_5_3_CONDITIONS
+
+    off, out = _cli_energy(tmp_path, "off")
+    api = simulate_trip(TABLE_5_3_CONDITIONS).energy
+    assert off["fuel_MJ"] == pytest.approx(api["fuel_MJ"], rel=1e-12)
+    assert off["engine_on_events"] == api["engine_on_events"] < table_5_3_doc["rows"][0]["engine_on_events"]
+    assert "(keep-warm off)" in out
+    e60, _ = _cli_energy(tmp_path, "c60", "--keep-warm", "coolant", "--keep-warm-off-c", "60")
+    ref60 = simulate_trip(TABLE_5_3_CONDITIONS, params={"engine_keep_warm_mode": 1.0,
+                                                         "T_keep_warm_off_degC": 60.0}).energy
+    assert e60["fuel_MJ"] == pytest.approx(ref60["fuel_MJ"], rel=1e-12)
+    assert e60["engine_on_events"] == ref60["engine_on_events"]
+    assert e60["fuel_MJ"] != pytest.approx(table_5_3_doc["rows"][0]["fuel_MJ"], rel=1e-6)
+    r = CliRunner().invoke(app, ["simulate", "--keep-warm", "engine", "--out", str(tmp_path / "bad")])
+    assert r.exit_code == 2
+    assert "'engine' is not one of 'off', 'coolant', 'catalyst', 'pre-cs'" in " ".join(r.output.split())

@@ -2,9 +2,23 @@
 
 from __future__ import annotations
 
+from enum import StrEnum
 from pathlib import Path
 
 import typer
+
+
+class KeepWarm(StrEnum):
+    """§5.2 engine keep-warm command (``engine_keep_warm_mode``, :data:`thermid.sim.layout.KEEP_WARM_MODE_NAMES`)."""
+
+    off = "off"
+    coolant = "coolant"
+    catalyst = "catalyst"
+    pre_cs = "pre-cs"
+
+
+KEEP_WARM_MODE = {KeepWarm.off: 0.0, KeepWarm.coolant: 1.0, KeepWarm.catalyst: 2.0, KeepWarm.pre_cs: 3.0}
+"""CLI value -> ``engine_keep_warm_mode`` (the kernel's KEEP_WARM_OFF ... KEEP_WARM_PRE_CS)."""
 
 
 def register(app: typer.Typer) -> None:
@@ -27,6 +41,25 @@ def register(app: typer.Typer) -> None:
         p1: float = typer.Option(65.0, help="P1: coolant temperature, engine off [degC]"),
         p2: float = typer.Option(52.0, help="P2: heater supplements below [degC]"),
         p3: float = typer.Option(49.0, help="P3: engine restart [degC]"),
+        keep_warm: KeepWarm = typer.Option(
+            KeepWarm.off, "--keep-warm", case_sensitive=False,
+            help="§5.2 engine keep-warm command (charge-depleting, vehicle on, any ambient): off (the §3.4 rules "
+                 "alone); coolant (engine on when the coolant comes down to the cold-start threshold + band, until "
+                 "--keep-warm-off-c; Table 5.3 Baseline); catalyst (one run once SOC <= soc_cs + window while the "
+                 "catalyst is below light-off, until light-off + band; Table 5.3 Improved); pre-cs (one run in that "
+                 "window until the coolant is band above the cold-start threshold)"),
+        keep_warm_off_c: float | None = typer.Option(
+            None, "--keep-warm-off-c",
+            help="coolant temperature ending a coolant keep-warm run [degC] (default: the model's "
+                 "T_keep_warm_off_degC, 65)"),
+        keep_warm_band_k: float | None = typer.Option(
+            None, "--keep-warm-band-k",
+            help="keep-warm margin [K]: above the cold-start threshold (coolant start, pre-cs end), above "
+                 "light-off (catalyst end) (default: the model's keep_warm_band_K, 2)"),
+        keep_warm_soc_window: float | None = typer.Option(
+            None, "--keep-warm-soc-window",
+            help="catalyst and pre-cs: the run may start once SOC <= soc_cs + this [-] (default: the model's "
+                 "soc_keep_warm_window, 0.02)"),
         start_utc: str = typer.Option("2026-01-15T14:00:00Z", help="trip start, UTC"),
         out: Path = typer.Option(Path("runs/trip"), help="output folder"),
     ) -> None:
@@ -43,13 +76,18 @@ def register(app: typer.Typer) -> None:
             occupants=occupants, setpoint_degC=setpoint_c, initial_soc=soc, warm_start=warm_start,
             warm_powertrain=warm_powertrain, duration_s=duration_s or None, start_utc=start_utc,
         )
-        res = simulate_trip(cond, params={"P1_degC": p1, "P2_degC": p2, "P3_degC": p3})
+        params = {"P1_degC": p1, "P2_degC": p2, "P3_degC": p3, "engine_keep_warm_mode": KEEP_WARM_MODE[keep_warm]}
+        given = {"T_keep_warm_off_degC": keep_warm_off_c, "keep_warm_band_K": keep_warm_band_k,
+                 "soc_keep_warm_window": keep_warm_soc_window}
+        params.update({k: v for k, v in given.items() if v is not None})  # (unset: the model's values)
+        res = simulate_trip(cond, params=params)
         paths = write_trip_outputs(res, out)
         e = res.energy
         typer.echo(
             f"trip {cond.cycle if isinstance(cond.cycle, str) else 'trace'} at {ambient_c:g} degC: "
             f"heater {e['heater_MJ']:.2f} MJ, fuel {e['fuel_MJ']:.2f} MJ, HVAC {e['hvac_MJ']:.2f} MJ, "
-            f"total {e['total_MJ']:.2f} MJ, {int(e['engine_on_events'])} engine-on events, cabin {e['cabin_min_after_warmup_degC']:.1f}-"
+            f"total {e['total_MJ']:.2f} MJ, {int(e['engine_on_events'])} engine-on events "
+            f"(keep-warm {keep_warm.value}), cabin {e['cabin_min_after_warmup_degC']:.1f}-"
             f"{e['cabin_max_after_warmup_degC']:.1f} degC after warm-up"
         )
         for p in paths:
