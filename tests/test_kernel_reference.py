@@ -21,7 +21,7 @@ from thermid.sim.trip import (
 )
 
 N_STEPS = 1200  # 20 min of the MTUDC: cold start, engine heat, coast, supplement, restarts
-N_SETS = 21  # one full lane block and a partial one per trip
+N_SETS = K.LANES + 5  # one full lane block and a partial one per trip
 
 
 def _trips():
