@@ -11,7 +11,7 @@ figure that rests on a special case says so on its line. Measured in one run:
   as the §5.3 user builds them once); no two members share a trajectory (checked). The
   peer, in the same run on the same arrays: the same kernel without lane blocks
   (``run_batch(..., lanes=False)``: every member on the per-member path, the kernel as it
-  was before lane blocks), its answer compared first (1e-9 relative);
+  was before lane blocks), its answer compared first (1e-9 relative), before either is timed;
 - ``sweep50k_s``: the shared sweep, 1000 P1/P2/P3 sets x 50 ambients, one
   ``simulate_trips`` call; rests on trajectory sharing (grid members follow one trajectory
   until the §3.4 rules fork them; lane blocks play no part);
@@ -87,8 +87,11 @@ def timed(fn, n: int) -> tuple[float, float, float, object]:
 
 
 def line(label: str, best: float, cpu: float, worst: float, unit: str = "s", note: str = "") -> None:
+    """One figure: best wall time, its CPU time (all threads), the slowest run and the
+    1-minute load average when it was printed (the machine is shared)."""
     f = 1e3 if unit == "ms" else 1.0
-    print(f"{label:<58}{best * f:>10.3f} {unit:<2} cpu {cpu * f:>9.3f} {unit:<2} (slowest {worst * f:.3f}){note}")
+    print(f"{label:<58}{best * f:>10.3f} {unit:<2} cpu {cpu * f:>9.3f} {unit:<2} (slowest {worst * f:.3f}; "
+          f"load {os.getloadavg()[0]:.1f}){note}")
 
 
 def inputs_of(cond: TripConditions) -> dict[str, np.ndarray]:
@@ -285,12 +288,13 @@ def main(argv: list[str] | None = None) -> None:
         units = distinct_members(model, mc)
         if units != mc["P"].shape[0]:
             raise SystemExit(f"bench/sim.py: mc50k batch has {units} work units for {mc['P'].shape[0]} members")
-        t_mc, c_mc, w_mc, Y_mc = timed(lambda: model.simulate_trips(tables, params=params, initial=inits), n)
+        if not args.no_reference:  # the peer's answer checked before either is timed
+            Y_mc = model.simulate_trips(tables, params=params, initial=inits)
+            rel = check_close("mc50k", Y_mc.reshape(-1, len(SUMMARY_NAMES)), run_kernel(mc, lanes=False))
+        t_mc, c_mc, w_mc, _ = timed(lambda: model.simulate_trips(tables, params=params, initial=inits), n)
         line(f"mc50k: {N_TRIPS} trips x {N_SETS} sets, all distinct (simulate_trips)", t_mc, c_mc, w_mc)
         out["mc50k_s"] = f"{t_mc:.3f}"
         if not args.no_reference:
-            Y_ref = run_kernel(mc, lanes=False)
-            rel = check_close("mc50k", Y_mc.reshape(-1, len(SUMMARY_NAMES)), Y_ref)
             t_mo, c_mo, w_mo, _ = timed(lambda: run_kernel(mc, lanes=False), n)
             line("mc50k, per-member path (lanes=False, same arrays)", t_mo, c_mo, w_mo,
                  note=f"  -> {t_mo / t_mc:.2f}x wall, {c_mo / c_mc:.2f}x cpu; max rel. diff {rel:.1e}")
