@@ -16,7 +16,7 @@ from pathlib import Path
 import typer
 
 from thermid.cli._checks import checked_lake
-from thermid.cli._options import Days, EffectFiles, FitFile, Lake, Vehicle
+from thermid.cli._options import Days, EffectFiles, FitFile, Lake, Vehicle, VehiclesDir
 from thermid.cli._ui import console, working
 from thermid.errors import ConfigError
 
@@ -39,6 +39,7 @@ def compare_cmd(
     k: int = typer.Option(6, help="k-step-ahead horizon [samples of the fit step]"),
     out: Path = typer.Option(Path("results/diagnosis/compare_cabin.json"), help="comparison JSON"),
     effect_file: EffectFiles = None,
+    vehicles_dir: VehiclesDir = None,
 ) -> None:
     """Model against measurement: free-run and k-step fit %, RMSE, MAE, bias per channel."""
     from thermid.ident.diagnose.compare import compare
@@ -48,7 +49,7 @@ def compare_cmd(
 
     load_effect_files(effect_file)
     with working("comparing"):
-        fd = fit_days(checked_lake(lake, fit), fit, days, vehicle)
+        fd = fit_days(checked_lake(lake, fit, vehicles_dir), fit, days, vehicle)
         cmp = compare(fd.problems, fd.values, fd.template, k=k)
     console().print(cmp.table())
     write_json_atomic(out, cmp.to_dict())
@@ -97,6 +98,7 @@ def diagnose_cmd(
     effect_out: Path = typer.Option(
         None, help="plug-in effect file of the data-driven proposal; default <out stem>_effect.py "
                    "beside --out (written only when a logged signal explains the unknown heat flow)"),
+    vehicles_dir: VehiclesDir = None,
 ) -> None:
     """Localise the model error, rank the missing effects three ways and explain the unknown
     heat flow by every logged channel."""
@@ -104,9 +106,11 @@ def diagnose_cmd(
     from thermid.ident.model_file import fit_settings, vehicle_scope_note
     from thermid.ident.results import write_json_atomic
 
+    for other in also or ():  # each model ranked beside this one is rebuilt too
+        checked_lake(lake, other, vehicles_dir)
     scope = vehicle_scope_note(fit_settings(fit))  # a BEV fit: the cabin only
     with working("diagnosing"):
-        res = diagnose_fit(checked_lake(lake, fit), fit, days, vehicle, window_s=window_s,
+        res = diagnose_fit(checked_lake(lake, fit, vehicles_dir), fit, days, vehicle, window_s=window_s,
                            effect_files=effect_file or (),
                            heldout=None if heldout == "none" else heldout, also=also or ())
     con = console()
@@ -172,6 +176,7 @@ def extend_cmd(
     model: Path = typer.Option(Path("models/cabin.yaml"), dir_okay=False,
                                help="model file that --accept writes"),
     force: bool = typer.Option(False, help="with --accept: write a rejected extension too"),
+    vehicles_dir: VehiclesDir = None,
 ) -> None:
     """Add one effect, refit warm-started, compare before and after, record the decision.
 
@@ -188,7 +193,7 @@ def extend_cmd(
         raise ConfigError("no effect to add — thermid extend — give --effect NAME or "
                           "--effect-file path.py")
     with working(f"adding {effect or effect_file} and refitting"):
-        ext, res = extend_fit(checked_lake(lake, fit), fit, effect, effect_file=effect_file,
+        ext, res = extend_fit(checked_lake(lake, fit, vehicles_dir), fit, effect, effect_file=effect_file,
                               days=days, heldout=heldout, vehicle=vehicle,
                               start_value=start_value, lineage=lineage, why=why)
     con = console()

@@ -25,14 +25,14 @@ def validate_cmd(
     """Held-out cabin metrics: the fitted model run on days with their measured inputs
     (Fig. 4.4 heat-up/cool-down, Fig. 4.5 solar soak)."""
     from thermid.ident.cabin import validate_cabin
-    from thermid.ident.model_file import check_fit_vehicle, fit_heldout_days, fit_settings
+    from thermid.ident.model_file import fit_heldout_days, fit_settings
     from thermid.ident.provenance import load_fit_file_effects
 
     settings = fit_settings(fit)
-    check_fit_vehicle(settings, str(fit), vehicles_dir)  # the vehicle file is unchanged
+    lake = checked_lake(lake, fit, vehicles_dir)  # the vehicle file too is the fit's
     with working("validating the cabin fit"):
         load_fit_file_effects(fit)  # the fit's plug-in effect files, content hash checked
-        res = validate_cabin(checked_lake(lake, fit), fit, days or fit_heldout_days(settings) or None,
+        res = validate_cabin(lake, fit, days or fit_heldout_days(settings) or None,
                              blower=blower_curve(blower))
     report_and_write(res, out)
 
