@@ -63,3 +63,57 @@ def test_every_refit_command_refuses_a_changed_vehicle_file(user_vehicle_fit, tm
             f"(sha256 {old} at the fit, {new} now) — restore the file or refit with "
             "--vehicle") in out
     assert "no lake" not in out  # refused before anything is read
+
+
+@pytest.fixture(scope="module")
+def bev_default_fit(tmp_path_factory):
+    """``thermid fit cabin --vehicle bev_compact`` on test_bev_cli's two-car BEV fleet
+    (shared, read-only) without ``--vary-initial-states``: soaked cars, one T_i0 per day."""
+    from _fleets import fleet
+    from test_bev_cli import HELD_OUT, build_bev_lake
+
+    root, _ = fleet("bev_cli", build_bev_lake, vehicles=("E01", "E02"), hidden=())
+    out = tmp_path_factory.mktemp("bev_default") / "cabin.json"
+    code, text = _run("fit", "cabin", "--lake", root / "lake", "--vehicle", "bev_compact",
+                      "--held-out", HELD_OUT, "--out", out)
+    assert code == 0, text
+    truths = {v: json.loads((root / "export" / "_truth" / v / "cold_drive_m10.json").read_text())
+              ["truth_parameters"] for v in ("E01", "E02")}
+    return json.loads(out.read_text()), text, truths
+
+
+@pytest.mark.slow  # the shared BEV fleet and one pooled + two per-car cabin fits
+def test_bev_fit_of_two_cars_has_between_vehicle_intervals(bev_default_fit):
+    """The optimiser converges (the same optimum from the truth), but one parameter set
+    cannot fit two cars whose capacities differ: every day's residual follows its car
+    (lag-1 autocorrelation at the cap), n_eff < the free parameters, no interval. The
+    per-car fits give the between-vehicle interval, which holds both cars' truths."""
+    fit, text, truths = bev_default_fit
+    shared = [p for p in fit["parameters"] if p["vary"] and not p["per_day"]]
+    assert [p["name"] for p in shared] == ["C_i", "C_m", "C_w", "UA_ew", "eta_ptc"]
+    assert fit["statistics"]["n_eff"] < fit["statistics"]["n_free"]  # the pooled fit alone: none
+    per_car = fit["settings"]["per_vehicle_parameters"]
+    assert sorted(per_car) == ["E01", "E02"]
+    for p in shared:
+        assert fit["identifiability"][p["name"]]["status"] == "ok"
+        assert "between-vehicle random effects over 2 vehicles" in \
+            fit["identifiability"][p["name"]]["reason"]
+        lo, hi = p["ci95"]
+        assert p["min"] < lo < p["value"] < hi < p["max"], p
+        for car, truth in truths.items():
+            assert lo < truth[p["name"]] < hi, (p["name"], car, truth[p["name"]], lo, hi)
+        assert p["value"] != p["init_value"]
+        # each car's own fit is sharp and sits within 3 % of that car's truth
+        for car, truth in truths.items():
+            est = per_car[car][p["name"]]
+            assert est["stderr"] < 0.01 * abs(est["value"])
+            assert est["value"] == pytest.approx(truth[p["name"]], rel=0.03)
+    # the cars' difference is found with its sign: E01's walls hold more heat than E02's
+    assert truths["E01"]["C_w"] > 1.05 * truths["E02"]["C_w"]
+    assert per_car["E01"]["C_w"]["value"] > 1.05 * per_car["E02"]["C_w"]["value"]
+    assert "the 2 cars (E01, E02) differ beyond one parameter set" in text
+    # the start moved: capacities and the heater efficiency off their vehicle-file values
+    start = {p["name"]: p["init_value"] for p in shared}
+    assert (start["C_m"], start["eta_ptc"]) == (70000.0, 0.92)
+    got = {p["name"]: p["value"] for p in shared}
+    assert got["C_m"] < 0.98 * start["C_m"] and got["eta_ptc"] < 0.995 * start["eta_ptc"]

@@ -67,7 +67,7 @@ import numpy as np
 import pandas as pd
 
 from thermid.errors import ConfigError, FitError
-from thermid.ident.base import Fitter
+from thermid.ident.base import Fitter, clone
 from thermid.ident.baselines import (
     baseline_metrics,
     baseline_text,
@@ -85,7 +85,7 @@ from thermid.ident.days import (
     report_scenario,
 )
 from thermid.ident.greybox import GreyBoxFitter, predict_day
-from thermid.ident.heater_core_fit import CAPACITY_MARGIN_K
+from thermid.ident.heater_core_fit import CAPACITY_MARGIN_K, random_effects_interval
 from thermid.ident.replay import DayReplay, parameters_for
 from thermid.ident.results import FitResult, to_jsonable, write_json_atomic
 from thermid.ident.sim_problem import CABIN_OUTPUT, check_heater_path
@@ -595,8 +595,78 @@ def fit_cabin(
     fitter = fitter or ThermalMassFitter()
     probs = lake_problems(fitter, lake, keys)
     if validate and len(probs) >= 2:
-        return fitter.leave_one_day_out(probs, n_jobs=n_jobs, progress=progress).fit
-    return fitter.fit(probs).result_
+        res = fitter.leave_one_day_out(probs, n_jobs=n_jobs, progress=progress).fit
+    else:
+        res = fitter.fit(probs).result_
+    return between_vehicle_intervals(res, fitter, probs)
+
+
+def _vehicle_of(day_id: str) -> str:
+    return day_id.split("/", 1)[0]
+
+
+def between_vehicle_intervals(result: FitResult, fitter: ThermalMassFitter,
+                              problems: Sequence[DayProblem | DayReplay]) -> FitResult:
+    """``result`` of a fit pooling the days of several cars, with an interval for each
+    shared free parameter the pooled fit could give none.
+
+    Cars of one model differ (each its own capacities and conductances, the fleet spread
+    of the testbench, the build tolerances of real cars): one parameter set cannot fit
+    them all, the residual of every day then follows its car's difference (lag-1
+    autocorrelation at the cap), and the effective sample size leaves no degree of freedom
+    for an interval. Each car's days are then fitted alone (``fitter``'s settings) and the
+    pooled value gets the between-vehicle random-effects interval of those per-car
+    estimates (:func:`~thermid.ident.heater_core_fit.random_effects_interval`: the car-to-car
+    scatter is the error the pooled fit could not resolve). The per-car estimates are in
+    ``settings["per_vehicle_parameters"]`` and a warning names the spread. A fit of one car,
+    or one where every shared free parameter has its interval, is returned unchanged.
+
+    Parameters
+    ----------
+    result : the pooled fit of ``problems``
+    fitter : the fitter that made it (cloned for the per-car fits)
+    problems : the fitted days, ids ``"<vehicle>/<test_day>"``
+    """
+    missing = [p.name for p in result.parameters.items_
+               if p.vary and not p.per_day and p.stderr is None
+               and result.identifiability.get(p.name, {}).get("status") == "no_interval"]
+    cars: dict[str, list] = {}
+    for prob in problems:
+        cars.setdefault(_vehicle_of(prob.day_id), []).append(prob)
+    if len(cars) < 2 or not missing:
+        return result
+    per_car: dict[str, dict[str, tuple[float, float]]] = {}
+    for car, probs in sorted(cars.items()):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # each car's fit warnings are not this result's
+            one = clone(fitter).fit(probs).result_
+        per_car[car] = {p.name: (p.value, p.stderr) for p in one.parameters.items_
+                        if p.name in missing and p.stderr is not None and p.stderr > 0}
+    params, ident, notes, added = [], dict(result.identifiability), [], []
+    for p in result.parameters.items_:
+        est = {car: v[p.name] for car, v in per_car.items() if p.name in v}
+        if p.name not in missing or len(est) < len(cars):
+            params.append(p)
+            continue
+        se, ci, note = random_effects_interval(p.value, None, est, unit=p.unit, between="vehicle")
+        params.append(replace(p, stderr=se, ci95=ci))
+        ident[p.name] = {"status": "ok", "reason": note}
+        added.append(p.name)
+        notes.append(f"{p.name} " + ", ".join(f"{v:.5g} +/- {e:.2g} ({car})"
+                                              for car, (v, e) in est.items()) + f" {p.unit}")
+    if not notes:
+        return result
+    warn = (f"the {len(cars)} cars ({', '.join(sorted(cars))}) differ beyond one parameter set "
+            f"({'; '.join(notes)}): the pooled parameters' intervals are the between-vehicle "
+            "random-effects intervals of the per-car fits")
+    return replace(
+        result, parameters=ParameterSet.of(params), identifiability=ident,
+        ci_note=(f"{result.ci_note}; between-vehicle random effects over the per-car fits for "
+                 f"{', '.join(added)}"),
+        warnings=[*result.warnings, warn],
+        settings={**result.settings, "per_vehicle_parameters": {
+            car: {k: {"value": float(v), "stderr": float(e)} for k, (v, e) in sorted(vals.items())}
+            for car, vals in per_car.items()}})
 
 
 # ----------------------------------------------------------------------------- validation
@@ -773,6 +843,6 @@ def validate_cabin(
 
 __all__ = ["CABIN_PARAMETERS", "INITIAL_STATE_BAND_K", "SOLAR_FREE", "THERMAL_MASS_FREE", "THERMAL_MASS_FREE_ALL",
            "THERMAL_MASS_PER_DAY", "THERMAL_MASS_PER_DAY_FREE",
-           "CabinValidation", "ThermalMassFitter", "day_sky_temp", "fit_cabin", "lake_days", "lake_problems",
+           "CabinValidation", "ThermalMassFitter", "between_vehicle_intervals", "day_sky_temp", "fit_cabin", "lake_days", "lake_problems",
            "load_day", "supply_air_settings", "ua_core_from_fit",
            "validate_cabin"]

@@ -348,23 +348,34 @@ def fit_heater_core_ua(
     return HeaterCoreFitResult(ua, res, eps_meas, eps_model, ntu, used)
 
 
-def _between_day_interval(value: float, stderr: float | None,
-                          per_day: Mapping[str, tuple[float, float]]
-                          ) -> tuple[float, tuple[float, float], str]:
-    """Standard error and 95 % interval of a pooled UA that also hold the day-to-day
-    scatter (DerSimonian-Laird random effects over the per-day estimates).
+def random_effects_interval(value: float, stderr: float | None,
+                            estimates: Mapping[str, tuple[float, float]], *,
+                            unit: str = "W/K", between: str = "day"
+                            ) -> tuple[float, tuple[float, float], str]:
+    """Standard error and 95 % interval of a pooled estimate that also hold the scatter
+    between groups (DerSimonian-Laird random effects over the per-group estimates).
 
-    The pooled least-squares interval only knows the residual noise of each sample; a
-    day-specific error (a lagging or stratified cabin reading, a blower-curve error,
-    a clock offset) shifts all samples of that day together and shows only as scatter
-    between days. With per-day estimates y_i +- s_i (k days), w_i = 1/s_i^2,
-    Q = sum w_i (y_i - y_w)^2 and the between-day variance
+    The pooled least-squares interval only knows the residual noise of each sample; an
+    error specific to one group (a day: a lagging or stratified cabin reading, a
+    blower-curve error, a clock offset; a car: its own capacities and conductances) shifts
+    all samples of that group together and shows only as scatter between the groups.
+    With per-group estimates y_i +- s_i (k groups), w_i = 1/s_i^2,
+    Q = sum w_i (y_i - y_w)^2 and the between-group variance
     tau^2 = max(0, (Q - (k - 1)) / (sum w - sum w^2 / sum w)); the standard error is
-    the larger of the pooled one and (sum 1/(s_i^2 + tau^2))^-1/2, and with tau^2 > 0
-    the interval uses the t quantile with k - 1 degrees of freedom.
+    the larger of the pooled one (``None``: the pooled fit has none) and
+    (sum 1/(s_i^2 + tau^2))^-1/2, and with tau^2 > 0 the interval uses the t quantile with
+    k - 1 degrees of freedom.
+
+    Parameters
+    ----------
+    value : pooled estimate [unit]
+    stderr : its standard error [unit], ``None`` if it has none
+    estimates : group -> (estimate, standard error) [unit], two or more
+    unit : unit of the estimates, for the note
+    between : what a group is (``"day"``, ``"vehicle"``), for the note
     """
-    y = np.array([v for v, _ in per_day.values()])
-    s2 = np.array([e for _, e in per_day.values()]) ** 2
+    y = np.array([v for v, _ in estimates.values()])
+    s2 = np.array([e for _, e in estimates.values()]) ** 2
     k = y.size
     w = 1.0 / s2
     yw = float(np.sum(w * y) / np.sum(w))
@@ -379,13 +390,21 @@ def _between_day_interval(value: float, stderr: float | None,
     else:
         half = 1.959964 * se if se > se0 else None
         how = "normal quantile"
-    if half is None:  # the pooled interval already covers the day-to-day scatter
+    if half is None:  # the pooled interval already covers the between-group scatter
         return se0, (value - 1.959964 * se0, value + 1.959964 * se0), (
-            f"between-day check over {k} days: scatter within the per-day errors "
-            f"(Q = {q:.2f}), pooled interval kept")
+            f"between-{between} check over {k} {between}s: scatter within the per-{between} "
+            f"errors (Q = {q:.2f}), pooled interval kept")
+    was = f"{se0:.3g}" if stderr is not None else "none"
     return se, (value - half, value + half), (
-        f"between-day random effects over {k} days (DerSimonian-Laird, Q = {q:.2f}, "
-        f"tau = {np.sqrt(tau2):.3g} W/K): stderr {se0:.3g} -> {se:.3g} W/K, {how}")
+        f"between-{between} random effects over {k} {between}s (DerSimonian-Laird, "
+        f"Q = {q:.2f}, tau = {np.sqrt(tau2):.3g} {unit}): stderr {was} -> {se:.3g} {unit}, {how}")
+
+
+def _between_day_interval(value: float, stderr: float | None,
+                          per_day: Mapping[str, tuple[float, float]]
+                          ) -> tuple[float, tuple[float, float], str]:
+    """:func:`random_effects_interval` of a pooled UA [W K^-1] over its per-day estimates."""
+    return random_effects_interval(value, stderr, per_day, unit="W/K", between="day")
 
 
 def heater_core_inputs(
