@@ -18,9 +18,10 @@ fit:
   # coolant, catalyst (and fit_heater below) fit each vehicle separately (`vehicle: V01`
   # restricts, `pooled: true` fits the fleet as one) and hold out per vehicle the last
   # `holdout` days of the validation scenario in test-day order (`holdout-days` names
-  # them). On the sample fleet: coolant fits both cruises and the -10 degC drive and
-  # holds out the -4 degC drive; catalyst fits -10/80, -5/idle, 20/50 (degC, km/h) and
-  # holds out 5/30 and 12/idle.
+  # them). On the sample fleet: coolant fits both cruises, the -10 degC drive and the
+  # five catalyst days (their engine-off cool-downs, two at idle, identify the loss at
+  # standstill) and holds out the -4 degC drive; catalyst fits -10/80, -5/idle, 20/50
+  # (degC, km/h) and holds out 5/30 and 12/idle.
   coolant:
     holdout: 1
   catalyst:

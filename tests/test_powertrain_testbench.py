@@ -5,8 +5,8 @@ One vehicle of the fleet (V02, whose parameters differ from the simulator defaul
 fits start from), realistic sensors (1 degC ECM coolant quantum, 5 s catalyst
 thermocouple, noise) and the demo's hidden cabin effects:
 
-- coolant: both cruises and the -10 degC cold drive fitted, the -4 degC cold drive held
-  out: mean absolute error <= 0.9 degC (half the thesis's 1.8 degC, §6.1);
+- coolant: both cruises, the -10 degC cold drive and the five catalyst days fitted, the
+  -4 degC cold drive held out: mean absolute error <= 0.9 degC (half the thesis's 1.8 degC, §6.1);
 - catalyst: three conditions fitted (-10 degC / 80 km/h, -5 degC idle, 20 degC / 50 km/h),
   two held out (5 degC / 30 km/h, 12 degC idle): whole-day, heat-up and cool-down MAE
   <= 1.1 degC at each held-out condition (half of 2.2 degC);
@@ -61,7 +61,7 @@ def test_coolant_heldout_mae_on_testbench(fitted):
     assert d["kind"] == "thermid.vehicle_fits" and list(d["vehicles"]) == [VEHICLE]
     split = d["split"]["vehicles"][VEHICLE]
     assert split["heldout"] == [f"{VEHICLE}/2026-01-16_cold_mtudc_m4"]
-    assert len(split["fit"]) == 3
+    assert len(split["fit"]) == 8  # both cruises, the -10 degC drive, five catalyst days
     mae = d["metrics"]["heldout_pooled"]["coolant_temp_degC"]["mae"]
     assert mae <= 0.9, mae
     assert d["metrics"]["heldout_by_vehicle"][VEHICLE]["coolant_temp_degC"]["mae"] == mae

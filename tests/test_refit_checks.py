@@ -117,3 +117,67 @@ def test_bev_fit_of_two_cars_has_between_vehicle_intervals(bev_default_fit):
     assert (start["C_m"], start["eta_ptc"]) == (70000.0, 0.92)
     got = {p["name"]: p["value"] for p in shared}
     assert got["C_m"] < 0.98 * start["C_m"] and got["eta_ptc"] < 0.995 * start["eta_ptc"]
+
+
+@pytest.fixture(scope="module")
+def coolant_fits(shared_fleet, tmp_path_factory):
+    """``thermid fit coolant`` on test_powertrain_testbench's one-car fleet (V02: both
+    cruises, both cold drives, five shortened catalyst days; shared, read-only), with
+    the default day selection and with the catalyst days left out (``--days``)."""
+    from _fleets import build_testbench_lake
+    from test_powertrain_testbench import CATALYST_DAYS, COOLANT_DAYS, SHORT_CATALYST, VEHICLE
+
+    from thermid.testbench.fleet import DEMO_EFFECTS
+
+    days = [[d, {"scenario": d, "effects": list(DEMO_EFFECTS), "seed": 3, "vehicle": VEHICLE}]
+            for d in COOLANT_DAYS]
+    days += [[d, {"scenario": d, "effects": list(DEMO_EFFECTS), "seed": 3, "vehicle": VEHICLE,
+                  **SHORT_CATALYST}] for d in CATALYST_DAYS]
+    entry, meta = shared_fleet("powertrain_testbench", build_testbench_lake, days=days)
+    out = tmp_path_factory.mktemp("coolant_idle")
+    no_catalyst = ",".join(k for _, keys in meta["groups"] for k in keys if "_catalyst_" not in k)
+    fits = {}
+    for name, extra in (("default", []), ("no_catalyst", ["--days", no_catalyst])):
+        code, text = _run("fit", "coolant", "--lake", entry / "lake", "--out", out / f"{name}.json",
+                          *extra)
+        assert code == 0, text
+        fits[name] = json.loads((out / f"{name}.json").read_text())["vehicles"][VEHICLE]
+    truth = json.loads(next((entry / "raw" / "_truth" / VEHICLE).glob("*cold_mtudc_m10.json"))
+                       .read_text())["model"]["parameters"]
+    return fits, truth, json.loads((out / "default.json").read_text())["split"]["vehicles"][VEHICLE]
+
+
+def _value_and_ratio(fit: dict) -> tuple[dict, float, float]:
+    """Parameter values, and the standstill cool-down rate hA_cool_0 / C_cool [s^-1] with
+    its delta-method standard error from the fit's covariance."""
+    import numpy as np
+
+    vals = {p["name"]: p["value"] for p in fit["parameters"] if not p["per_day"]}
+    names, cov = fit["covariance"]["names"], np.asarray(fit["covariance"]["matrix"], float)
+    i, j = names.index("hA_cool_0"), names.index("C_cool")
+    ratio = vals["hA_cool_0"] / vals["C_cool"]
+    grad = np.array([1.0 / vals["C_cool"], -ratio / vals["C_cool"]])
+    sub = cov[np.ix_([i, j], [i, j])]
+    return vals, ratio, float(np.sqrt(grad @ sub @ grad))
+
+
+@pytest.mark.slow  # the shared powertrain fleet and two coolant fits
+def test_coolant_fit_learns_the_standstill_loss_from_the_catalyst_days(coolant_fits):
+    fits, truth, split = coolant_fits
+    assert split["heldout"] == ["V02/2026-01-16_cold_mtudc_m4"]  # the held-out rule kept
+    assert sum("_catalyst_" in d for d in split["fit"]) == 5 and len(split["fit"]) == 8
+    true_rate = truth["hA_cool_0"] / truth["C_cool"]
+    vals, rate, se = _value_and_ratio(fits["default"])
+    old, old_rate, _ = _value_and_ratio(fits["no_catalyst"])
+    # the cool-down rate at standstill is what the idle days measure: within its interval
+    assert abs(rate - true_rate) < 1.96 * se, (rate, se, true_rate)
+    assert abs(old_rate - true_rate) > 5 * abs(rate - true_rate)
+    # hA_cool_0 itself: less than half the error of the fit without the catalyst days
+    assert abs(vals["hA_cool_0"] - truth["hA_cool_0"]) < 0.5 * abs(old["hA_cool_0"] - truth["hA_cool_0"])
+    p = next(p for p in fits["default"]["parameters"] if p["name"] == "hA_cool_0")
+    q = next(p for p in fits["no_catalyst"]["parameters"] if p["name"] == "hA_cool_0")
+    assert (p["ci95"][1] - p["ci95"][0]) < 0.25 * (q["ci95"][1] - q["ci95"][0])
+    # every table value and C_cool carry the same few-percent scale as the heater-core
+    # draw they are fixed by (the default blower curve, the lagging air-side probes)
+    for name in ("hA_cool_0", "hA_cool_1", "hA_cool_2", "hA_cool_3", "C_cool"):
+        assert vals[name] / truth[name] == pytest.approx(vals["C_cool"] / truth["C_cool"], rel=0.01)

@@ -66,7 +66,7 @@ def _fit_vehicles(fitter, lake, days, scenarios, out, *, split, model, reference
 
 def fit_coolant_cmd(
     lake: Lake = Path("lake"),
-    days: str = days_option("every coolant_cruise and cold_mtudc day"),
+    days: str = days_option("every coolant_cruise, cold_mtudc and catalyst day"),
     out: Path = out_option("results/fits/coolant.json", "per-vehicle fit JSON"),
     vehicle: FitVehicles = None,
     pooled: Pooled = False,

@@ -9,8 +9,12 @@ with ``hA`` a lookup table over vehicle speed (``hA_cool_0..3`` at 0/10/20/30 m/
 scaled by ``1 - k_heater_loss`` while the electric heater runs (§3.4: the shared loop
 lowers the loss) and, when the effect ``coolant_loss_blower`` is switched on, a term
 ``k_blower V_blower`` over blower volume flow. The fit uses the cruise tests at 20 and
-55 mph (engine off: the loss table alone, §4.4 Figs. 4.6-4.7) together with the cold
-drives (fuel heat, heater core draw, Fig. 4.8).
+55 mph (engine off: the loss table alone, §4.4 Figs. 4.6-4.7), the cold drives (fuel
+heat, heater core draw, Fig. 4.8) and the catalyst days (§4.5: engine on, then off for
+half an hour parked or cruising on battery, HVAC off): two cool down parked, the only long
+engine-off stretches at standstill, so without them ``hA_cool_0`` rests on the few stops of a drive cycle
+(7.55 W/K against the testbench truth of 14 W/K on the demo fleet, and the held-out drive's
+temperature after an engine restart off by ~1 K, issue 17).
 
 Every day becomes a :class:`~thermid.ident.days.DayProblem`
 (:func:`~thermid.ident.days.coolant_day`: the prescribed inputs of
@@ -60,8 +64,11 @@ COOLANT_EFFECTS: tuple[str, ...] = ("fuel_heat", "coolant_loss", "heater_core_dr
 COOLANT_OPTIONAL_EFFECTS: tuple[str, ...] = ("coolant_loss_blower",)
 """Extensions a diagnosis may switch on (the blower lookup of §4.4)."""
 
-COOLANT_SCENARIOS: tuple[str, ...] = ("coolant_cruise", "cold_mtudc")
-"""Manifest scenarios whose days feed the coolant fit."""
+COOLANT_SCENARIOS: tuple[str, ...] = ("coolant_cruise", "cold_mtudc", "catalyst")
+"""Manifest scenarios whose days feed the coolant fit: the cruises (loss table), the cold
+drives (fuel heat, heater-core draw) and the catalyst days, whose engine-off cool-downs at
+idle and at 30-80 km/h identify the loss at standstill ``hA_cool_0`` and across the speed
+table (the held-out rule keeps holding out the last cold drive)."""
 
 _STATE_PARAM = {"coolant_temp_degC": "T_cool0", "catalyst_temp_degC": "T_cat0"}
 
