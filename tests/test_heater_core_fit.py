@@ -171,18 +171,13 @@ def heating_days(shared_fleet):
             root / "lake")
 
 
-CLOUDY_SKY_BIAS = (
-    "not met since the testbench truth's sky follows its cloud factor (overcast days warmer "
-    "than Swinbank's clear sky): the de-lagged UA is 258.5 W/K, 95 % interval 257.4-259.6, "
-    "truth 260 (0.6 % low, the interval +-0.4 %); the raw-reading bias below is unchanged; "
-    "the cause (the truth's cabin and core operating point on those days) is not yet found")
-
-
-@pytest.mark.xfail(strict=True, reason=CLOUDY_SKY_BIAS)
 def test_interval_covers_truth_on_testbench_days(heating_days):
     """The supply-air, core-inlet and cabin probes lag the warm-up; de-lagged (default)
     the 95 % interval covers the truth UA, the raw readings bias UA low by > 3 %. The
-    vehicle's own blower curve gives the air mass flow (the truth the testbench used)."""
+    vehicle's own blower curve gives the air mass flow (the truth the testbench used).
+    Samples whose supply air reaches the climate control's demand are regulated although
+    the cabin is more than the 3 K margin below the set-point (hot coolant): kept, they
+    bias UA low, below the interval."""
     import warnings
 
     from thermid.testbench.truth import FleetVehicle
@@ -195,6 +190,11 @@ def test_interval_covers_truth_on_testbench_days(heating_days):
         raw = fit_heater_core_from_frame(df, curve, 0.12, sensor_tau_s={})
     lo, hi = res.ua.ci95
     assert lo <= ua_true <= hi, (res.ua.value, res.ua.ci95, ua_true)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        margin_only = fit_heater_core_from_frame(df, curve, 0.12, demand_tol_K=None)
+    assert margin_only.ua.value < res.ua.value and margin_only.ua.ci95[1] < ua_true
+    assert int(margin_only.used.sum()) > int(res.used.sum())
     assert res.ua.value == pytest.approx(ua_true, rel=0.015)
     assert raw.ua.value < 0.97 * ua_true
     per_day = res.fit.settings["per_day_UA_hc_W_K"]

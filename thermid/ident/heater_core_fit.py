@@ -116,6 +116,59 @@ def supply_regulated(cabin_temp_degC: np.ndarray, setpoint_degC: np.ndarray | fl
         return cab > np.asarray(setpoint_degC, dtype=float) - margin_K
 
 
+SUPPLY_DEMAND_TOL_K = 2.0
+"""Default tolerance of :func:`supply_at_demand` [K]: the demand moves by ``kp_supply`` (8)
+times the cabin reading's error, so a 0.25 K error of the de-lagged cabin probe moves it
+by 2 K."""
+
+
+def supply_demand_temp(cabin_temp_degC: np.ndarray, setpoint_degC: np.ndarray | float
+                       ) -> np.ndarray:
+    """Supply-air temperature the climate control asks for [degC]:
+    ``T_set + kp_supply (T_set - T_cabin)``, at most ``T_supply_max_degC`` (the
+    simulator's climate-control law and values, :data:`thermid.sim.layout.ALL_PARAMETERS`,
+    as :func:`inlet_air_temp` takes its recirculated fraction).
+
+    Parameters
+    ----------
+    cabin_temp_degC : cabin air temperature per sample [degC]
+    setpoint_degC : set-point, per sample or one value [degC]
+    """
+    kp = ALL_PARAMETERS["kp_supply"].value
+    t_max = ALL_PARAMETERS["T_supply_max_degC"].value
+    tset = np.asarray(setpoint_degC, dtype=float)
+    return np.minimum(tset + kp * (tset - np.asarray(cabin_temp_degC, dtype=float)), t_max)
+
+
+def supply_at_demand(supply_temp_degC: np.ndarray, cabin_temp_degC: np.ndarray,
+                     setpoint_degC: np.ndarray | float, tol_K: float = SUPPLY_DEMAND_TOL_K
+                     ) -> np.ndarray:
+    """Samples whose supply air reaches what the climate control asks for
+    (:func:`supply_demand_temp`) within ``tol_K`` [bool]: the blend door regulates them,
+    the core is not at its capacity there, whatever the cabin's distance to the set-point.
+
+    The core runs at capacity only while the demand exceeds what it can give,
+    ``q_need = C_air (T_demand - T_in) > q_max`` (Eq. (3.17)-(3.18)); the demand falls with
+    the cabin error (``kp_supply`` per kelvin) and the capacity rises with the coolant, so
+    with hot coolant the control regulates from well before the cabin is
+    :data:`CAPACITY_MARGIN_K` below its set-point (on the testbench drives from about 4 K
+    below). A sample at capacity reads below the demand; NaN readings are not "at
+    demand".
+
+    Parameters
+    ----------
+    supply_temp_degC : measured (de-lagged) supply-air temperature [degC]
+    cabin_temp_degC : cabin air temperature [degC] (de-lagged)
+    setpoint_degC : set-point, per sample or one value [degC]
+    tol_K : tolerance below the demand [K], >= 0
+    """
+    if not tol_K >= 0:
+        raise ConfigError(f"supply demand tolerance must be >= 0 K, got {tol_K}")
+    demand = supply_demand_temp(cabin_temp_degC, setpoint_degC)
+    with np.errstate(invalid="ignore"):
+        return np.asarray(supply_temp_degC, dtype=float) > demand - tol_K
+
+
 def _delag_segments(values: np.ndarray, time_s: np.ndarray, tau_s: float,
                     half_window_s: float, day: np.ndarray | None = None) -> np.ndarray:
     """:func:`delag` on each stretch of uniform time steps and of one ``day`` label
@@ -418,6 +471,7 @@ def heater_core_inputs(
     derivative_half_window_s: float = 10.0,
     day_column: str = "day_id",
     vehicle_column: str = "vehicle_id",
+    demand_tol_K: float | None = SUPPLY_DEMAND_TOL_K,
 ) -> dict[str, np.ndarray | None]:
     """The heater-core map's per-sample inputs and measured output of a fused table
     (settings as :func:`fit_heater_core_from_frame`).
@@ -453,8 +507,12 @@ def heater_core_inputs(
             # only while the cabin is well below its set-point does the climate control ask
             # for the hottest air, so the blend door is open and the core runs at its
             # eps-NTU capacity; elsewhere the supply temperature is regulated (§3.6)
-            regulated = supply_regulated(df["cabin_air_temp_degC"].to_numpy(float),
-                                         df["setpoint_degC"].to_numpy(float), capacity_margin_K)
+            cab, tset = df["cabin_air_temp_degC"].to_numpy(float), df["setpoint_degC"].to_numpy(float)
+            regulated = supply_regulated(cab, tset, capacity_margin_K)
+            if demand_tol_K is not None:
+                # with hot coolant the control regulates before the cabin is within the
+                # margin: such samples would bias UA low
+                regulated |= supply_at_demand(t_sup, cab, tset, demand_tol_K)
             t_sup[regulated] = np.nan
     vent = df["vent_mode"].to_numpy(float) if "vent_mode" in df else np.zeros(len(df))
     eng = df["engine_on"].to_numpy(float) if "engine_on" in df else np.zeros(len(df))
@@ -501,6 +559,7 @@ def fit_heater_core_from_frame(
     day_column: str = "day_id",
     vehicle_column: str = "vehicle_id",
     air_flow_rel_stderr: float | Mapping[str, float] = 0.0,
+    demand_tol_K: float | None = SUPPLY_DEMAND_TOL_K,
     **kwargs: Any,
 ) -> HeaterCoreFitResult:
     """:func:`fit_heater_core_ua` on a fused lake table.
@@ -520,6 +579,9 @@ def fit_heater_core_from_frame(
     capacity_margin_K : with ``cabin_air_temp_degC`` and ``setpoint_degC`` columns, only
         samples with the cabin more than this below the set-point are used (blend door
         open, core at capacity, :func:`supply_regulated`) [K]
+    demand_tol_K : with those columns, samples whose supply air reaches the climate
+        control's demand within this are left out too (:func:`supply_at_demand`) [K];
+        ``None``: the margin rule alone
     sensor_tau_s : probe time constant per channel [s] (default :data:`SENSOR_TAU_S`);
         each listed column is de-lagged (:func:`delag`) before use; ``{}`` uses the raw
         readings
@@ -540,7 +602,8 @@ def fit_heater_core_from_frame(
                            n_fan_settings=n_fan_settings, capacity_margin_K=capacity_margin_K,
                            sensor_tau_s=sensor_tau_s,
                            derivative_half_window_s=derivative_half_window_s,
-                           day_column=day_column, vehicle_column=vehicle_column)
+                           day_column=day_column, vehicle_column=vehicle_column,
+                           demand_tol_K=demand_tol_K)
     t_in, t_sup, t_core = x["air_in_temp_degC"], x["supply_air_temp_degC"], x["coolant_in_temp_degC"]
     m_air, t, days, row_vehicle = x["air_mass_flow_kg_s"], x["time_s"], x["day"], x["vehicle"]
     res = fit_heater_core_ua(t_in, t_sup, t_core, m_air, coolant_mass_flow_kg_s, time_s=t,
@@ -606,7 +669,8 @@ class HeaterCoreFitter(Fitter):
     blower_curve : fan setting -> volume flow, or one curve per vehicle id
     coolant_mass_flow_kg_s : coolant flow through the core [kg s^-1]
     air_in_column, n_fan_settings, capacity_margin_K, sensor_tau_s,
-    derivative_half_window_s, air_flow_rel_stderr : as :func:`fit_heater_core_from_frame`
+    derivative_half_window_s, air_flow_rel_stderr, demand_tol_K : as
+    :func:`fit_heater_core_from_frame`
     ua_init_W_K : start value [W K^-1]
     ua_bounds_W_K : (min, max) of UA [W K^-1]
     min_delta_K : samples with T_coolant,in - T_air,in below this are left out [K]
@@ -630,7 +694,8 @@ class HeaterCoreFitter(Fitter):
                  derivative_half_window_s: float = 10.0,
                  air_flow_rel_stderr: float | Mapping[str, float] = 0.0,
                  ua_init_W_K: float = 150.0, ua_bounds_W_K: tuple[float, float] = (1.0, 1.0e4),
-                 min_delta_K: float = 5.0, loss: str = "linear", f_scale_K: float = 1.0) -> None:
+                 min_delta_K: float = 5.0, loss: str = "linear", f_scale_K: float = 1.0,
+                 demand_tol_K: float | None = SUPPLY_DEMAND_TOL_K) -> None:
         self.blower_curve = blower_curve
         self.coolant_mass_flow_kg_s = coolant_mass_flow_kg_s
         self.air_in_column = air_in_column
@@ -644,11 +709,13 @@ class HeaterCoreFitter(Fitter):
         self.min_delta_K = min_delta_K
         self.loss = loss
         self.f_scale_K = f_scale_K
+        self.demand_tol_K = demand_tol_K
 
     def _input_options(self) -> dict[str, Any]:
         return {"air_in_column": self.air_in_column, "n_fan_settings": self.n_fan_settings,
                 "capacity_margin_K": self.capacity_margin_K, "sensor_tau_s": self.sensor_tau_s,
-                "derivative_half_window_s": self.derivative_half_window_s}
+                "derivative_half_window_s": self.derivative_half_window_s,
+                "demand_tol_K": self.demand_tol_K}
 
     def fit(self, problems: Sequence[Day]) -> HeaterCoreFitter:
         """Fit UA to every day with the heater-core channels; returns ``self``."""
