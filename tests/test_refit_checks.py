@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 
 import pytest
 from typer.testing import CliRunner
@@ -123,11 +124,15 @@ def test_bev_fit_of_two_cars_has_between_vehicle_intervals(bev_default_fit):
 def coolant_fits(shared_fleet, tmp_path_factory):
     """``thermid fit coolant`` on test_powertrain_testbench's one-car fleet (V02: both
     cruises, both cold drives, five shortened catalyst days; shared, read-only), with
-    the default day selection and with the catalyst days left out (``--days``)."""
+    the default day selection and with the catalyst days left out (``--days``); and on a
+    copy of its lake with V02's flow-bench day ingested (``"flow_bench"``: the fit takes
+    V02's own blower curve; its lake, path and JSON in ``fits["flow_bench_lake"]``,
+    ``["flow_bench_path"]`` and ``["flow_bench_doc"]``; the truth's vehicle record in
+    ``fits["truth_vehicle"]``)."""
     from _fleets import build_testbench_lake
     from test_powertrain_testbench import CATALYST_DAYS, COOLANT_DAYS, SHORT_CATALYST, VEHICLE
 
-    from thermid.testbench.fleet import DEMO_EFFECTS
+    from thermid.testbench.fleet import DEMO_EFFECTS, make_day
 
     days = [[d, {"scenario": d, "effects": list(DEMO_EFFECTS), "seed": 3, "vehicle": VEHICLE}]
             for d in COOLANT_DAYS]
@@ -142,8 +147,22 @@ def coolant_fits(shared_fleet, tmp_path_factory):
                           *extra)
         assert code == 0, text
         fits[name] = json.loads((out / f"{name}.json").read_text())["vehicles"][VEHICLE]
-    truth = json.loads(next((entry / "raw" / "_truth" / VEHICLE).glob("*cold_mtudc_m10.json"))
-                       .read_text())["model"]["parameters"]
+    lake = out / "bench" / "lake"
+    shutil.copytree(entry / "lake", lake)
+    bench_day = make_day(out / "bench" / "raw", "flow_bench", effects=list(DEMO_EFFECTS), seed=3,
+                         vehicle=VEHICLE)
+    code, text = _run("ingest", bench_day, "--lake", lake)
+    assert code == 0, text
+    code, text = _run("fit", "coolant", "--lake", lake, "--out", out / "flow_bench.json")
+    assert code == 0, text
+    assert f"blower curve of {VEHICLE}: {VEHICLE}/{bench_day.name} (relative stderr" in text
+    doc = json.loads((out / "flow_bench.json").read_text())
+    fits.update(flow_bench=doc["vehicles"][VEHICLE], flow_bench_doc=doc, flow_bench_lake=lake,
+                flow_bench_path=out / "flow_bench.json")
+    record = json.loads(next((entry / "raw" / "_truth" / VEHICLE).glob("*cold_mtudc_m10.json"))
+                        .read_text())
+    fits["truth_vehicle"] = record["vehicle"]
+    truth = record["model"]["parameters"]
     return fits, truth, json.loads((out / "default.json").read_text())["split"]["vehicles"][VEHICLE]
 
 
@@ -181,3 +200,67 @@ def test_coolant_fit_learns_the_standstill_loss_from_the_catalyst_days(coolant_f
     # draw they are fixed by (the default blower curve, the lagging air-side probes)
     for name in ("hA_cool_0", "hA_cool_1", "hA_cool_2", "hA_cool_3", "C_cool"):
         assert vals[name] / truth[name] == pytest.approx(vals["C_cool"] / truth["C_cool"], rel=0.01)
+
+
+@pytest.mark.slow  # the shared powertrain fleet and three coolant fits
+def test_coolant_fit_takes_the_cars_blower_curve(coolant_fits):
+    """The heater-core draw, Eq. (3.16), on V02's flow-bench curve (it blows 2.7 % more than
+    the default curve): the known heat flow the whole scale of Eq. (3.13) hangs on grows
+    by that factor, and so do alpha, every table value and C_cool (issue 17)."""
+    import numpy as np
+
+    from thermid.ident.coolant import coolant_blower
+    from thermid.sim.blower import BlowerCurve
+
+    fits, truth, _ = coolant_fits
+    car = fits["truth_vehicle"]
+    new, old = fits["flow_bench"], fits["default"]
+    curve = coolant_blower(new["settings"], "V02")
+    assert curve is not None and curve.source.endswith("_flow_bench")
+    assert coolant_blower(old["settings"], "V02").source == "default"
+    # the flow-bench fit of the curve sits within 1 % of the car's true curve
+    true_curve = BlowerCurve.from_dict(car["blower_curve"])
+    fan = np.arange(1.0, 9.0)
+    for mode in ("face", "defrost"):
+        for on in (False, True):
+            np.testing.assert_allclose(curve.volume_flow_m3_s(fan, mode, on),
+                                       true_curve.volume_flow_m3_s(fan, mode, on), rtol=0.01)
+    vals = {p["name"]: p for p in new["parameters"] if not p["per_day"]}
+    before = {p["name"]: p["value"] for p in old["parameters"] if not p["per_day"]}
+    for name in ("alpha_fuel", "hA_cool_0", "hA_cool_1", "hA_cool_2", "hA_cool_3", "C_cool"):
+        p = vals[name]
+        # the whole scale moves by the car's blower factor over the default curve ...
+        assert p["value"] / before[name] == pytest.approx(car["factors"]["blower"], rel=0.004), name
+        # ... toward the truth, by more than the interval's half-width
+        half = 0.5 * (p["ci95"][1] - p["ci95"][0])
+        assert abs(p["value"] - truth[name]) < abs(before[name] - truth[name]) - half, name
+        # what is left (the air-side probes' lag) is under 3 % of the truth
+        assert abs(p["value"] / truth[name] - 1.0) < 0.03, (name, p["value"], truth[name])
+
+
+@pytest.mark.slow  # the shared powertrain fleet and three coolant fits
+def test_coolant_rebuild_uses_the_recorded_blower_curve(coolant_fits):
+    """``fit_days`` (the diagnosis's rebuild) predicts every fit and held-out day of the
+    flow-bench fit to 1e-9 K of the fit's own series, from the curve the result records;
+    without the record (the default curve) the cold drives move by > 0.01 K."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from thermid.ident.diagnose.lakefit import fit_days, load_fit
+    from thermid.ident.diagnose.params import param_arrays
+
+    fits, _, _ = coolant_fits
+    lake, doc = fits["flow_bench_lake"], fits["flow_bench_doc"]
+    res = load_fit(fits["flow_bench_path"], "V02")
+    days = list(doc["split"]["vehicles"]["V02"]["fit"]) + list(doc["split"]["vehicles"]["V02"]["heldout"])
+    fd = fit_days(lake, res, days)
+    bare = fit_days(lake, replace(res, settings={k: v for k, v in res.settings.items() if k != "coolant"}),
+                    days)
+    for p, q in zip(fd.problems, bare.problems, strict=True):
+        got = np.asarray(p.simulate(param_arrays(fd.values, fd.template, p.day_id)))[0][:, 0]
+        want = np.asarray(doc["series"][p.day_id]["predicted"], float)[:, 0]
+        np.testing.assert_allclose(got, want, rtol=0.0, atol=1e-9, err_msg=p.day_id)
+        other = np.asarray(q.simulate(param_arrays(bare.values, bare.template, q.day_id)))[0][:, 0]
+        if "cold_mtudc" in p.day_id:
+            assert np.max(np.abs(other - got)) > 0.01, p.day_id

@@ -19,6 +19,7 @@ import typer
 
 from thermid.cli._deferred import CATALYST_SENSOR_TAU_S
 from thermid.cli._options import (
+    Blower,
     FitVehicles,
     HoldoutDays,
     Lake,
@@ -73,15 +74,35 @@ def fit_coolant_cmd(
     holdout: int = holdout_option(1, "cold_mtudc days (test-day order), for validation"),
     holdout_days: HoldoutDays = None,
     effect: str = typer.Option(None, help="comma-separated optional effects, e.g. coolant_loss_blower"),
+    blower: Blower = None,
 ) -> None:
-    """Coolant model, Eq. (3.13): alpha and the heat-loss lookup tables (§3.3, §4.4), per vehicle."""
-    from thermid.ident.coolant import COOLANT_SCENARIOS, CoolantFitter
+    """Coolant model, Eq. (3.13): alpha and the heat-loss lookup tables (§3.3, §4.4), per vehicle.
+
+    The heater-core draw of each vehicle's days takes that vehicle's blower curve, fitted
+    on its flow-bench days in the lake (§2.4; the default curve for a vehicle without
+    one), or the --blower fit for every vehicle; the fit result records it by value."""
+    from thermid.cli.fit import blower_curve
+    from thermid.ident.coolant import COOLANT_SCENARIOS, CoolantFitter, day_vehicle
+    from thermid.ident.lake_fits import vehicle_blower_curves
     from thermid.ident.vehicle_fits import heldout_lines
+
+    given = blower_curve(blower)
+    notes: list[str] = []
+
+    def with_blower(fitter, group):
+        cars = sorted({day_vehicle(d) for d in group.fit + group.heldout})
+        if given is not None:
+            return fitter.set_params(blower={v: given for v in cars})
+        curves, rel = vehicle_blower_curves(lake, cars)
+        notes.extend(f"blower curve of {v}: {curves[v].source} (relative stderr {rel[v]:.2%})"
+                     for v in cars)
+        return fitter.set_params(blower=curves)
 
     _fit_vehicles(CoolantFitter(extra_effects=tuple(_names(effect))), lake, days, COOLANT_SCENARIOS,
                   out, split=(vehicle, pooled, holdout, holdout_days, ("cold_mtudc",)),
                   model="coolant", reference="Eq. (3.13), §3.3, §4.4", channel="coolant_temp_degC",
-                  summary=lambda d, g, r: heldout_lines(d, "coolant_temp_degC"))
+                  summary=lambda d, g, r: [*notes, *heldout_lines(d, "coolant_temp_degC")],
+                  configure=with_blower)
 
 
 def fit_catalyst_cmd(

@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -55,6 +56,7 @@ from thermid.ident.powertrain_inputs import (
 from thermid.ident.replay import DayReplay
 from thermid.ident.results import FitResult
 from thermid.metrics import channel_metrics
+from thermid.sim.blower import BlowerCurve, default_blower_curve
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.model import VehicleModel
 from thermid.sim.parameters import Parameter, ParameterSet
@@ -71,6 +73,40 @@ idle and at 30-80 km/h identify the loss at standstill ``hA_cool_0`` and across 
 table (the held-out rule keeps holding out the last cold drive)."""
 
 _STATE_PARAM = {"coolant_temp_degC": "T_cool0", "catalyst_temp_degC": "T_cat0"}
+
+BlowerCurves = BlowerCurve | Mapping[str, BlowerCurve] | None
+"""One blower curve for every vehicle, one per vehicle id, or ``None`` (the default curve)."""
+
+
+# ----------------------------------------------------------------------------- blower curve
+def day_vehicle(day_id: str) -> str:
+    """The vehicle of a day id ``"<vehicle>/<test_day>"``."""
+    return day_id.split("/", 1)[0]
+
+
+def curve_for(blower: BlowerCurves, vehicle: str) -> BlowerCurve:
+    """The blower curve of ``vehicle``: ``blower`` itself, its entry for the vehicle, or the
+    default curve (``None``, or a vehicle the mapping lacks)."""
+    if isinstance(blower, BlowerCurve):
+        return blower
+    curve = (blower or {}).get(vehicle)
+    return curve if curve is not None else default_blower_curve()
+
+
+def blower_settings(blower: BlowerCurves, vehicles: Sequence[str]) -> dict[str, dict]:
+    """vehicle -> the values of its blower curve (:meth:`BlowerCurve.to_dict`: fan settings
+    [-], volume flows [m^3 s^-1] by ``"<vent mode>/<engine state>"``, source), recorded in
+    a coolant fit's ``settings["coolant"]["blower_curves"]`` so that a rebuild of its
+    heater-core draw uses the very curve of the fit (:func:`coolant_blower`)."""
+    return {v: curve_for(blower, v).to_dict() for v in sorted(dict.fromkeys(vehicles))}
+
+
+def coolant_blower(settings: Mapping[str, Any], vehicle: str) -> BlowerCurve | None:
+    """The blower curve a coolant fit's settings record for ``vehicle``; ``None`` (the
+    default curve) for a fit written before they recorded one, or a vehicle it did not fit."""
+    curves = (settings.get("coolant") or {}).get("blower_curves") or {}
+    d = curves.get(vehicle)
+    return None if d is None else BlowerCurve.from_dict(d)
 
 
 # ----------------------------------------------------------------------------- replay
@@ -164,6 +200,10 @@ class CoolantFitter(Fitter):
     Parameters
     ----------
     extra_effects : optional effects switched on (e.g. ``("coolant_loss_blower",)``)
+    blower : blower curve turning a day's fan setting into the air flow of the heater-core
+        draw, Eq. (3.16): one for every vehicle or one per vehicle id (the car's flow-bench
+        fit, §2.4); default curve if ``None`` (a car blowing 2.7 % more than the default
+        draws 2.7 % more heat, and every table value and ``C_cool`` come out as much low)
     fit_capacity : fit ``C_cool`` too
     loss : least-squares loss of the grey-box fitter
     max_nfev : residual evaluations of the grey-box fitter [-]
@@ -176,13 +216,15 @@ class CoolantFitter(Fitter):
     Attributes
     ----------
     result_ : :class:`FitResult` of the last fit (held-out metrics and series filled by
-        ``validate``)
+        ``validate``); ``settings["coolant"]["blower_curves"]`` holds each fitted
+        vehicle's blower curve by value (:func:`blower_settings`)
     parameters_ : the parameter template used
     """
 
-    def __init__(self, *, extra_effects: Sequence[str] = (), fit_capacity: bool = True,
-                 loss: str = "linear", max_nfev: int = 60) -> None:
+    def __init__(self, *, extra_effects: Sequence[str] = (), blower: BlowerCurves = None,
+                 fit_capacity: bool = True, loss: str = "linear", max_nfev: int = 60) -> None:
         self.extra_effects = extra_effects
+        self.blower = blower
         self.fit_capacity = fit_capacity
         self.loss = loss
         self.max_nfev = max_nfev
@@ -193,8 +235,11 @@ class CoolantFitter(Fitter):
 
     def replay(self, day: DayProblem | Day) -> DayReplay:
         """The replay of a day (a :class:`~thermid.ident.days.Day` becomes its
-        :func:`~thermid.ident.days.coolant_day` first) with this fitter's effects."""
-        problem = coolant_day(day) if isinstance(day, Day) else day
+        :func:`~thermid.ident.days.coolant_day` first, with its vehicle's blower curve; a
+        :class:`~thermid.ident.days.DayProblem` keeps the inputs it was built with) with
+        this fitter's effects."""
+        problem = (coolant_day(day, blower=curve_for(self.blower, day_vehicle(day.day_id)))
+                   if isinstance(day, Day) else day)
         return powertrain_replay(problem, self.effects())
 
     def fit(self, problems: Sequence[DayProblem | Day]) -> CoolantFitter:
@@ -210,8 +255,17 @@ class CoolantFitter(Fitter):
         fitter = GreyBoxFitter(self.parameters_, loss=self.loss, max_nfev=self.max_nfev)
         structure = {"nodes": ["coolant"], "effects": list(self.effects()),
                      "control": "prescribed", "reference": "Eq. (3.13), §3.3, §4.4"}
-        self.result_ = fitter.fit(replays, model_structure=structure)
+        res = fitter.fit(replays, model_structure=structure)
+        curves = blower_settings(self.blower, [day_vehicle(r.day_id) for r in replays])
+        self.result_ = replace(res, settings={**res.settings, "coolant": {"blower_curves": curves}})
         return self
+
+    def report(self) -> str:
+        """Text report of the last fit, then the source of each vehicle's blower curve."""
+        self._check_fitted("report")
+        curves = (self.result_.settings.get("coolant") or {}).get("blower_curves") or {}
+        return "\n".join([self.result_.report(), *(f"    blower curve of {v}: {c.get('source', '?')}"
+                                                    for v, c in sorted(curves.items()))])
 
     def validate(self, problems: Sequence[DayProblem | Day]) -> CoolantFitter:
         """Predict held-out days with the fitted parameters (initial state from the first
@@ -238,5 +292,6 @@ class CoolantFitter(Fitter):
 
 
 __all__ = ["COOLANT_EFFECTS", "COOLANT_OPTIONAL_EFFECTS", "COOLANT_OUTPUT", "COOLANT_SCENARIOS",
-           "ENGINE_ON_RPM", "HEATER_ON_W", "CoolantFitter", "coolant_parameters", "day_time_s",
+           "ENGINE_ON_RPM", "HEATER_ON_W", "BlowerCurves", "CoolantFitter", "blower_settings",
+           "coolant_blower", "coolant_parameters", "curve_for", "day_time_s", "day_vehicle",
            "heldout_metrics", "pooled_mae", "powertrain_replay", "prescribed_inputs"]

@@ -15,8 +15,9 @@ candidate effects on (``with_model``). Three kinds of fit (:func:`fit_kind`):
     :func:`~thermid.ident.cabin.supply_air_settings`);
 ``coolant`` (``thermid fit coolant``, Eq. (3.13))
     :func:`~thermid.ident.days.coolant_day` (1 Hz, prescribed inputs of
-    :func:`~thermid.ident.powertrain_inputs.prescribed_inputs`) replayed by
-    :func:`~thermid.ident.coolant.powertrain_replay`;
+    :func:`~thermid.ident.powertrain_inputs.prescribed_inputs`, with the blower curve the
+    fit recorded for the day's vehicle, :func:`~thermid.ident.coolant.coolant_blower`)
+    replayed by :func:`~thermid.ident.coolant.powertrain_replay`;
 ``catalyst`` (``thermid fit catalyst``, cool-down of Eq. (3.21))
     the engine-off segments of :func:`~thermid.ident.days.catalyst_cooldowns` with the
     fit's ``sensor_tau_s``; a fit lists them as ``"<vehicle>/<test_day>#off<k>"``, a day
@@ -51,7 +52,7 @@ from thermid.ident.cabin import (
     supply_air_settings,
 )
 from thermid.ident.catalyst import CATALYST_EFFECTS, CATALYST_SENSOR_TAU_S
-from thermid.ident.coolant import COOLANT_EFFECTS, powertrain_replay
+from thermid.ident.coolant import COOLANT_EFFECTS, coolant_blower, powertrain_replay
 from thermid.ident.days import catalyst_cooldowns, coolant_day, parse_days, read_days
 from thermid.ident.diagnose.params import param_arrays
 from thermid.ident.provenance import load_fit_effect_files
@@ -192,7 +193,7 @@ def _powertrain_days(lake: str | Path, res: FitResult, keys: Sequence[tuple[str,
         test_day, _, seg = t.partition("#")
         day = read_days(lake, [(v, test_day)])[f"{v}/{test_day}"]
         if kind == "coolant":
-            dps = [coolant_day(day)]
+            dps = [coolant_day(day, blower=coolant_blower(res.settings, v))]
             tau = 0.0
         else:
             min_len = float(res.settings.get("min_cooldown_s", 300.0))
