@@ -191,13 +191,15 @@ def test_coolant_fit_learns_the_standstill_loss_from_the_catalyst_days(coolant_f
     # the cool-down rate at standstill is what the idle days measure: within its interval
     assert abs(rate - true_rate) < 1.96 * se, (rate, se, true_rate)
     assert abs(old_rate - true_rate) > 5 * abs(rate - true_rate)
-    # hA_cool_0 itself: less than half the error of the fit without the catalyst days
-    assert abs(vals["hA_cool_0"] - truth["hA_cool_0"]) < 0.5 * abs(old["hA_cool_0"] - truth["hA_cool_0"])
+    # hA_cool_0 itself: nearer the truth than without the catalyst days (that fit's error
+    # fell from 2.1 to 0.9 W/K once the heater-valve test stopped dropping the draw of
+    # the engine bursts, powertrain_inputs.INLET_TAU_S)
+    assert abs(vals["hA_cool_0"] - truth["hA_cool_0"]) < abs(old["hA_cool_0"] - truth["hA_cool_0"])
     p = next(p for p in fits["default"]["parameters"] if p["name"] == "hA_cool_0")
     q = next(p for p in fits["no_catalyst"]["parameters"] if p["name"] == "hA_cool_0")
     assert (p["ci95"][1] - p["ci95"][0]) < 0.25 * (q["ci95"][1] - q["ci95"][0])
     # every table value and C_cool carry the same few-percent scale as the heater-core
-    # draw they are fixed by (the default blower curve, the lagging air-side probes)
+    # draw they are fixed by (here the default blower curve: this lake has no flow bench)
     for name in ("hA_cool_0", "hA_cool_1", "hA_cool_2", "hA_cool_3", "C_cool"):
         assert vals[name] / truth[name] == pytest.approx(vals["C_cool"] / truth["C_cool"], rel=0.01)
 
@@ -234,8 +236,11 @@ def test_coolant_fit_takes_the_cars_blower_curve(coolant_fits):
         # ... toward the truth, by more than the interval's half-width
         half = 0.5 * (p["ci95"][1] - p["ci95"][0])
         assert abs(p["value"] - truth[name]) < abs(before[name] - truth[name]) - half, name
-        # what is left (the air-side probes' lag) is under 3 % of the truth
-        assert abs(p["value"] / truth[name] - 1.0) < 0.03, (name, p["value"], truth[name])
+        # and lands within 1.5 % of it
+        assert abs(p["value"] / truth[name] - 1.0) < 0.015, (name, p["value"], truth[name])
+    # the fuel fraction and C_cool within their intervals
+    for name in ("alpha_fuel", "C_cool"):
+        assert vals[name]["ci95"][0] < truth[name] < vals[name]["ci95"][1], (name, vals[name], truth[name])
 
 
 @pytest.mark.slow  # the shared powertrain fleet and three coolant fits

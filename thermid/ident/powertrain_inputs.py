@@ -17,9 +17,15 @@ core draws from the engine coolant is derived from the air side of the core, Eq.
     T_{in} = r T_{cabin} + (1 - r) T_e
 
 counted only while the heater-core inlet temperature stays within ``valve_tol_K`` of the
-coolant temperature now and over the next ``valve_window_s`` samples (the heater valve is open and the core is fed by engine coolant;
-otherwise it is fed by the isolated electric-heater loop; the look-ahead rejects the
-seconds after a cold soak when both loops still sit at ambient). ``r`` is the recirculated
+coolant temperature now and over the next ``valve_window_s`` samples (the heater valve is
+open and the core is fed by engine coolant; otherwise it is fed by the isolated
+electric-heater loop; the look-ahead rejects the seconds after a cold soak when both loops
+still sit at ambient). The inlet thermocouple reads through a first-order lag
+(``inlet_tau_s``, 5 s), so the gap is the smaller of that to the coolant temperature and
+to the coolant temperature through the same lag: during an engine burst the coolant warms
+~0.8 K/s, and the unlagged gap of rate x lag (3-4 K) rejected 15-20 s of open-valve draw
+per burst (~40 kJ, ~0.35 K of coolant temperature the model then kept after the restart,
+issue 17). ``r`` is the recirculated
 fraction (``recirc_frac``, 0.5) and ``rho`` the inlet air density (ideal gas, as the model).
 While the valve is open the electric heater power also goes into the shared loop:
 ``heater_to_coolant_W = heater_power_W`` (else 0).
@@ -31,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from thermid.errors import ConfigError
+from thermid.ident.sensor_lag import sensor_lag
 from thermid.sim.blower import BlowerCurve, blower_pct_to_setting, default_blower_curve
 from thermid.sim.geometry import CP_AIR_J_KG_K
 
@@ -38,6 +45,9 @@ ENGINE_ON_RPM = 400.0
 """Engine speed above which the engine counts as running [rpm] (channel catalogue)."""
 HEATER_ON_W = 50.0
 """Heater power above which the electric heater counts as on [W]."""
+INLET_TAU_S = 5.0
+"""Time constant of the heater-core inlet thermocouple [s] (the project's CAN
+thermocouples, as the catalyst's)."""
 
 
 def _col(day: pd.DataFrame, name: str, default: float | None = None) -> np.ndarray:
@@ -67,6 +77,7 @@ def prescribed_inputs(
     air_density_kg_m3: float = 101325.0 / (287.058 * 293.15),
     valve_tol_K: float = 2.0,
     valve_window_s: int = 10,
+    inlet_tau_s: float = INLET_TAU_S,
 ) -> dict[str, np.ndarray]:
     """Inputs of :class:`VehicleModel` prescribed mode from a fused lake day (§3.3-3.7).
 
@@ -79,6 +90,8 @@ def prescribed_inputs(
     valve_tol_K : heater valve counted open when |T_core,in - T_coolant| < this [K]
         now and over the next ``valve_window_s`` samples
     valve_window_s : look-ahead of that test [samples of the 1 Hz grid]
+    inlet_tau_s : time constant of the heater-core inlet probe [s]; the valve test also
+        accepts the coolant temperature passed through the same lag (0 = none)
 
     Returns
     -------
@@ -112,7 +125,12 @@ def prescribed_inputs(
     if "supply_air_temp_degC" in day.columns and "heater_core_inlet_temp_degC" in day.columns:
         t_sup = _col(day, "supply_air_temp_degC")
         t_hc = _col(day, "heater_core_inlet_temp_degC")
-        gap = np.nan_to_num(np.abs(t_hc - t_cool), nan=np.inf)
+        t = day_time_s(day)
+        dt = float(np.median(np.diff(t))) if n > 1 else 1.0
+        # the nearer of the coolant reading and its lagged copy: an unlagged inlet
+        # channel (a simulator day) matches the first, a thermocouple the second
+        lagged = sensor_lag(t_cool, dt, inlet_tau_s)
+        gap = np.nan_to_num(np.minimum(np.abs(t_hc - t_cool), np.abs(t_hc - lagged)), nan=np.inf)
         # forward-looking max: both at ambient after a cold soak is not an open valve
         ahead = pd.Series(gap[::-1]).rolling(valve_window_s + 1, min_periods=1).max()
         valve = ahead.to_numpy()[::-1] < valve_tol_K
@@ -150,4 +168,4 @@ def engine_segments(engine_on: np.ndarray, value: int, min_len: int) -> list[tup
     return out
 
 
-__all__ = ["ENGINE_ON_RPM", "HEATER_ON_W", "day_time_s", "engine_segments", "prescribed_inputs"]
+__all__ = ["ENGINE_ON_RPM", "HEATER_ON_W", "INLET_TAU_S", "day_time_s", "engine_segments", "prescribed_inputs"]
