@@ -21,7 +21,9 @@ fit:
   # them). On the sample fleet: coolant fits both cruises, the -10 degC drive and the
   # five catalyst days (their engine-off cool-downs, two at idle, identify the loss at
   # standstill) and holds out the -4 degC drive; catalyst fits -10/80, -5/idle, 20/50
-  # (degC, km/h) and holds out 5/30 and 12/idle.
+  # (degC, km/h) and holds out 5/30 and 12/idle. The coolant fit's heater-core draw takes
+  # each vehicle's blower curve from its flow-bench days in the lake (`blower:
+  # results/fits/blower.json` would give one curve to every vehicle).
   coolant:
     holdout: 1
   catalyst:

@@ -23,7 +23,11 @@ Every day becomes a :class:`~thermid.ident.days.DayProblem`
 ``control="prescribed"`` mode (:class:`~thermid.ident.replay.DayReplay`), and
 :class:`CoolantFitter` fits the replays with :class:`~thermid.ident.greybox.GreyBoxFitter`.
 The derivation of the heater-core draw and of the heater power into the shared loop is in
-:mod:`thermid.ident.powertrain_inputs`.
+:mod:`thermid.ident.powertrain_inputs`. The draw is the only known heat flow that fixes the
+scale of alpha, the loss table and ``C_cool`` together, so it takes each car's own blower
+curve (``blower``: its flow-bench fit, §2.4); the result records every fitted vehicle's
+curve by value (``settings["coolant"]["blower_curves"]``, :func:`coolant_blower`) and
+:func:`thermid.ident.diagnose.lakefit.fit_days` rebuilds its days with it.
 
 Glossary
 --------
