@@ -269,3 +269,39 @@ def test_coolant_rebuild_uses_the_recorded_blower_curve(coolant_fits):
         other = np.asarray(q.simulate(param_arrays(bare.values, bare.template, q.day_id)))[0][:, 0]
         if "cold_mtudc" in p.day_id:
             assert np.max(np.abs(other - got)) > 0.01, p.day_id
+
+
+@pytest.mark.parametrize("command", ["optimize", "montecarlo"])
+def test_chapter5_commands_refuse_a_fit_whose_vehicle_file_changed(user_vehicle_fit, tmp_path,
+                                                                    command):
+    """``optimize`` and ``montecarlo`` build the fitted model of a fit folder
+    (:func:`~thermid.ident.vehicle_model.fitted_vehicle_model`): a cabin fit made with a
+    vehicle file that changed since is refused with both sha256, before any simulation."""
+    fit, vdir, mine, old = user_vehicle_fit
+    fits = tmp_path / "fits"
+    fits.mkdir()
+    shutil.copy(fit, fits / "cabin.json")
+    mine.write_text(mine.read_text().replace("auxiliary_W: 180.0", "auxiliary_W: 190.0"))
+    new = hashlib.sha256(mine.read_bytes()).hexdigest()
+    code, out = _run(command, "--fits", fits, "--vehicles-dir", vdir, "--no-truth",
+                     "--out", tmp_path / "out.json")
+    assert code == VehicleSpecError.exit_code, out
+    assert (f"{fits / 'cabin.json'}, settings.vehicle: vehicle 'my_bev' ({mine}) changed since "
+            f"the fit (sha256 {old} at the fit, {new} now)") in out
+    assert not (tmp_path / "out.json").exists()
+
+
+def test_fitted_vehicle_model_checks_the_recorded_vehicle(user_vehicle_fit, tmp_path):
+    """The API does the same check; an unchanged file passes and the fit's values apply."""
+    from thermid.ident.vehicle_model import fitted_parameters
+
+    fit, vdir, mine, _ = user_vehicle_fit
+    fits = tmp_path / "fits"
+    fits.mkdir()
+    doc = {**json.loads(fit.read_text()), "kind": "thermid.fit_result",
+           "parameters": [{"name": "C_w", "value": 51234.0}]}
+    (fits / "cabin.json").write_text(json.dumps(doc))
+    assert fitted_parameters(fits, vehicles_dir=vdir) == {"C_w": (51234.0, "cabin.json")}
+    mine.write_text(mine.read_text() + "\n# edited\n")
+    with pytest.raises(VehicleSpecError, match=f"sha256 {doc['settings']['vehicle']['sha256']} at the fit"):
+        fitted_parameters(fits, vehicles_dir=vdir)

@@ -9,6 +9,8 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from thermid.cli._options import VehiclesDir
+
 console = Console()
 
 
@@ -23,9 +25,11 @@ def _truth(vehicle: str, fleet_seed: int):
                                                    parameter_scale=a.parameter_scale)
 
 
-def _models(fits: Path | None, vehicle: str | None, truth: bool, fleet_seed: int):
+def _models(fits: Path | None, vehicle: str | None, truth: bool, fleet_seed: int,
+            vehicles_dir: Path | None = None):
     """[(vehicle, model, source, truth model or None)] from the fit folder (every vehicle
-    of it unless ``vehicle``), or the nominal model when there are no fits."""
+    of it unless ``vehicle``; a fit whose vehicle file changed is refused), or the nominal
+    model when there are no fits."""
     from thermid.ident.vehicle_model import fitted_vehicle_model, vehicle_ids
     from thermid.sim.model import VehicleModel
 
@@ -33,7 +37,7 @@ def _models(fits: Path | None, vehicle: str | None, truth: bool, fleet_seed: int
         v = vehicle or "V01"
         return [(v, VehicleModel(), "nominal parameters", _truth(v, fleet_seed) if truth else None)]
     vids = [vehicle] if vehicle else (vehicle_ids(fits) or ["V01"])
-    return [(v, fitted_vehicle_model(fits, v), f"fits in {fits.as_posix()}",
+    return [(v, fitted_vehicle_model(fits, v, vehicles_dir=vehicles_dir), f"fits in {fits.as_posix()}",
              _truth(v, fleet_seed) if truth else None) for v in vids]
 
 
@@ -51,6 +55,7 @@ def register(app: typer.Typer) -> None:
     @app.command()
     def optimize(
         fits: Path = typer.Option(Path("results/fits"), help="folder of fit JSONs (absent: nominal model)"),
+        vehicles_dir: VehiclesDir = None,
         vehicle: str = typer.Option("", help="vehicle id (default: every vehicle of the fits)"),
         optimiser: str = typer.Option("grid", help="grid (10x10x10, §5.1.1) or de (differential evolution)"),
         grid_n: int = typer.Option(10, "--grid-n", help="grid points per threshold"),
@@ -74,7 +79,7 @@ def register(app: typer.Typer) -> None:
         c51 = TripConditions(**base)
         c52 = TripConditions(**base, warm_start=True, warm_powertrain=False)
         docs = []
-        for vid, model, src, tm in _models(fits, vehicle or None, truth, fleet_seed):
+        for vid, model, src, tm in _models(fits, vehicle or None, truth, fleet_seed, vehicles_dir):
             d = optimize_document(model, vehicle=vid, model_source=src, truth_model=tm, cond_integrated=c51,
                                   cond_coordinated=c52, optimiser=optimiser, grid_n=grid_n, seed=seed)
             docs.append(d)
@@ -106,6 +111,7 @@ def register(app: typer.Typer) -> None:
         n: int = typer.Option(50, help="number of random trips (50 .. 100,000)"),
         seed: int = typer.Option(0, help="root seed (SeedSequence, one child per chunk)"),
         fits: Path = typer.Option(Path("results/fits"), help="folder of fit JSONs (absent: nominal model)"),
+        vehicles_dir: VehiclesDir = None,
         vehicle: str = typer.Option("V01", help="vehicle whose fitted model recommends"),
         weather: Path = typer.Option(None, help="TMY3 file: ambient and GHI drawn from its winter months"),
         months: str = typer.Option("10,11,12,1,2,3,4,5", help="months of the weather file (§5.3: Oct-May)"),
@@ -135,7 +141,7 @@ def register(app: typer.Typer) -> None:
         from thermid.sim.montecarlo import MonteCarloSpec
         from thermid.sim.montecarlo import montecarlo as run_mc
 
-        (vid, model, src, tm), = _models(fits, vehicle, truth, fleet_seed)
+        (vid, model, src, tm), = _models(fits, vehicle, truth, fleet_seed, vehicles_dir)
         kw = {"duration_s": _range(duration_min_s, duration_max_s, "duration"),
               "initial_soc": _range(soc_min, soc_max, "soc"),
               "setpoint_degC": _range(setpoint_min_c, setpoint_max_c, "setpoint"),

@@ -30,6 +30,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from thermid.errors import ConfigError
+from thermid.ident.model_file import check_fit_vehicle
 from thermid.ident.vehicle_fits import KIND as VEHICLE_FITS_KIND
 from thermid.ident.vehicle_fits import vehicle_values
 from thermid.sim.blower import BlowerCurve
@@ -74,7 +75,8 @@ def _values_of(path: Path, d: dict, vehicle: str) -> dict[str, float]:
 
 
 def fitted_parameters(fits_dir: str | Path, vehicle: str = "V01",
-                      files: Sequence[str] = FIT_FILES) -> dict[str, tuple[float, str]]:
+                      files: Sequence[str] = FIT_FILES, *,
+                      vehicles_dir: str | Path | None = None) -> dict[str, tuple[float, str]]:
     """Simulator parameter values identified for ``vehicle`` in ``fits_dir``.
 
     Parameters
@@ -82,6 +84,7 @@ def fitted_parameters(fits_dir: str | Path, vehicle: str = "V01",
     fits_dir : the folder of fit JSONs (``results/fits``)
     vehicle : vehicle id of the per-vehicle fits (a pooled ``"fleet"`` fit serves any)
     files : which files to read (missing ones are skipped)
+    vehicles_dir : user vehicle folder searched first for the vehicle file a fit records
 
     Returns
     -------
@@ -93,6 +96,10 @@ def fitted_parameters(fits_dir: str | Path, vehicle: str = "V01",
     ConfigError
         ``fits_dir`` is not a folder, a file is not JSON, or a per-vehicle file lacks
         the vehicle.
+    VehicleSpecError
+        A fit made with ``--vehicle`` whose vehicle file changed since (both sha256
+        named, :func:`~thermid.ident.model_file.check_fit_vehicle`): its values belong to
+        another model than the one the file describes now.
     """
     root = Path(fits_dir)
     if not root.is_dir():
@@ -102,7 +109,10 @@ def fitted_parameters(fits_dir: str | Path, vehicle: str = "V01",
         p = root / name
         if not p.is_file():
             continue
-        for k, v in _values_of(p, _read(p), vehicle).items():
+        doc = _read(p)
+        settings = doc.get("settings") if isinstance(doc.get("settings"), dict) else {}
+        check_fit_vehicle(settings, str(p), vehicles_dir)
+        for k, v in _values_of(p, doc, vehicle).items():
             if k in ALL_PARAMETERS:
                 out[k] = (v, name)
     return out
@@ -122,11 +132,13 @@ def fitted_blower_curve(fits_dir: str | Path) -> BlowerCurve | None:
 
 
 def fitted_vehicle_model(fits_dir: str | Path, vehicle: str = "V01", *, base: VehicleModel | None = None,
-                         use_blower: bool = True) -> VehicleModel:
+                         use_blower: bool = True, vehicles_dir: str | Path | None = None) -> VehicleModel:
     """The :class:`VehicleModel` of ``vehicle`` with every identified value of ``fits_dir``
-    (and the fitted blower curve when ``use_blower``); the rest stays at ``base``'s."""
+    (and the fitted blower curve when ``use_blower``); the rest stays at ``base``'s. A fit
+    whose vehicle file changed since is refused (:func:`fitted_parameters`; the file is
+    searched in ``vehicles_dir`` first)."""
     model = base or VehicleModel()
-    vals = {k: v for k, (v, _) in fitted_parameters(fits_dir, vehicle).items()}
+    vals = {k: v for k, (v, _) in fitted_parameters(fits_dir, vehicle, vehicles_dir=vehicles_dir).items()}
     model = model.with_parameters(**vals) if vals else model
     curve = fitted_blower_curve(fits_dir) if use_blower else None
     if curve is not None and "face/engine_off" in curve.flows_m3_s and "face/engine_on" in curve.flows_m3_s:
