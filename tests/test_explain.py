@@ -253,7 +253,10 @@ def test_effect_file_check_catches_a_mismatch(tmp_path):
 def _rich_case(hidden: tuple[str, ...], seed: int, vehicle: str = "V01"):
     """q_hat from the truth: what the three-node air node misses with the rich truth's
     lumped states (hidden effects + the zones', glass' and bridge's share), plus coloured
-    noise at a smoothed estimate's level; every logged CAN and EasyLog channel."""
+    noise at a smoothed estimate's level; every logged CAN and EasyLog channel. The
+    controls are the directions of the cabin fit's free parameters on the air node, as
+    the pipeline's (``THERMAL_MASS_FREE``): the shell's ``UA_ew`` (the ambient
+    difference) and the air capacity ``C_i`` (the storage ``dT/dt``)."""
     day = build_day("cold_mtudc", vehicle=vehicle)
     st = TruthStructure().with_effects({k: v for h in hidden for k, v in HIDDEN_EFFECTS[h].rich.items()})
     rich = rich_day(day, st, FleetVehicle(vehicle).blower_curve())
@@ -262,26 +265,14 @@ def _rich_case(hidden: tuple[str, ...], seed: int, vehicle: str = "V01"):
     tn = tr[pos].mean(axis=1).to_numpy()
     ch = tr[[c for c in BUS_PROFILES["drive"] if c in tr] + pos]
     q = lumped_air_residual_W(tr, rich.truth_meta) + _noise(len(tr), seed)
-    ctrl = {"ambient_K": tr["ambient_temp_degC"].to_numpy() - tn}  # the shell path's free UA
-    return explain_heat_flow(q, np.full(len(tr), SIGMA_W ** 2), tr["time_s"].to_numpy(), tn, ch, ctrl,
+    t = tr["time_s"].to_numpy()
+    ctrl = {"ambient_K": tr["ambient_temp_degC"].to_numpy() - tn, "storage_K_s": np.gradient(tn, t)}
+    return explain_heat_flow(q, np.full(len(tr), SIGMA_W ** 2), t, tn, ch, ctrl,
                              library_shares={"infiltration": 0.1})
 
 
-CLOUDY_SKY_POWERTRAIN = (
-    "not met since the rich truth's sky follows its cloud factor: the coolant difference is "
-    "still the first driver (diff:coolant_temp_degC) but explains 10 % of the heat flow and "
-    "is not significant, so no answer is named (the pipeline check in "
-    "test_diagnose_out_of_library misses it too)")
-CLOUDY_SKY_CONTROL = (
-    "not met since the rich truth's sky follows its cloud factor: on seed 2 / V01 the "
-    "lagged heater-core inlet difference (diff:heater_core_inlet_temp_degC@60s, the rich "
-    "truth's lagging heater) is named: real structure of the truth, not a hidden effect")
-
-
 @pytest.mark.parametrize("hidden,kind", [
-    pytest.param("powertrain_heat", "diff", marks=pytest.mark.xfail(strict=True,
-                                                                    reason=CLOUDY_SKY_POWERTRAIN)),
-    ("defrost_grid", "flag"), ("ram_air_leak", "speed_ambient")])
+    ("powertrain_heat", "diff"), ("defrost_grid", "flag"), ("ram_air_leak", "speed_ambient")])
 def test_rich_truth_effect_explained_by_its_driver(hidden, kind):
     driver = HIDDEN_EFFECTS[hidden].driver
     ex = _rich_case((hidden,), seed=1)
@@ -295,16 +286,18 @@ def test_rich_truth_effect_explained_by_its_driver(hidden, kind):
     if hidden == "powertrain_heat":
         assert 0.5 * true["powertrain_W_K"] < ex.answer.k < 1.3 * true["powertrain_W_K"]
     elif hidden == "ram_air_leak":
-        assert ex.answer.power == 1.5
-        assert ex.answer.k_ci95[0] < true["ram_air_W"] < ex.answer.k_ci95[1] or \
-            abs(ex.answer.k - true["ram_air_W"]) < 0.03
+        # the leak opens at highway speed: the form found opens between the 45 mph and the
+        # 65 mph plateaus of the cycle (20.1, 29.1 m/s), where the truth's 22 m/s lies; on
+        # one open-speed plateau the power is not identifiable, the conductance there is
+        v_hi = 29.0576
+        assert 20.1168 < ex.answer.threshold < v_hi
+        g_true = true["ram_air_W"] * v_hi ** true["ram_air_power"]
+        assert abs(ex.answer.k * v_hi ** ex.answer.power - g_true) < 0.15 * g_true
     else:  # the air's 60 % share of the grid, less what the glass keeps
         assert 0.3 * true["defrost_grid_W"] < ex.answer.k < true["defrost_grid_W"]
 
 
-@pytest.mark.parametrize("seed,vehicle", [
-    pytest.param(2, "V01", marks=pytest.mark.xfail(strict=True, reason=CLOUDY_SKY_CONTROL)),
-    (3, "V02")])
+@pytest.mark.parametrize("seed,vehicle", [(2, "V01"), (3, "V02")])
 def test_rich_truth_control_names_no_driver(seed, vehicle):
     ex = _rich_case((), seed=seed, vehicle=vehicle)
     assert ex.answer is None and not any(d.significant for d in ex.drivers)

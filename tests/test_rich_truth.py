@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from thermid.errors import ConfigError
@@ -104,7 +105,8 @@ def test_rich_effects_are_registered_outside_the_library():
     for h in rich:
         assert h.name not in CANDIDATES and not h.sim_effects
     applied = apply_hidden_effects(["powertrain_heat", "ram_air_leak"])
-    assert dict(applied.rich) == {"powertrain_W_K": 6.0, "ram_air_W": 0.2, "ram_air_threshold_m_s": 8.0}
+    assert dict(applied.rich) == {"powertrain_W_K": 6.0, "ram_air_W": 0.04, "ram_air_threshold_m_s": 22.0,
+                                  "ram_air_power": 2.0}
     assert applied.sim_effects == apply_hidden_effects([]).sim_effects
 
 
@@ -156,6 +158,23 @@ def test_defrost_flag_reaches_the_truth_table_and_the_residual():
     assert 150.0 < float(np.median(q[on]) - np.median(q[~on])) < 400.0
     with pytest.raises(ConfigError, match="needs a rich-truth day"):
         lumped_air_residual_W(day.truth, day.truth_meta)
+
+
+def test_solar_effects_off_means_no_solar_heat_in_the_glass():
+    """Without the day's solar_glass effect the glazing absorbs no sun either: the rich
+    cabin is then the one with ``glass_solar_absorptance = 0``, to the last bit."""
+    blower = FleetVehicle("V01").blower_curve()
+    dark = build_day("cold_mtudc", duration_s=900)
+    assert float(dark.truth["truth_solar_glass_W"].max()) > 10.0  # the sun is up
+    a = rich_day(dark, TruthStructure(), blower)
+    b = rich_day(dark, TruthStructure(glass_solar_absorptance=0.0), blower)
+    assert a.truth_meta["rich_truth"]["structure"]["glass_solar_absorptance"] == 0.0
+    pd.testing.assert_frame_equal(a.truth, b.truth)
+    sunny = build_day("cold_mtudc", effects=("solar_glass",), duration_s=900)
+    c = rich_day(sunny, TruthStructure(), blower)
+    assert c.truth_meta["rich_truth"]["structure"]["glass_solar_absorptance"] == 0.1
+    shelf = "cabin_rear_shelf_temp_degC"  # 15 % glass: the sunlit glass warms it
+    assert float((c.truth[shelf] - a.truth[shelf]).max()) > 0.0
 
 
 def test_no_defrost_on_a_switched_off_car():

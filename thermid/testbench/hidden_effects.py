@@ -41,7 +41,7 @@ name                     kind       what changes (measured signal: expected sign
 ``miscalibrated_sensor`` sensor     instrument-panel EasyLog: +1.5 K offset, gain 1.03
 ``powertrain_heat``      rich       cabin temperatures with a warm coolant: + (firewall, 6 W/K)
 ``defrost_grid``         rich       cabin temperatures while ``vent_mode`` = defrost: + (400 W)
-``ram_air_leak``         rich       cabin temperatures above 8 m/s in the cold: - (k v^1.5 dT)
+``ram_air_leak``         rich       cabin temperatures above 22 m/s in the cold: - (k v^2 dT)
 =======================  =========  ==========================================================
 """
 
@@ -216,12 +216,14 @@ _REGISTRY: tuple[HiddenEffect, ...] = (
         reference="outside the library (bus state flag)",
     ),
     HiddenEffect(
-        "ram_air_leak", "ram-air leak at the firewall seal above 8 m/s, "
-        "0.2 W s^1.5 m^-1.5 K^-1 x v^1.5 (T_amb - T_air) (rich truth)",
-        ("rich",), "cabin", rich={"ram_air_W": 0.2, "ram_air_threshold_m_s": 8.0},
+        "ram_air_leak", "ram-air leak at the firewall seal, a flap the dynamic pressure opens "
+        "above 22 m/s (80 km/h): 0.04 W s^2 m^-2 K^-1 x v^2 (T_amb - T_air) while open "
+        "(rich truth; the library's infiltration, k v (T_amb - T_air) at every speed, explains "
+        "about 57 % of its heat flow on a cold MTUDC day)",
+        ("rich",), "cabin", rich={"ram_air_W": 0.04, "ram_air_threshold_m_s": 22.0, "ram_air_power": 2.0},
         driver="vehicle_speed_m_s",
-        signals={_CABIN: "- above 8 m/s in the cold"},
-        reference="outside the library (speed form v^1.5 with a threshold)",
+        signals={_CABIN: "- above 22 m/s in the cold (the MTUDC's 65 mph highway part)"},
+        reference="outside the library (dynamic-pressure speed form v^2 with an opening speed)",
     ),
 )
 

@@ -64,8 +64,18 @@ Hidden effects outside the candidate library (``kind="rich"`` in
   only on days whose bus logs the HVAC module, i.e. not on a parked, switched-off car):
   ``defrost_grid_air_share`` into the rear-upper zone, the rest into the glass; the
   supply flow follows the defrost blower curve and the defrost shares then;
-- ``ram_air_W``: a ram-air leak at the firewall seal above ``ram_air_threshold_m_s``,
-  ``k v^1.5 (T_amb - T_fl)`` into the front-lower zone.
+- ``ram_air_W``: a ram-air leak at the firewall seal, a flap the dynamic pressure pushes
+  open against its spring only at highway speed, above ``ram_air_threshold_m_s`` (22 m/s,
+  80 km/h), its flow then rising with the dynamic pressure ``rho v^2 / 2``:
+  ``k v^a [v > v0] (T_amb - T_fl)`` with ``a = ram_air_power`` (2) into the front-lower
+  zone. It is physically distinct from the library's infiltration (``k_inf v c_p (T_amb -
+  T_air)`` at every speed): on a cold MTUDC day infiltration's form explains about 57 %
+  of the leak's heat flow, the leak's own form all of it.
+
+Solar switches. The day's truth model decides whether the sun heats the cabin: without
+its ``solar_glass`` effect the sun through the glazing (``alpha_m``) and the glass's own
+absorption (``glass_solar_absorptance``) are both off, without ``solar_shell`` the sun on
+the shell (``alpha_w``); "solar effects off" means no solar heat anywhere in the cabin.
 
 Integration: backward Euler on the sample grid (``dt_s``), the conductances and the
 radiation evaluated at the start of the step; the nine-node linear system is solved
@@ -168,9 +178,10 @@ class TruthStructure:
     defrost_grid_W : rear defrost grid power while ``vent_mode`` = 1 (hidden) [W]
     defrost_grid_air_share : fraction of the grid power into the rear-upper air [-]
     defrost_periods_frac : defrost-on periods as fractions of the day [-]
-    ram_air_W : ram-air leak coefficient k in ``k v^1.5 (T_amb - T_fl)`` (hidden)
-        [W s^1.5 m^-1.5 K^-1]
-    ram_air_threshold_m_s : speed above which the leak opens [m s^-1]
+    ram_air_W : ram-air leak coefficient k in ``k v^a [v > v0] (T_amb - T_fl)`` (hidden)
+        [W s^a m^-a K^-1]
+    ram_air_threshold_m_s : speed v0 above which the leak opens [m s^-1]
+    ram_air_power : speed power a of the open leak (2: the dynamic pressure) [-]
     position_weights : sensor position -> {node: weight} [-]
     """
 
@@ -201,7 +212,8 @@ class TruthStructure:
     defrost_grid_air_share: float = 0.6
     defrost_periods_frac: tuple[tuple[float, float], ...] = ((0.2, 0.4), (0.6, 0.75))
     ram_air_W: float = 0.0
-    ram_air_threshold_m_s: float = 8.0
+    ram_air_threshold_m_s: float = 22.0
+    ram_air_power: float = 2.0
     position_weights: Mapping[str, Mapping[str, float]] = field(default_factory=lambda: {
         "instrument_panel": {"front_upper": 0.6, "front_lower": 0.4},
         "front_head": {"front_upper": 1.0},
@@ -384,7 +396,7 @@ def simulate_rich_cabin(
     pairs_v = ((fu, fl), (ru, rl))     # upper-lower per side
     gate_pt = s.powertrain_W_K > 0
     ram_on = v > s.ram_air_threshold_m_s
-    ram_g = s.ram_air_W * np.where(ram_on, np.maximum(v, 0.0) ** 1.5, 0.0)
+    ram_g = s.ram_air_W * np.where(ram_on, np.maximum(v, 0.0) ** s.ram_air_power, 0.0)
     grid = s.defrost_grid_W * (vent > 0.5)
     internal = np.asarray(s.load_share)[None, :] * inputs.internal_W[:, None]
     T = np.zeros((n, 9))
@@ -527,7 +539,9 @@ def rich_day(day: Any, structure: TruthStructure, blower: BlowerCurve) -> Any:
     Parameters
     ----------
     day : a :class:`~thermid.testbench.scenarios.ScenarioDay` (not a flow-bench day)
-    structure : coefficients, hidden-effect fields included
+    structure : coefficients, hidden-effect fields included; without the day's
+        ``solar_glass`` effect its ``glass_solar_absorptance`` is taken as 0 (the truth
+        metadata records the structure used)
     blower : the vehicle's blower curve (for the defrost flow)
 
     Returns
@@ -551,6 +565,9 @@ def rich_day(day: Any, structure: TruthStructure, blower: BlowerCurve) -> Any:
         p["alpha_w"] = 0.0
     if "solar_glass" not in effects:
         p["alpha_m"] = 0.0
+        # the glazing's own absorption is solar heat too: without it a day with the solar
+        # effects off would still warm the cabin in sun, a load the base model cannot have
+        structure = replace(structure, glass_solar_absorptance=0.0)
     inp = rich_inputs_from_truth(truth, meta, structure, blower)
     init = meta["initial"]
     res = simulate_rich_cabin(inp, p, {"cabin_air_temp_degC": init.get("cabin_air_temp_degC", inp.ambient_degC[0]),

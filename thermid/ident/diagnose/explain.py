@@ -14,7 +14,7 @@ kind                   f(t)                                            unit of k
 ``diff``               T_x - T_node (any logged temperature)           W K^-1       +
 ``diff_ambient``       T_x - T_amb                                     W K^-1       either
 ``speed_ambient``      |v|^a (T_amb - T_node), a in 0.5, 1, 1.5, 2,    W (s/m)^a/K  +
-                       also only above v0 in 5, 8, 12 m/s
+                       also only above v0 in 5, 8, ..., 24 m/s
 ``flow_ambient``       V (T_amb - T_node) for a flow or fan channel    W/(unit K)   +
 ``speed``              |v|^a                                           W (s/m)^a    either
 ``flag``               1 while a binary channel (or engine_on) is on   W            either
@@ -100,9 +100,10 @@ LAGS_S: tuple[float, ...] = (5.0, 15.0, 30.0, 60.0, 120.0, 300.0)
 """Lags tried on the best features [s]."""
 SPEED_POWERS: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0)
 """Powers of the speed in the speed forms [-]."""
-SPEED_THRESHOLDS_M_S: tuple[float, ...] = (5.0, 8.0, 12.0)
+SPEED_THRESHOLDS_M_S: tuple[float, ...] = (5.0, 8.0, 12.0, 16.0, 20.0, 24.0)
 """Speeds above which a thresholded ``speed_ambient`` form acts (a leak the ram pressure
-opens), each tried where 5-95 % of the samples lie above it [m s^-1]."""
+opens), each tried where 5-95 % of the samples lie above it [m s^-1]: city (5, 8, 12),
+suburban (16, 20) and highway (24, above the 45 mph = 20.1 m/s of the drive cycles)."""
 MEASURED_OUTPUT_CHANNELS: frozenset[str] = frozenset({
     "cabin_air_temp_degC", "can_cabin_air_temp_degC", "cabin_ip_temp_degC",
     "cabin_front_head_temp_degC", "cabin_rear_head_temp_degC", "cabin_footwell_temp_degC",
