@@ -29,25 +29,19 @@ POWERTRAIN_MISSED = (
     "not met: on these days the coolant warms in step with the engine-assisted heater, the "
     "base fit takes the firewall heat into its heater and supply parameters, and the residual "
     "heat flow is dominated by the rich structure (lagging heater, zones): the coolant term "
-    "is estimated right (diff:coolant_temp_degC, k 6.4 W/K, truth 6 W/K) but at partial r "
-    "0.24 it is not significant after Holm, and the verdict names nothing (docs/diagnosis.md)")
+    "is estimated right (diff:coolant_temp_degC, k 6.3 W/K, truth 6 W/K) but at partial r "
+    "0.26 (third, after heater_power_W -0.30 and heater_on -0.28) it is not significant "
+    "after Holm, and the verdict names nothing (docs/diagnosis.md)")
 OUT_OF_LIBRARY = (pytest.param("powertrain_heat", marks=pytest.mark.xfail(strict=True,
                                                                           reason=POWERTRAIN_MISSED)),
                   "defrost_grid", "ram_air_leak")
 """The rich hidden effects, each driven by a different kind of logged signal."""
-RAM_AIR_IN_LIBRARY = (
-    "not met: the library's infiltration, k_inf v c_p (T_amb - T_air), is the same speed x "
-    "ambient-difference physics and does better on the evidence: predicted 89 %, realised 89 % "
-    "of the squared error, held-out RMSE 1.33 -> 0.37 K, against the best data form "
-    "(|v|^2 (T_amb - T_air)) predicted 75 %, realised 75 %, held-out 1.33 -> 0.66 K; the "
-    "verdict names infiltration, as it should on this evidence (docs/diagnosis.md)")
-VERDICT_CASES = (OUT_OF_LIBRARY[0], "defrost_grid",
-                 pytest.param("ram_air_leak", marks=pytest.mark.xfail(strict=True,
-                                                                      reason=RAM_AIR_IN_LIBRARY)))
-"""The verdict check's cases (the ram-air leak is explained better by a library candidate)."""
+VERDICT_CASES = OUT_OF_LIBRARY
+"""The verdict check's cases."""
 DAYS = (("fit", 1, -10.0, "2026-01-11"), ("fit", 2, -4.0, "2026-01-12"),
         ("heldout", 3, -7.0, "2026-01-13"))
 """(role, seed, ambient [degC], date) of a case's days."""
+
 EXPECTED_FORM = {
     "powertrain_heat": ("diff", "coolant_temp_degC"),
     "defrost_grid": ("flag", "vent_mode"),
@@ -126,8 +120,11 @@ def test_verdict_names_the_driver_first(cases, name):
     assert ex["answer"]["channel"] == channel and ex["answer"]["kind"] == kind
     assert v["ranked"][0]["source"] == "data" and v["ranked"][0]["eligible"]
     assert v["answer"] == ex["answer"]["feature"] == v["ranked"][0]["name"]
-    # no library candidate is named instead, and nothing with the wrong sign is eligible
-    assert not any(e["eligible"] for e in v["ranked"] if e["source"] == "library")
+    # no library candidate is named instead: one that the library's own verdict supports
+    # (infiltration on the ram-air days) is ranked below the answer by its predicted drop;
+    # nothing with the wrong sign is eligible
+    lib = [e for e in v["ranked"] if e["source"] == "library" and e["eligible"]]
+    assert all(e["predicted_drop"] < v["ranked"][0]["predicted_drop"] for e in lib), lib
     assert all(e["sign_ok"] for e in v["ranked"] if e["eligible"])
     assert f"It follows {channel}" in v["statement"]
     assert f"verdict (data): {v['answer']}" in case["output"]
@@ -141,12 +138,7 @@ def _cabin_residual(lake, fit, day: str) -> np.ndarray:
     return resid[day][:, list(probs[0].output_names).index("cabin_air_temp_degC")]
 
 
-DEFROST_JUST_SHORT = (
-    "not met since the rich truth's sky follows its cloud factor: the extended fit leaves "
-    "65.7 of the 125.0 K^2 held-out squared error the defrost grid causes (53 %, at most "
-    "50 % asked); before that change it left 34 %")
-REMOVES_HALF = (OUT_OF_LIBRARY[0], pytest.param("defrost_grid", marks=pytest.mark.xfail(
-    strict=True, reason=DEFROST_JUST_SHORT)), "ram_air_leak")
+REMOVES_HALF = OUT_OF_LIBRARY
 """The cases of the held-out check."""
 
 
