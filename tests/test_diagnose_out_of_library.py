@@ -222,11 +222,14 @@ def control(shared_fleet, tmp_path_factory):
     return verdicts
 
 
-CONTROL_TWO_ALARMS = (
-    "not met: 2 of 20 (set 0 names diff_ambient:catalyst_temp_degC; set 5 names raw:ghi_W_m2, "
-    "a real load: the rich truth's glass node absorbs sun even with the solar effects off, "
-    "which the base model lacks); 13 sets report the shell path and 3 the supply-air path as "
-    "mis-sized structure, not as alarms (docs/diagnosis.md)")
+CONTROL_ALARMS = (
+    "not met: 5 of 20 since the glass absorbs no sun with the solar effects off (2 before: "
+    "set 0 diff_ambient:catalyst_temp_degC, set 5 raw:ghi_W_m2 +, the glass's solar load): "
+    "sets 0, 1, 2, 5 name raw:ghi_W_m2 (1: @300s), on these dawn drives a slow ramp of "
+    "7-21 W/m2 that acts as a time trend, k -46, +824, -8, -23 W per W/m2 (a solar load "
+    "has at most the sunlit area, about 10 m2), and set 12 the library's infiltration "
+    "(views disagree); 5 sets report the shell path as mis-sized structure "
+    "(docs/diagnosis.md)")
 
 
 LONG_CONTROLS = os.environ.get("THERMID_LONG_CONTROLS") == "1"
@@ -239,7 +242,7 @@ more than the rest of ``make test`` can spare): it runs with ``THERMID_LONG_CONT
 @pytest.mark.slow
 @pytest.mark.skipif(not LONG_CONTROLS, reason="20-set rich-truth control: make test-controls "
                     "(THERMID_LONG_CONTROLS=1)")
-@pytest.mark.xfail(strict=True, reason=CONTROL_TWO_ALARMS)
+@pytest.mark.xfail(strict=True, reason=CONTROL_ALARMS)
 def test_control_nothing_hidden_at_most_one_false_alarm(control):
     """A false alarm names a missing effect or driver (library or data); a finding of the
     model's own shell or supply-air path ("mis-sized") is structure, reported, not an
