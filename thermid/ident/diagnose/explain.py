@@ -19,20 +19,35 @@ kind                   f(t)                                            unit of k
 ``speed``              |v|^a                                           W (s/m)^a    either
 ``flag``               1 while a binary channel (or engine_on) is on   W            either
 ``raw``                the channel itself                              W/unit       either
+``raw`` (irradiance)   an irradiance channel (``*_W_m2``)              m^2          +
 =====================  ==============================================  ===========  ======
 
+**Physical admissibility** (:func:`admissibility`): a feature's ``k`` must be physically
+possible before it can be named. One rule per kind, in the unit of ``k``: a form whose
+physics fixes the sign (the ``+`` rows: heat flows from warm to cold, a solar load only
+adds heat) needs that sign; an irradiance [W m^-2] turned into a heat flow [W] needs
+``0 < k <= A_sun``, the vehicle's sunlit area [m^2] (its glass and opaque exterior
+surfaces: the sun on them times an absorptance <= 1 is the most a solar load can be;
+``sunlit_area_m2``, default the default vehicle's). An inadmissible feature is reported
+in the drivers table with its reason (``Driver.inadmissible_reason``), never named and
+never kept by the stepwise regression.
+
 Each feature may also be taken ``lag`` seconds late (``LAGS_S``). The existing inputs of
-the model (the directions a refit could already take) and a constant are the controls:
+the model (the directions a refit could already take), a constant and a linear time trend
+per day are the controls (the trend: a smoothed heat flow carries the model's own slow
+errors, e.g. a warm-up the lumped nodes follow late, and a channel that only rises over a
+drive, such as the irradiance of a dawn drive, would otherwise be credited with them):
 the partial correlation of ``q_hat`` with a feature is the correlation of the two after
 both are regressed on the controls, weighted by ``1 / var(q_hat)``. Its significance
 uses an effective sample size (Bartlett: ``N / sum_k rho_q(k) rho_f(k)``, the smoothed
 heat flow is strongly autocorrelated) and Holm's correction over all features. A
 forward stepwise weighted regression in physical units then adds, one at a time, the
 feature with the largest partial correlation given the terms kept so far, while that
-conditional test stays significant (Bonferroni over all features) and its ``k`` has the
-physical sign; every physical-sign feature is tried, so a driver masked by another's slow
-course is found once the other is in. A feature whose ``k`` has the wrong sign for its
-physics is reported but never named as the answer. The answer is the first term kept
+conditional test stays significant (Bonferroni over all features) and its ``k`` is
+admissible; every admissible feature is tried, so a driver masked by another's slow
+course is found once the other is in. A feature whose ``k`` is inadmissible (the wrong
+sign for its physics, or beyond its physical bound) is reported but never named as the
+answer. The answer is the first term kept
 that is not the model's own structure: a kept difference between an ambient-type
 temperature or the supply air and the node (:func:`is_structural`, e.g. ``T_amb - T_air``,
 a path the model already has through its lumped shell) says "the model's shell path (or
@@ -168,6 +183,8 @@ class FeatureSpec:
 
     def expected_sign(self) -> int:
         """+1 when physics requires k > 0, 0 when either sign is physical."""
+        if self.kind == "raw" and is_irradiance(self.channel):
+            return 1
         return 1 if self.kind in ("diff", "speed_ambient", "flow_ambient") else 0
 
     def form(self, node_symbol: str = "T_node") -> str:
@@ -198,7 +215,51 @@ class FeatureSpec:
             return f"W/({channel_unit} K)"
         if self.kind == "flag":
             return "W"
+        if self.kind == "raw" and channel_unit == "W/m2":
+            return "m^2"
         return f"W/({channel_unit})"
+
+
+IRRADIANCE_SUFFIX = "_W_m2"
+"""Channels ending so are an irradiance [W m^-2] (GHI, plane-of-array, pyranometer)."""
+
+
+def is_irradiance(channel: str) -> bool:
+    """The channel is an irradiance [W m^-2] (:data:`IRRADIANCE_SUFFIX`)."""
+    return channel.endswith(IRRADIANCE_SUFFIX)
+
+
+def default_sunlit_area_m2() -> float:
+    """The default vehicle's sunlit area: its glass and opaque exterior surfaces [m^2]
+    (:func:`thermid.sim.geometry.vehicle_geometry`; the Volt's 2.97 + 6.11 = 9.08 m^2)."""
+    from thermid.sim.geometry import vehicle_geometry
+
+    g = vehicle_geometry()
+    return float(g.glass_area_m2 + g.opaque_area_m2)
+
+
+def admissibility(spec: FeatureSpec, k: float, *, sunlit_area_m2: float) -> str:
+    """Why the coefficient ``k`` of ``spec`` is physically impossible, or ``""``.
+
+    One rule per kind, in the unit of ``k`` (module docstring): a form whose physics
+    fixes the sign (:meth:`FeatureSpec.expected_sign`) needs that sign; an irradiance
+    [W m^-2] as a heat flow [W] needs ``0 < k <= sunlit_area_m2`` [m^2] (a solar load is
+    at most the sunlit area times an absorptance <= 1).
+
+    Parameters
+    ----------
+    spec : the feature
+    k : its fitted coefficient [``spec.unit_of_k``]
+    sunlit_area_m2 : the vehicle's sunlit area, glass and opaque exterior surfaces [m^2]
+    """
+    sgn = spec.expected_sign()
+    if sgn and not np.sign(k) == sgn:
+        return (f"k = {k:.4g} {spec.unit_of_k(_unit(spec.channel))} has the wrong sign: "
+                f"{spec.form()} needs k > 0")
+    if spec.kind == "raw" and is_irradiance(spec.channel) and k > sunlit_area_m2:
+        return (f"k = {k:.4g} m^2 exceeds the vehicle's sunlit area {sunlit_area_m2:.3g} m^2: "
+                f"a solar load is at most that area times an absorptance <= 1")
+    return ""
 
 
 def _unit(channel: str) -> str:
@@ -342,7 +403,7 @@ class Driver:
     k, k_unit, k_ci95 : coefficient, its unit and 95 % interval
     expected_sign : +1 (k > 0 physical) or 0 (either)
     sign_ok : the estimate has a physical sign
-    significant : Holm p < alpha, sign_ok and consistent across days, or kept by the
+    significant : Holm p < alpha, admissible and consistent across days, or kept by the
         stepwise regression (so given the terms selected before it)
     predicted_drop : predicted relative drop of the squared output error if the term is
         added [-]
@@ -353,6 +414,8 @@ class Driver:
     days_used, days_missing : days whose samples carry / lack the channel
     k_by_day : day -> its own ``k`` [k_unit] (with the pooled controls; days where the
         feature varies); :attr:`consistent` when they share the pooled sign
+    inadmissible_reason : why ``k`` is physically impossible (:func:`admissibility`),
+        ``""`` when it is admissible
     """
 
     feature: str
@@ -379,6 +442,12 @@ class Driver:
     k_by_day: dict[str, float] = field(default_factory=dict)
     linear_drop: float = float("nan")
     threshold: float = 0.0
+    inadmissible_reason: str = ""
+
+    @property
+    def admissible(self) -> bool:
+        """``k`` is physically possible (:func:`admissibility`): only then can it be named."""
+        return self.sign_ok and not self.inadmissible_reason
 
     @property
     def consistent(self) -> bool:
@@ -394,6 +463,7 @@ class Driver:
         d = asdict(self)
         d["k_ci95"] = [float(self.k_ci95[0]), float(self.k_ci95[1])]
         d["consistent"] = self.consistent
+        d["admissible"] = self.admissible
         return _jsonable(d)
 
 
@@ -447,8 +517,8 @@ class Explanation:
     node : node of the heat flow
     n_samples : samples with a finite q_hat [-]
     rms_heat_flow_W : RMS of q_hat [W]
-    drivers : every physical-sign feature's best lag, ranked by |partial r| (then the
-        wrong-sign ones), at most ``max_report``
+    drivers : every admissible feature's best lag, ranked by |partial r| (then the
+        inadmissible ones, with their reason), at most ``max_report``
     selected : terms kept by the stepwise regression, in the order added
     answer : the named driver (first selected), or None
     library_best : (name, share) of the library's best candidate, or None
@@ -530,15 +600,59 @@ def effective_sample_size(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _residualise(y: np.ndarray, Z: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Weighted least-squares residual of ``y`` on the columns of ``Z``."""
+    """Weighted least-squares residual of ``y`` ((N,) or (N, m): every column at once,
+    one factorisation) on the columns of ``Z``."""
     if Z.shape[1] == 0:
         return y
     sw = np.sqrt(w)
-    coef, *_ = np.linalg.lstsq(Z * sw[:, None], y * sw, rcond=None)
+    sws = sw[:, None] if y.ndim == 2 else sw
+    coef, *_ = np.linalg.lstsq(Z * sw[:, None], y * sws, rcond=None)
     return y - Z @ coef
 
 
+class _Projector:
+    """The weighted least-squares residual on fixed controls ``Z`` (weights ``w``), with
+    the orthonormal basis of ``sqrt(w) Z`` factorised once: each further right-hand side
+    costs two matrix-vector products. The basis keeps the singular directions
+    ``np.linalg.lstsq`` keeps (``rcond`` = machine epsilon times the larger dimension),
+    so the residual is the same projection to rounding."""
+
+    def __init__(self, Z: np.ndarray, w: np.ndarray) -> None:
+        self.sw = np.sqrt(w)
+        if Z.shape[1] == 0:
+            self.U = np.zeros((Z.shape[0], 0))
+            return
+        U, sv, _vt = np.linalg.svd(Z * self.sw[:, None], full_matrices=False)
+        tol = np.finfo(float).eps * max(Z.shape) * (sv[0] if sv.size else 0.0)
+        self.U = U[:, sv > tol]
+
+    def __call__(self, y: np.ndarray) -> np.ndarray:
+        yw = y * self.sw
+        return (yw - self.U @ (self.U.T @ yw)) / self.sw
+
+
 # --------------------------------------------------------------------------- main
+def _trend_columns(time_s: np.ndarray, day: np.ndarray | None) -> list[np.ndarray]:
+    """A linear time trend per day, one control column each: within its day the time
+    centred on the day's mean and scaled by its span, zero on the other days [-].
+
+    The smoothed heat flow carries the model's slow errors (a warm-up the lumped nodes
+    follow late); a channel that merely rises over a drive would take them without it."""
+    t = np.asarray(time_s, float)
+    labels = [None] if day is None else list(dict.fromkeys(day.tolist()))
+    out = []
+    for lab in labels:
+        sel = np.ones(t.size, bool) if lab is None else day == lab
+        ts = t[sel]
+        span = float(np.ptp(ts)) if ts.size else 0.0
+        if ts.size < 3 or span <= 0:
+            continue
+        col = np.zeros(t.size)
+        col[sel] = (ts - ts.mean()) / span
+        out.append(col)
+    return out
+
+
 def _coverage(x: np.ndarray, day: np.ndarray | None, days: list[str]) -> tuple[list[str], list[str]]:
     if day is None:
         return (["all"], []) if np.isfinite(x).any() else ([], ["all"])
@@ -577,8 +691,8 @@ def _output_drop(r: np.ndarray, dy: np.ndarray, J: np.ndarray | None) -> float:
         return 0.0
     if J is not None and J.shape[1]:
         Jo = np.asarray(J, float)[ok]
-        r = _residualise(r, Jo, np.ones(r.size))
-        dy = _residualise(dy, Jo, np.ones(r.size))
+        rd = _residualise(np.column_stack([r, dy]), Jo, np.ones(r.size))
+        r, dy = rd[:, 0], rd[:, 1]
     dd = float(dy @ dy)
     return float((r @ dy) ** 2 / dd / sse) if dd > 0 else 0.0
 
@@ -645,6 +759,8 @@ def explain_heat_flow(
     lags_s: Sequence[float] = LAGS_S,
     n_lagged: int = 6,
     small_share: float = 0.3,
+    sunlit_area_m2: float | None = None,
+    time_trend: bool = True,
 ) -> Explanation:
     """Rank the logged channels and derived features that explain ``q_hat``.
 
@@ -679,6 +795,10 @@ def explain_heat_flow(
     lags_s : lags tried on the ``n_lagged`` best features [s]
     n_lagged : how many of the best lag-0 features get lags tried [-]
     small_share : below this share the library's best counts as explaining little [-]
+    sunlit_area_m2 : the vehicle's sunlit area, glass and opaque exterior surfaces, the
+        bound of an irradiance driver's ``k`` (:func:`admissibility`) [m^2]; default
+        :func:`default_sunlit_area_m2`
+    time_trend : add a linear time trend per day to the controls (:func:`_trend_columns`)
     """
     q = np.asarray(heat_flow_W, float)
     var = np.asarray(heat_flow_var_W2, float)
@@ -701,21 +821,37 @@ def explain_heat_flow(
     dt = float(np.median(dts[dts > 0])) if np.any(dts > 0) else 1.0
     w = 1.0 / np.maximum(np.where(np.isfinite(var), var, np.inf), 1e-12)
     base_ok = np.isfinite(q) & np.isfinite(tn) & (w > 0)
+    area = default_sunlit_area_m2() if sunlit_area_m2 is None else float(sunlit_area_m2)
     Zc = [np.ones(n)] + [np.nan_to_num(np.asarray(v, float)) for v in (controls or {}).values()]
+    if time_trend:
+        Zc += _trend_columns(t, dayv)
     Z = np.column_stack(Zc)
+    projectors: dict[tuple[bytes, tuple[str, ...]], tuple[_Projector, np.ndarray]] = {}
+
+    def project(ok: np.ndarray, extra: list[np.ndarray], extra_key: tuple[str, ...]
+                ) -> tuple[_Projector, np.ndarray]:
+        """The projector off the controls (and ``extra``) on the samples ``ok`` and the
+        heat flow's residual there, computed once per (samples, controls)."""
+        key = (hashlib.sha256(np.packbits(ok).tobytes()).digest(), extra_key)
+        if key not in projectors:
+            Zk = np.column_stack([Z[ok]] + [e[ok][:, None] for e in extra]) if extra else Z[ok]
+            P = _Projector(Zk, w[ok])
+            projectors[key] = (P, P(q[ok]))
+        return projectors[key]
     specs = derived_features(ch, exclude=exclude)
     coverage = {c: dict(zip(("days_used", "days_missing"), _coverage(ch[c], dayv, days), strict=True))
                 for c in sorted({s.channel for s in specs} & set(ch))}
 
-    def evaluate(spec: FeatureSpec, extra: list[np.ndarray]) -> tuple[Driver, np.ndarray] | None:
+    def evaluate(spec: FeatureSpec, extra: list[np.ndarray], extra_key: tuple[str, ...] = ()
+                 ) -> tuple[Driver, np.ndarray] | None:
         f = feature_values(spec, ch, tn, dt_s=dt, day=dayv)
         ok = base_ok & np.isfinite(f)
-        if ok.sum() < max(30, Z.shape[1] + len(extra) + 5):
+        n_ctrl = Z.shape[1] + len(extra)
+        if ok.sum() < max(30, n_ctrl + 5):
             return None
-        Zk = np.column_stack([Z[ok]] + [e[ok][:, None] for e in extra]) if extra else Z[ok]
-        qr = _residualise(q[ok], Zk, w[ok])
-        fr = _residualise(f[ok], Zk, w[ok])
-        sw = np.sqrt(w[ok])
+        P, qr = project(ok, extra, extra_key)
+        fr = P(f[ok])
+        sw = P.sw
         ff = float(np.sum((fr * sw) ** 2))
         qq = float(np.sum((qr * sw) ** 2))
         if ff <= 1e-12 * max(float(np.sum((f[ok] * sw) ** 2)), 1e-300) or qq <= 0:
@@ -726,10 +862,10 @@ def explain_heat_flow(
         # Bartlett on the fit's residual (under the null the same as on q): a slow driver
         # in q would otherwise count against its own significance
         neff = effective_sample_size((qr - k * fr) * sw, fr * sw)
-        dof = max(neff - Zk.shape[1] - 1, 1.0)
+        dof = max(neff - n_ctrl - 1, 1.0)
         tstat = r * np.sqrt(dof / max(1.0 - r * r, 1e-12))
         p = float(2.0 * stats.t.sf(abs(tstat), dof))
-        resid_var = (qq - qf * qf / ff) / max(ok.sum() - Zk.shape[1] - 1, 1)
+        resid_var = (qq - qf * qf / ff) / max(ok.sum() - n_ctrl - 1, 1)
         se = float(np.sqrt(resid_var / ff * ok.sum() / neff))
         tq = float(stats.t.ppf(0.975, dof))
         share = float(r * r)
@@ -747,7 +883,8 @@ def explain_heat_flow(
                    spec.form("T_" + node), float(r), p, int(ok.sum()), float(neff), share, float(k),
                    spec.unit_of_k(_unit(spec.channel)), (float(k - tq * se), float(k + tq * se)), sgn,
                    bool(sgn == 0 or np.sign(k) == sgn), days_used=used, days_missing=missing,
-                   k_by_day=k_day, threshold=spec.threshold)
+                   k_by_day=k_day, threshold=spec.threshold,
+                   inadmissible_reason=admissibility(spec, float(k), sunlit_area_m2=area))
         return d, f
 
     lag0 = [x for x in (evaluate(s, []) for s in specs) if x is not None]
@@ -770,7 +907,7 @@ def explain_heat_flow(
         prev = max(prev, cands[i][0].p_value)
         cands[i][0].p_value = prev
     for d, _f in cands:
-        d.significant = bool(d.p_value < alpha and d.sign_ok and d.consistent)
+        d.significant = bool(d.p_value < alpha and d.admissible and d.consistent)
     # best lag and speed threshold per (kind, channel, power): a lag or a threshold must
     # leave 5 % less unexplained variance than the plain form
     best: dict[tuple, tuple[Driver, np.ndarray]] = {}
@@ -778,23 +915,24 @@ def explain_heat_flow(
         key = (d.kind, d.channel, d.power)
         if key not in best or (1.0 - d.partial_r ** 2) < LAG_GAIN * (1.0 - best[key][0].partial_r ** 2):
             best[key] = (d, f)
-    ranked = sorted(best.values(), key=lambda df: (not df[0].sign_ok, -round(abs(df[0].partial_r), 9),
+    ranked = sorted(best.values(), key=lambda df: (not df[0].admissible, -round(abs(df[0].partial_r), 9),
                                                    KIND_ORDER.index(df[0].kind)))
     # stepwise
     selected: list[tuple[Driver, np.ndarray]] = []
-    # forward selection over every physical-sign feature: a driver masked by another
+    # forward selection over every admissible feature: a driver masked by another
     # (its residual carries the other's slow course) is tested again given the first
-    pool = [x for x in ranked if x[0].sign_ok]
+    pool = [x for x in ranked if x[0].admissible]
     while pool and len(selected) < max_terms:
         extra = [np.nan_to_num(f) for _d, f in selected]
+        extra_key = tuple(d.feature for d, _f in selected)
         trial = []
         for d, _f in pool:
-            x = evaluate(d.spec, extra)
+            x = evaluate(d.spec, extra, extra_key)
             if x is None:
                 continue
             # p of the conditional test, Holm-corrected over the features tried
             x[0].p_value = float(min(1.0, x[0].p_value * m))
-            if x[0].p_value < alpha and x[0].sign_ok and x[0].consistent:
+            if x[0].p_value < alpha and x[0].admissible and x[0].consistent:
                 trial.append(x)
         if not trial:
             break
@@ -831,10 +969,14 @@ def explain_heat_flow(
             lib_best = (nm, float(ok_lib[nm]))
     combined = sorted(
         [{"source": "library", "name": k, "share": float(v),
-          "sign_ok": bool((library_sign_ok or {}).get(k, True))} for k, v in (library_shares or {}).items()]
+          "sign_ok": bool((library_sign_ok or {}).get(k, True)),
+          "admissible": bool((library_sign_ok or {}).get(k, True))} for k, v in (library_shares or {}).items()]
         + [{"source": "data", "name": d.feature, "form": d.form, "share": d.share, "sign_ok": d.sign_ok,
+            "admissible": d.admissible, "inadmissible_reason": d.inadmissible_reason,
             "significant": d.significant} for d in drivers],
-        key=lambda e: (not e["sign_ok"], -e["share"]))
+        # shares equal to rounding (one feature a control's shift of another) keep the
+        # drivers' order, which prefers the physical forms
+        key=lambda e: (not e["admissible"], -round(e["share"], 9)))
     wrong_lib = sorted(k for k, ok in (library_sign_ok or {}).items() if not ok and k in (library_shares or {}))
     rms = float(np.sqrt(np.mean(q[base_ok] ** 2))) if base_ok.any() else 0.0
     ex = Explanation(node, int(base_ok.sum()), rms, drivers, [d for d, _f in selected], answer, lib_best,
@@ -905,7 +1047,7 @@ def _verdict(node: str, answer: Driver | None, drivers: list[Driver], lib_best: 
         parts.append(f"Library candidates with the wrong sign are not an answer: {', '.join(wrong_lib)}.")
     lib_small = lib_best is None or lib_best[1] < small_share
     if answer is None:
-        best = next((d for d in drivers if d.sign_ok), None)
+        best = next((d for d in drivers if d.admissible), None)
         head = f"No logged signal explains the unknown heat flow on {node} significantly"
         parts.append(head + (f" (closest: {best.form}, partial r {best.partial_r:.2f}, p {best.p_value:.2g})."
                              if best else "."))
@@ -942,11 +1084,12 @@ def proposal_from_driver(driver: Driver, node: str = "cabin_air", name: str | No
     Raises
     ------
     EffectError
-        For a driver whose ``k`` has the wrong sign for its physics.
+        For a driver whose ``k`` is physically impossible (:func:`admissibility`: the wrong
+        sign for its physics, or beyond its bound).
     """
-    if not driver.sign_ok:
-        raise EffectError(f"driver {driver.feature}: k = {driver.k:.4g} has the wrong sign for "
-                          f"{driver.form}; it is not a physical effect")
+    if not driver.admissible:
+        why = driver.inadmissible_reason or f"k = {driver.k:.4g} has the wrong sign for {driver.form}"
+        raise EffectError(f"driver {driver.feature}: {why}; it is not a physical effect")
     spec = FeatureSpec(driver.kind, driver.channel, driver.power, 0.0, driver.threshold)
     span = max(3.0 * abs(driver.k), 2.0 * max(abs(driver.k_ci95[0]), abs(driver.k_ci95[1])), 1e-9)
     bounds = (0.0, span) if spec.expected_sign() > 0 else (-span, span)
