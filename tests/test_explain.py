@@ -5,6 +5,7 @@ rich-truth testbench days with each out-of-library effect, and the plug-in effec
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -339,3 +340,110 @@ def test_verdict_when_library_and_data_both_explain_much():
     assert ("The library candidate infiltration explains 40% of the unknown heat flow on cabin_air; "
             "a form outside the library explains more.") in ex.verdict
     assert "unexplained" not in ex.verdict
+
+
+# --------------------------------------------------------------------------- admissibility, trend, cost
+def _with_irradiance(seed: int):
+    """The synthetic days with a global horizontal irradiance under passing clouds [W m^-2]."""
+    t, tair, ch, day, ctrl = _synthetic(seed=seed)
+    rng = np.random.default_rng(seed + 100)
+    ghi = first_order_lag(_schedule(t.size, rng, (150.0, 400.0, 700.0), 60, 300), 1.0, 30.0)
+    return t, tair, {**ch, "ghi_W_m2": ghi}, day, ctrl
+
+
+def test_irradiance_driver_within_the_sunlit_area_is_named_in_m2():
+    t, tair, ch, day, ctrl = _with_irradiance(50)
+    q = 2.0 * ch["ghi_W_m2"] + _noise(t.size, 51)  # 2 m^2: glazing area times absorptance
+    ex = explain_heat_flow(q, np.full(t.size, SIGMA_W ** 2), t, tair, ch, ctrl, day=day, sunlit_area_m2=9.0)
+    assert ex.answer is not None and ex.answer.feature == "raw:ghi_W_m2"
+    assert ex.answer.k_unit == "m^2" and abs(ex.answer.k - 2.0) < 0.1
+    assert ex.answer.admissible and ex.answer.inadmissible_reason == ""
+    assert proposal_from_driver(ex.answer).k_bounds[0] == 0.0
+
+
+@pytest.mark.parametrize("k,area,reason", [
+    (20.0, 9.0, "k = 2.* m\\^2 exceeds the vehicle's sunlit area 9 m\\^2"),
+    (2.0, 1.5, "k = 2.* m\\^2 exceeds the vehicle's sunlit area 1.5 m\\^2"),
+    (-2.0, 9.0, "has the wrong sign: q = k ghi_W_m2 needs k > 0"),
+])
+def test_irradiance_driver_beyond_its_physics_is_reported_never_named(k, area, reason):
+    t, tair, ch, day, ctrl = _with_irradiance(52)
+    q = k * ch["ghi_W_m2"] + _noise(t.size, 53)
+    ex = explain_heat_flow(q, np.full(t.size, SIGMA_W ** 2), t, tair, ch, ctrl, day=day, sunlit_area_m2=area)
+    ghi = next(d for d in ex.drivers if d.feature.startswith("raw:ghi_W_m2"))
+    assert abs(ghi.k - k) < 0.05 * abs(k)
+    assert not ghi.admissible and not ghi.significant
+    assert re.search(reason, ghi.inadmissible_reason), ghi.inadmissible_reason
+    assert ex.answer is None or ex.answer.channel != "ghi_W_m2"
+    assert all(d.channel != "ghi_W_m2" for d in ex.selected)
+    entry = next(e for e in ex.combined if e["name"] == ghi.feature)
+    assert not entry["admissible"] and entry["inadmissible_reason"] == ghi.inadmissible_reason
+    assert ex.to_dict()["drivers"][ex.drivers.index(ghi)]["inadmissible_reason"] == ghi.inadmissible_reason
+    with pytest.raises(EffectError, match=reason):
+        proposal_from_driver(ghi)
+
+
+def test_slowly_rising_channel_is_not_credited_with_a_drift():
+    """The heat flow drifts linearly over each day (the model's own slow error); a channel
+    that only rises over the day follows it. Without the time-trend control it is named;
+    with it, nothing is."""
+    t, tair, ch, day, ctrl = _synthetic(seed=60)
+    ramp = np.zeros(t.size)
+    for d in np.unique(day):
+        sel = day == d
+        ramp[sel] = np.linspace(0.0, 1.0, sel.sum())
+    rng = np.random.default_rng(61)
+    ch = {**ch, "ghi_W_m2": 7.0 + 14.0 * ramp + rng.normal(0.0, 0.05, t.size)}  # a dawn's slow rise
+    q = 150.0 * (ramp - 0.5) + _noise(t.size, 62)
+    var = np.full(t.size, SIGMA_W ** 2)
+    without = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, time_trend=False, sunlit_area_m2=1e3)
+    assert without.answer is not None and without.answer.channel == "ghi_W_m2"
+    ex = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, sunlit_area_m2=1e3)
+    assert ex.answer is None and not any(d.significant for d in ex.drivers)
+
+
+def test_cached_projection_equals_the_least_squares_residual():
+    from thermid.ident.diagnose.explain import _Projector, _residualise
+
+    rng = np.random.default_rng(70)
+    n = 600
+    Z = np.column_stack([np.ones(n), rng.normal(0, 1e-3, n), rng.normal(0, 1e3, n),
+                         np.linspace(-0.5, 0.5, n)])
+    Z = np.column_stack([Z, 2.0 * Z[:, 1] - Z[:, 3]])  # rank-deficient, as collinear controls are
+    w = rng.uniform(1e-4, 1e-2, n)
+    Y = np.column_stack([rng.normal(0, 50, n), np.cumsum(rng.normal(0, 1, n)), Z[:, 2] + rng.normal(0, 1, n)])
+    P = _Projector(Z, w)
+    both = _residualise(Y, Z, w)
+    for j in range(Y.shape[1]):
+        ref = _residualise(Y[:, j], Z, w)
+        scale = float(np.max(np.abs(Y[:, j])))
+        assert float(np.max(np.abs(P(Y[:, j]) - ref))) <= 1e-10 * scale
+        assert float(np.max(np.abs(both[:, j] - ref))) <= 1e-10 * scale
+    # the residual is orthogonal to the controls in the weighted inner product
+    assert float(np.max(np.abs(Z.T @ (w * P(Y[:, 0]))))) <= 1e-10 * float(np.abs(Z).max() * np.abs(Y[:, 0]).max())
+
+
+def test_explanation_with_the_cached_projection_equals_one_lstsq_per_feature(monkeypatch):
+    """The cached projector gives the drivers the per-feature least squares gave."""
+    from thermid.ident.diagnose import explain as ex_mod
+
+    class _Lstsq:
+        def __init__(self, Z: np.ndarray, w: np.ndarray) -> None:
+            self.Z, self.w, self.sw = Z, w, np.sqrt(w)
+
+        def __call__(self, y: np.ndarray) -> np.ndarray:
+            return ex_mod._residualise(y, self.Z, self.w)
+
+    t, tair, ch, day, ctrl = _synthetic(seed=80)
+    q = 5.0 * (ch["coolant_temp_degC"] - tair) + 300.0 * ch["vent_mode"] + _noise(t.size, 81)
+    var = np.full(t.size, SIGMA_W ** 2)
+    fast = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, max_report=100)
+    monkeypatch.setattr(ex_mod, "_Projector", _Lstsq)
+    ref = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, max_report=100)
+    got = {d.feature: d for d in fast.drivers}
+    assert sorted(got) == sorted(d.feature for d in ref.drivers)
+    for d in ref.drivers:
+        g = got[d.feature]
+        assert abs(g.partial_r - d.partial_r) <= 1e-10
+        assert abs(g.k - d.k) <= 1e-10 * max(abs(d.k), 1.0)
+    assert [d.feature for d in fast.selected] == [d.feature for d in ref.selected]
