@@ -402,8 +402,16 @@ def test_slowly_rising_channel_is_not_credited_with_a_drift():
     assert ex.answer is None and not any(d.significant for d in ex.drivers)
 
 
+def _lstsq_residual(y: np.ndarray, Z: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted least-squares residual of ``y`` on ``Z`` by one ``np.linalg.lstsq`` (the
+    reference the cached projection must equal)."""
+    sw = np.sqrt(w)
+    coef, *_ = np.linalg.lstsq(Z * sw[:, None], y * sw, rcond=None)
+    return y - Z @ coef
+
+
 def test_cached_projection_equals_the_least_squares_residual():
-    from thermid.ident.diagnose.explain import _Projector, _residualise
+    from thermid.ident.diagnose.explain import _output_drop, _Projector
 
     rng = np.random.default_rng(70)
     n = 600
@@ -413,12 +421,16 @@ def test_cached_projection_equals_the_least_squares_residual():
     w = rng.uniform(1e-4, 1e-2, n)
     Y = np.column_stack([rng.normal(0, 50, n), np.cumsum(rng.normal(0, 1, n)), Z[:, 2] + rng.normal(0, 1, n)])
     P = _Projector(Z, w)
-    both = _residualise(Y, Z, w)
     for j in range(Y.shape[1]):
-        ref = _residualise(Y[:, j], Z, w)
-        scale = float(np.max(np.abs(Y[:, j])))
-        assert float(np.max(np.abs(P(Y[:, j]) - ref))) <= 1e-10 * scale
-        assert float(np.max(np.abs(both[:, j] - ref))) <= 1e-10 * scale
+        ref = _lstsq_residual(Y[:, j], Z, w)
+        assert float(np.max(np.abs(P(Y[:, j]) - ref))) <= 1e-10 * float(np.max(np.abs(Y[:, j])))
+    # the predicted drop: one factorisation of the sensitivities shared by the terms
+    r, cache = Y[:, 0], {}
+    for dy in (Y[:, 1], Y[:, 2]):
+        pr, pd_ = _lstsq_residual(r, Z, np.ones(n)), _lstsq_residual(dy, Z, np.ones(n))
+        want = (pr @ pd_) ** 2 / (pd_ @ pd_) / (r @ r)
+        assert abs(_output_drop(r, dy, Z, cache) - want) <= 1e-10 * want
+    assert len(cache) == 1
     # the residual is orthogonal to the controls in the weighted inner product
     assert float(np.max(np.abs(Z.T @ (w * P(Y[:, 0]))))) <= 1e-10 * float(np.abs(Z).max() * np.abs(Y[:, 0]).max())
 
@@ -432,7 +444,7 @@ def test_explanation_with_the_cached_projection_equals_one_lstsq_per_feature(mon
             self.Z, self.w, self.sw = Z, w, np.sqrt(w)
 
         def __call__(self, y: np.ndarray) -> np.ndarray:
-            return ex_mod._residualise(y, self.Z, self.w)
+            return _lstsq_residual(y, self.Z, self.w)
 
     t, tair, ch, day, ctrl = _synthetic(seed=80)
     q = 5.0 * (ch["coolant_temp_degC"] - tair) + 300.0 * ch["vent_mode"] + _noise(t.size, 81)

@@ -599,20 +599,10 @@ def effective_sample_size(a: np.ndarray, b: np.ndarray) -> float:
     return float(min(n, max(n / s, 3.0)))
 
 
-def _residualise(y: np.ndarray, Z: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Weighted least-squares residual of ``y`` ((N,) or (N, m): every column at once,
-    one factorisation) on the columns of ``Z``."""
-    if Z.shape[1] == 0:
-        return y
-    sw = np.sqrt(w)
-    sws = sw[:, None] if y.ndim == 2 else sw
-    coef, *_ = np.linalg.lstsq(Z * sw[:, None], y * sws, rcond=None)
-    return y - Z @ coef
-
-
 class _Projector:
     """The weighted least-squares residual on fixed controls ``Z`` (weights ``w``), with
-    the orthonormal basis of ``sqrt(w) Z`` factorised once: each further right-hand side
+    the orthonormal basis of ``sqrt(w) Z`` factorised once: the heat flow and every
+    feature on the same samples and controls share it, each further right-hand side
     costs two matrix-vector products. The basis keeps the singular directions
     ``np.linalg.lstsq`` keeps (``rcond`` = machine epsilon times the larger dimension),
     so the residual is the same projection to rounding."""
@@ -677,11 +667,14 @@ def _heat_to_output_first_order(capacity_J_K: float, time_constant_s: float, dt_
     return f
 
 
-def _output_drop(r: np.ndarray, dy: np.ndarray, J: np.ndarray | None) -> float:
+def _output_drop(r: np.ndarray, dy: np.ndarray, J: np.ndarray | None,
+                 cache: dict[bytes, tuple[_Projector, np.ndarray]] | None = None) -> float:
     """Relative drop of the squared output error when the term (output change ``dy``)
     joins the model with its coefficient and the existing parameters (output
     sensitivities ``J``, (N, p)) refitted: one Gauss-Newton step,
-    ``((P r . P dy)^2 / |P dy|^2) / |r|^2`` with ``P`` the projection off ``J`` [-]."""
+    ``((P r . P dy)^2 / |P dy|^2) / |r|^2`` with ``P`` the projection off ``J`` [-].
+    ``cache`` (one per ``r`` and ``J``) keeps the projector and ``P r`` per sample mask,
+    so the terms of one explanation factorise ``J`` once."""
     ok = np.isfinite(r) & np.isfinite(dy)
     if J is not None:
         ok &= np.all(np.isfinite(J), axis=1)
@@ -690,9 +683,15 @@ def _output_drop(r: np.ndarray, dy: np.ndarray, J: np.ndarray | None) -> float:
     if sse <= 0:
         return 0.0
     if J is not None and J.shape[1]:
-        Jo = np.asarray(J, float)[ok]
-        rd = _residualise(np.column_stack([r, dy]), Jo, np.ones(r.size))
-        r, dy = rd[:, 0], rd[:, 1]
+        key = hashlib.sha256(np.packbits(ok).tobytes()).digest()
+        if cache is None or key not in cache:
+            P = _Projector(np.asarray(J, float)[ok], np.ones(r.size))
+            entry = (P, P(r))
+            if cache is not None:
+                cache[key] = entry
+        else:
+            entry = cache[key]
+        r, dy = entry[1], entry[0](dy)
     dd = float(dy @ dy)
     return float((r @ dy) ** 2 / dd / sse) if dd > 0 else 0.0
 
@@ -947,12 +946,13 @@ def explain_heat_flow(
     if h2o is None and capacity_J_K and time_constant_s:
         h2o = _heat_to_output_first_order(float(capacity_J_K), float(time_constant_s), dt, dayv)
     reported = {id(d) for d, _f in ranked[:max_report]} | {id(d) for d, _f in selected}
+    drop_cache: dict[bytes, tuple[_Projector, np.ndarray]] = {}
     for d, f in list(best.values()):
         if id(d) not in reported:
             continue
         if residual_K is not None and h2o is not None:
             d.predicted_drop = _output_drop(np.asarray(residual_K, float), h2o(d.k * np.nan_to_num(f)),
-                                            output_nuisance)
+                                            output_nuisance, drop_cache)
             d.drop_method = ("output sensitivity to a unit heat flow, the existing parameters refitted"
                              if output_nuisance is not None else "output sensitivity to a unit heat flow")
         else:
