@@ -20,6 +20,7 @@ kind                   f(t)                                            unit of k
 ``flag``               1 while a binary channel (or engine_on) is on   W            either
 ``raw``                the channel itself                              W/unit       either
 ``raw`` (irradiance)   an irradiance channel (``*_W_m2``)              m^2          +
+``raw`` (solar power)  the sun on a surface (``solar_*_W``)            -            +
 =====================  ==============================================  ===========  ======
 
 **Physical admissibility** (:func:`admissibility`): a feature's ``k`` must be physically
@@ -28,7 +29,9 @@ physics fixes the sign (the ``+`` rows: heat flows from warm to cold, a solar lo
 adds heat) needs that sign; an irradiance [W m^-2] turned into a heat flow [W] needs
 ``0 < k <= A_sun``, the vehicle's sunlit area [m^2] (its glass and opaque exterior
 surfaces: the sun on them times an absorptance <= 1 is the most a solar load can be;
-``sunlit_area_m2``, default the default vehicle's). An inadmissible feature is reported
+``sunlit_area_m2``, default the default vehicle's); the sun on a surface [W] (the
+model's ``solar_glass_W``, ``solar_wall_W``, Eq. (3.9)-(3.10)) needs ``0 < k <= 1``
+[-], an absorptance. An inadmissible feature is reported
 in the drivers table with its reason (``Driver.inadmissible_reason``), never named and
 never kept by the stepwise regression.
 
@@ -183,7 +186,7 @@ class FeatureSpec:
 
     def expected_sign(self) -> int:
         """+1 when physics requires k > 0, 0 when either sign is physical."""
-        if self.kind == "raw" and is_irradiance(self.channel):
+        if self.kind == "raw" and (is_irradiance(self.channel) or is_solar_power(self.channel)):
             return 1
         return 1 if self.kind in ("diff", "speed_ambient", "flow_ambient") else 0
 
@@ -217,6 +220,8 @@ class FeatureSpec:
             return "W"
         if self.kind == "raw" and channel_unit == "W/m2":
             return "m^2"
+        if self.kind == "raw" and is_solar_power(self.channel):
+            return "-"
         return f"W/({channel_unit})"
 
 
@@ -227,6 +232,12 @@ IRRADIANCE_SUFFIX = "_W_m2"
 def is_irradiance(channel: str) -> bool:
     """The channel is an irradiance [W m^-2] (:data:`IRRADIANCE_SUFFIX`)."""
     return channel.endswith(IRRADIANCE_SUFFIX)
+
+
+def is_solar_power(channel: str) -> bool:
+    """The channel is the sun on a surface [W], ``solar_<surface>_W`` (the model's
+    ``solar_glass_W`` and ``solar_wall_W``, :func:`thermid.sim.solar.cabin_solar_inputs`)."""
+    return channel.startswith("solar_") and channel.endswith("_W")
 
 
 def default_sunlit_area_m2() -> float:
@@ -244,7 +255,8 @@ def admissibility(spec: FeatureSpec, k: float, *, sunlit_area_m2: float) -> str:
     One rule per kind, in the unit of ``k`` (module docstring): a form whose physics
     fixes the sign (:meth:`FeatureSpec.expected_sign`) needs that sign; an irradiance
     [W m^-2] as a heat flow [W] needs ``0 < k <= sunlit_area_m2`` [m^2] (a solar load is
-    at most the sunlit area times an absorptance <= 1).
+    at most the sunlit area times an absorptance <= 1); the sun on a surface [W] needs
+    ``0 < k <= 1`` [-] (an absorptance, Eq. (3.9)-(3.10)).
 
     Parameters
     ----------
@@ -259,6 +271,9 @@ def admissibility(spec: FeatureSpec, k: float, *, sunlit_area_m2: float) -> str:
     if spec.kind == "raw" and is_irradiance(spec.channel) and k > sunlit_area_m2:
         return (f"k = {k:.4g} m^2 exceeds the vehicle's sunlit area {sunlit_area_m2:.3g} m^2: "
                 f"a solar load is at most that area times an absorptance <= 1")
+    if spec.kind == "raw" and is_solar_power(spec.channel) and k > 1.0:
+        return (f"k = {k:.4g} exceeds 1: a surface absorbs at most the sun on it "
+                f"(an absorptance <= 1)")
     return ""
 
 
