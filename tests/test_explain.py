@@ -459,3 +459,30 @@ def test_explanation_with_the_cached_projection_equals_one_lstsq_per_feature(mon
         assert abs(g.partial_r - d.partial_r) <= 1e-10
         assert abs(g.k - d.k) <= 1e-10 * max(abs(d.k), 1.0)
     assert [d.feature for d in fast.selected] == [d.feature for d in ref.selected]
+
+
+@pytest.mark.parametrize("spec,k,reason", [
+    (FeatureSpec("raw", "solar_glass_W"), 0.4, ""),
+    (FeatureSpec("raw", "solar_glass_W", lag_s=15.0), 1.5, "k = 1.5 exceeds 1: a surface absorbs at most"),
+    (FeatureSpec("raw", "solar_wall_W"), -203.0, "k = -203 has the wrong sign: q = k solar_wall_W needs k > 0"),
+    (FeatureSpec("raw", "ghi_W_m2"), 8.0, ""),
+    (FeatureSpec("raw", "ghi_W_m2"), 824.0, "k = 824 m^2 exceeds the vehicle's sunlit area 9.08 m^2"),
+    (FeatureSpec("diff", "coolant_temp_degC"), -1.0, "k = -1 W/K has the wrong sign"),
+    (FeatureSpec("raw", "heater_power_W"), -0.3, ""),
+    (FeatureSpec("flag", "vent_mode"), -100.0, ""),
+])
+def test_admissibility_one_rule_per_kind(spec, k, reason):
+    from thermid.ident.diagnose.explain import admissibility
+
+    got = admissibility(spec, k, sunlit_area_m2=9.08)
+    assert got.startswith(reason) if reason else got == ""
+
+
+def test_default_sunlit_area_is_the_default_vehicles_exterior():
+    from thermid.ident.diagnose.explain import default_sunlit_area_m2
+    from thermid.sim.geometry import vehicle_geometry
+
+    g = vehicle_geometry()
+    assert default_sunlit_area_m2() == pytest.approx(sum(s.area_m2 for s in g.surfaces), rel=1e-12)
+    assert FeatureSpec("raw", "solar_glass_W").unit_of_k("W") == "-"
+    assert FeatureSpec("raw", "ghi_W_m2").unit_of_k("W/m2") == "m^2"

@@ -266,8 +266,8 @@ def admissibility(spec: FeatureSpec, k: float, *, sunlit_area_m2: float) -> str:
     """
     sgn = spec.expected_sign()
     if sgn and not np.sign(k) == sgn:
-        return (f"k = {k:.4g} {spec.unit_of_k(_unit(spec.channel))} has the wrong sign: "
-                f"{spec.form()} needs k > 0")
+        u = spec.unit_of_k(_unit(spec.channel))
+        return f"k = {k:.4g}{'' if u == '-' else ' ' + u} has the wrong sign: {spec.form()} needs k > 0"
     if spec.kind == "raw" and is_irradiance(spec.channel) and k > sunlit_area_m2:
         return (f"k = {k:.4g} m^2 exceeds the vehicle's sunlit area {sunlit_area_m2:.3g} m^2: "
                 f"a solar load is at most that area times an absorptance <= 1")
