@@ -223,13 +223,13 @@ def control(shared_fleet, tmp_path_factory):
 
 
 CONTROL_ALARMS = (
-    "not met: 5 of 20 since the glass absorbs no sun with the solar effects off (2 before: "
-    "set 0 diff_ambient:catalyst_temp_degC, set 5 raw:ghi_W_m2 +, the glass's solar load): "
-    "sets 0, 1, 2, 5 name raw:ghi_W_m2 (1: @300s), on these dawn drives a slow ramp of "
-    "7-21 W/m2 that acts as a time trend, k -46, +824, -8, -23 W per W/m2 (a solar load "
-    "has at most the sunlit area, about 10 m2), and set 12 the library's infiltration "
-    "(views disagree); 5 sets report the shell path as mis-sized structure "
-    "(docs/diagnosis.md)")
+    "not met: 4 of 20 with the admissibility rules and the linear time trend per day (5 "
+    "before: raw:ghi_W_m2 in sets 0, 1, 2, 5, now inadmissible or absorbed by the trend; "
+    "with the trend alone sets 7-19 named raw:solar_glass_W / solar_wall_W at k -86 .. -394, "
+    "now inadmissible, an absorptance is 0 < k <= 1): sets 7, 8, 10 name "
+    "diff:catalyst_temp_degC (k 2.0-2.7 W/K, partial r 0.43-0.46, the catalyst's saturating "
+    "warm-up matching the slow residual's curvature) and set 12 the library's infiltration "
+    "(views disagree) (docs/diagnosis.md)")
 
 
 LONG_CONTROLS = os.environ.get("THERMID_LONG_CONTROLS") == "1"
