@@ -222,16 +222,6 @@ def control(shared_fleet, tmp_path_factory):
     return verdicts
 
 
-CONTROL_ALARMS = (
-    "not met: 4 of 20 with the admissibility rules and the linear time trend per day (5 "
-    "before: raw:ghi_W_m2 in sets 0, 1, 2, 5, now inadmissible or absorbed by the trend; "
-    "with the trend alone sets 7-19 named raw:solar_glass_W / solar_wall_W at k -86 .. -394, "
-    "now inadmissible, an absorptance is 0 < k <= 1): sets 7, 8, 10 name "
-    "diff:catalyst_temp_degC (k 2.0-2.7 W/K, partial r 0.43-0.46, the catalyst's saturating "
-    "warm-up matching the slow residual's curvature) and set 12 the library's infiltration "
-    "(views disagree) (docs/diagnosis.md)")
-
-
 LONG_CONTROLS = os.environ.get("THERMID_LONG_CONTROLS") == "1"
 """The 20-set control fits and diagnoses 40 rich-truth days (about 7 CPU minutes quiet,
 more than the rest of ``make test`` can spare): it runs with ``THERMID_LONG_CONTROLS=1``
@@ -242,7 +232,6 @@ more than the rest of ``make test`` can spare): it runs with ``THERMID_LONG_CONT
 @pytest.mark.slow
 @pytest.mark.skipif(not LONG_CONTROLS, reason="20-set rich-truth control: make test-controls "
                     "(THERMID_LONG_CONTROLS=1)")
-@pytest.mark.xfail(strict=True, reason=CONTROL_ALARMS)
 def test_control_nothing_hidden_at_most_one_false_alarm(control):
     """A false alarm names a missing effect or driver (library or data); a finding of the
     model's own shell or supply-air path ("mis-sized") is structure, reported, not an

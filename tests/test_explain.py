@@ -385,8 +385,8 @@ def test_irradiance_driver_beyond_its_physics_is_reported_never_named(k, area, r
 
 def test_slowly_rising_channel_is_not_credited_with_a_drift():
     """The heat flow drifts linearly over each day (the model's own slow error); a channel
-    that only rises over the day follows it. Without the time-trend control it is named;
-    with it, nothing is."""
+    that only rises over the day follows it. Without the time-trend control (the default)
+    it is named; with it, nothing is."""
     t, tair, ch, day, ctrl = _synthetic(seed=60)
     ramp = np.zeros(t.size)
     for d in np.unique(day):
@@ -398,7 +398,7 @@ def test_slowly_rising_channel_is_not_credited_with_a_drift():
     var = np.full(t.size, SIGMA_W ** 2)
     without = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, time_trend=False, sunlit_area_m2=1e3)
     assert without.answer is not None and without.answer.channel == "ghi_W_m2"
-    ex = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, sunlit_area_m2=1e3)
+    ex = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, time_trend=True, sunlit_area_m2=1e3)
     assert ex.answer is None and not any(d.significant for d in ex.drivers)
 
 

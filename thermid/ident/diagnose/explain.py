@@ -36,10 +36,10 @@ in the drivers table with its reason (``Driver.inadmissible_reason``), never nam
 never kept by the stepwise regression.
 
 Each feature may also be taken ``lag`` seconds late (``LAGS_S``). The existing inputs of
-the model (the directions a refit could already take), a constant and a linear time trend
-per day are the controls (the trend: a smoothed heat flow carries the model's own slow
-errors, e.g. a warm-up the lumped nodes follow late, and a channel that only rises over a
-drive, such as the irradiance of a dawn drive, would otherwise be credited with them):
+the model (the directions a refit could already take) and a constant are the controls,
+optionally with a linear time trend per day (``time_trend``; off by default: on the
+20-set rich-truth control it traded the irradiance alarms, which admissibility already
+rejects, for a catalyst warm-up matching the slow residual's curvature, docs/diagnosis.md):
 the partial correlation of ``q_hat`` with a feature is the correlation of the two after
 both are regressed on the controls, weighted by ``1 / var(q_hat)``. Its significance
 uses an effective sample size (Bartlett: ``N / sum_k rho_q(k) rho_f(k)``, the smoothed
@@ -774,7 +774,7 @@ def explain_heat_flow(
     n_lagged: int = 6,
     small_share: float = 0.3,
     sunlit_area_m2: float | None = None,
-    time_trend: bool = True,
+    time_trend: bool = False,
 ) -> Explanation:
     """Rank the logged channels and derived features that explain ``q_hat``.
 
@@ -812,7 +812,8 @@ def explain_heat_flow(
     sunlit_area_m2 : the vehicle's sunlit area, glass and opaque exterior surfaces, the
         bound of an irradiance driver's ``k`` (:func:`admissibility`) [m^2]; default
         :func:`default_sunlit_area_m2`
-    time_trend : add a linear time trend per day to the controls (:func:`_trend_columns`)
+    time_trend : add a linear time trend per day to the controls (:func:`_trend_columns`;
+        off by default, see docs/diagnosis.md, "A slow time-trend control")
     """
     q = np.asarray(heat_flow_W, float)
     var = np.asarray(heat_flow_var_W2, float)
