@@ -5,6 +5,7 @@ rich-truth testbench days with each out-of-library effect, and the plug-in effec
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -253,7 +254,10 @@ def test_effect_file_check_catches_a_mismatch(tmp_path):
 def _rich_case(hidden: tuple[str, ...], seed: int, vehicle: str = "V01"):
     """q_hat from the truth: what the three-node air node misses with the rich truth's
     lumped states (hidden effects + the zones', glass' and bridge's share), plus coloured
-    noise at a smoothed estimate's level; every logged CAN and EasyLog channel."""
+    noise at a smoothed estimate's level; every logged CAN and EasyLog channel. The
+    controls are the directions of the cabin fit's free parameters on the air node, as
+    the pipeline's (``THERMAL_MASS_FREE``): the shell's ``UA_ew`` (the ambient
+    difference) and the air capacity ``C_i`` (the storage ``dT/dt``)."""
     day = build_day("cold_mtudc", vehicle=vehicle)
     st = TruthStructure().with_effects({k: v for h in hidden for k, v in HIDDEN_EFFECTS[h].rich.items()})
     rich = rich_day(day, st, FleetVehicle(vehicle).blower_curve())
@@ -262,26 +266,14 @@ def _rich_case(hidden: tuple[str, ...], seed: int, vehicle: str = "V01"):
     tn = tr[pos].mean(axis=1).to_numpy()
     ch = tr[[c for c in BUS_PROFILES["drive"] if c in tr] + pos]
     q = lumped_air_residual_W(tr, rich.truth_meta) + _noise(len(tr), seed)
-    ctrl = {"ambient_K": tr["ambient_temp_degC"].to_numpy() - tn}  # the shell path's free UA
-    return explain_heat_flow(q, np.full(len(tr), SIGMA_W ** 2), tr["time_s"].to_numpy(), tn, ch, ctrl,
+    t = tr["time_s"].to_numpy()
+    ctrl = {"ambient_K": tr["ambient_temp_degC"].to_numpy() - tn, "storage_K_s": np.gradient(tn, t)}
+    return explain_heat_flow(q, np.full(len(tr), SIGMA_W ** 2), t, tn, ch, ctrl,
                              library_shares={"infiltration": 0.1})
 
 
-CLOUDY_SKY_POWERTRAIN = (
-    "not met since the rich truth's sky follows its cloud factor: the coolant difference is "
-    "still the first driver (diff:coolant_temp_degC) but explains 10 % of the heat flow and "
-    "is not significant, so no answer is named (the pipeline check in "
-    "test_diagnose_out_of_library misses it too)")
-CLOUDY_SKY_CONTROL = (
-    "not met since the rich truth's sky follows its cloud factor: on seed 2 / V01 the "
-    "lagged heater-core inlet difference (diff:heater_core_inlet_temp_degC@60s, the rich "
-    "truth's lagging heater) is named: real structure of the truth, not a hidden effect")
-
-
 @pytest.mark.parametrize("hidden,kind", [
-    pytest.param("powertrain_heat", "diff", marks=pytest.mark.xfail(strict=True,
-                                                                    reason=CLOUDY_SKY_POWERTRAIN)),
-    ("defrost_grid", "flag"), ("ram_air_leak", "speed_ambient")])
+    ("powertrain_heat", "diff"), ("defrost_grid", "flag"), ("ram_air_leak", "speed_ambient")])
 def test_rich_truth_effect_explained_by_its_driver(hidden, kind):
     driver = HIDDEN_EFFECTS[hidden].driver
     ex = _rich_case((hidden,), seed=1)
@@ -295,16 +287,18 @@ def test_rich_truth_effect_explained_by_its_driver(hidden, kind):
     if hidden == "powertrain_heat":
         assert 0.5 * true["powertrain_W_K"] < ex.answer.k < 1.3 * true["powertrain_W_K"]
     elif hidden == "ram_air_leak":
-        assert ex.answer.power == 1.5
-        assert ex.answer.k_ci95[0] < true["ram_air_W"] < ex.answer.k_ci95[1] or \
-            abs(ex.answer.k - true["ram_air_W"]) < 0.03
+        # the leak opens at highway speed: the form found opens between the 45 mph and the
+        # 65 mph plateaus of the cycle (20.1, 29.1 m/s), where the truth's 22 m/s lies; on
+        # one open-speed plateau the power is not identifiable, the conductance there is
+        v_hi = 29.0576
+        assert 20.1168 < ex.answer.threshold < v_hi
+        g_true = true["ram_air_W"] * v_hi ** true["ram_air_power"]
+        assert abs(ex.answer.k * v_hi ** ex.answer.power - g_true) < 0.15 * g_true
     else:  # the air's 60 % share of the grid, less what the glass keeps
         assert 0.3 * true["defrost_grid_W"] < ex.answer.k < true["defrost_grid_W"]
 
 
-@pytest.mark.parametrize("seed,vehicle", [
-    pytest.param(2, "V01", marks=pytest.mark.xfail(strict=True, reason=CLOUDY_SKY_CONTROL)),
-    (3, "V02")])
+@pytest.mark.parametrize("seed,vehicle", [(2, "V01"), (3, "V02")])
 def test_rich_truth_control_names_no_driver(seed, vehicle):
     ex = _rich_case((), seed=seed, vehicle=vehicle)
     assert ex.answer is None and not any(d.significant for d in ex.drivers)
@@ -346,3 +340,149 @@ def test_verdict_when_library_and_data_both_explain_much():
     assert ("The library candidate infiltration explains 40% of the unknown heat flow on cabin_air; "
             "a form outside the library explains more.") in ex.verdict
     assert "unexplained" not in ex.verdict
+
+
+# --------------------------------------------------------------------------- admissibility, trend, cost
+def _with_irradiance(seed: int):
+    """The synthetic days with a global horizontal irradiance under passing clouds [W m^-2]."""
+    t, tair, ch, day, ctrl = _synthetic(seed=seed)
+    rng = np.random.default_rng(seed + 100)
+    ghi = first_order_lag(_schedule(t.size, rng, (150.0, 400.0, 700.0), 60, 300), 1.0, 30.0)
+    return t, tair, {**ch, "ghi_W_m2": ghi}, day, ctrl
+
+
+def test_irradiance_driver_within_the_sunlit_area_is_named_in_m2():
+    t, tair, ch, day, ctrl = _with_irradiance(50)
+    q = 2.0 * ch["ghi_W_m2"] + _noise(t.size, 51)  # 2 m^2: glazing area times absorptance
+    ex = explain_heat_flow(q, np.full(t.size, SIGMA_W ** 2), t, tair, ch, ctrl, day=day, sunlit_area_m2=9.0)
+    assert ex.answer is not None and ex.answer.feature == "raw:ghi_W_m2"
+    assert ex.answer.k_unit == "m^2" and abs(ex.answer.k - 2.0) < 0.1
+    assert ex.answer.admissible and ex.answer.inadmissible_reason == ""
+    assert proposal_from_driver(ex.answer).k_bounds[0] == 0.0
+
+
+@pytest.mark.parametrize("k,area,reason", [
+    (20.0, 9.0, "k = 2.* m\\^2 exceeds the vehicle's sunlit area 9 m\\^2"),
+    (2.0, 1.5, "k = 2.* m\\^2 exceeds the vehicle's sunlit area 1.5 m\\^2"),
+    (-2.0, 9.0, "has the wrong sign: q = k ghi_W_m2 needs k > 0"),
+])
+def test_irradiance_driver_beyond_its_physics_is_reported_never_named(k, area, reason):
+    t, tair, ch, day, ctrl = _with_irradiance(52)
+    q = k * ch["ghi_W_m2"] + _noise(t.size, 53)
+    ex = explain_heat_flow(q, np.full(t.size, SIGMA_W ** 2), t, tair, ch, ctrl, day=day, sunlit_area_m2=area)
+    ghi = next(d for d in ex.drivers if d.feature.startswith("raw:ghi_W_m2"))
+    assert abs(ghi.k - k) < 0.05 * abs(k)
+    assert not ghi.admissible and not ghi.significant
+    assert re.search(reason, ghi.inadmissible_reason), ghi.inadmissible_reason
+    assert ex.answer is None or ex.answer.channel != "ghi_W_m2"
+    assert all(d.channel != "ghi_W_m2" for d in ex.selected)
+    entry = next(e for e in ex.combined if e["name"] == ghi.feature)
+    assert not entry["admissible"] and entry["inadmissible_reason"] == ghi.inadmissible_reason
+    assert ex.to_dict()["drivers"][ex.drivers.index(ghi)]["inadmissible_reason"] == ghi.inadmissible_reason
+    with pytest.raises(EffectError, match=reason):
+        proposal_from_driver(ghi)
+
+
+def test_slowly_rising_channel_is_not_credited_with_a_drift():
+    """The heat flow drifts linearly over each day (the model's own slow error); a channel
+    that only rises over the day follows it. Without the time-trend control (the default)
+    it is named; with it, nothing is."""
+    t, tair, ch, day, ctrl = _synthetic(seed=60)
+    ramp = np.zeros(t.size)
+    for d in np.unique(day):
+        sel = day == d
+        ramp[sel] = np.linspace(0.0, 1.0, sel.sum())
+    rng = np.random.default_rng(61)
+    ch = {**ch, "ghi_W_m2": 7.0 + 14.0 * ramp + rng.normal(0.0, 0.05, t.size)}  # a dawn's slow rise
+    q = 150.0 * (ramp - 0.5) + _noise(t.size, 62)
+    var = np.full(t.size, SIGMA_W ** 2)
+    without = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, time_trend=False, sunlit_area_m2=1e3)
+    assert without.answer is not None and without.answer.channel == "ghi_W_m2"
+    ex = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, time_trend=True, sunlit_area_m2=1e3)
+    assert ex.answer is None and not any(d.significant for d in ex.drivers)
+
+
+def _lstsq_residual(y: np.ndarray, Z: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Weighted least-squares residual of ``y`` on ``Z`` by one ``np.linalg.lstsq`` (the
+    reference the cached projection must equal)."""
+    sw = np.sqrt(w)
+    coef, *_ = np.linalg.lstsq(Z * sw[:, None], y * sw, rcond=None)
+    return y - Z @ coef
+
+
+def test_cached_projection_equals_the_least_squares_residual():
+    from thermid.ident.diagnose.explain import _output_drop, _Projector
+
+    rng = np.random.default_rng(70)
+    n = 600
+    Z = np.column_stack([np.ones(n), rng.normal(0, 1e-3, n), rng.normal(0, 1e3, n),
+                         np.linspace(-0.5, 0.5, n)])
+    Z = np.column_stack([Z, 2.0 * Z[:, 1] - Z[:, 3]])  # rank-deficient, as collinear controls are
+    w = rng.uniform(1e-4, 1e-2, n)
+    Y = np.column_stack([rng.normal(0, 50, n), np.cumsum(rng.normal(0, 1, n)), Z[:, 2] + rng.normal(0, 1, n)])
+    P = _Projector(Z, w)
+    for j in range(Y.shape[1]):
+        ref = _lstsq_residual(Y[:, j], Z, w)
+        assert float(np.max(np.abs(P(Y[:, j]) - ref))) <= 1e-10 * float(np.max(np.abs(Y[:, j])))
+    # the predicted drop: one factorisation of the sensitivities shared by the terms
+    r, cache = Y[:, 0], {}
+    for dy in (Y[:, 1], Y[:, 2]):
+        pr, pd_ = _lstsq_residual(r, Z, np.ones(n)), _lstsq_residual(dy, Z, np.ones(n))
+        want = (pr @ pd_) ** 2 / (pd_ @ pd_) / (r @ r)
+        assert abs(_output_drop(r, dy, Z, cache) - want) <= 1e-10 * want
+    assert len(cache) == 1
+    # the residual is orthogonal to the controls in the weighted inner product
+    assert float(np.max(np.abs(Z.T @ (w * P(Y[:, 0]))))) <= 1e-10 * float(np.abs(Z).max() * np.abs(Y[:, 0]).max())
+
+
+def test_explanation_with_the_cached_projection_equals_one_lstsq_per_feature(monkeypatch):
+    """The cached projector gives the drivers the per-feature least squares gave."""
+    from thermid.ident.diagnose import explain as ex_mod
+
+    class _Lstsq:
+        def __init__(self, Z: np.ndarray, w: np.ndarray) -> None:
+            self.Z, self.w, self.sw = Z, w, np.sqrt(w)
+
+        def __call__(self, y: np.ndarray) -> np.ndarray:
+            return _lstsq_residual(y, self.Z, self.w)
+
+    t, tair, ch, day, ctrl = _synthetic(seed=80)
+    q = 5.0 * (ch["coolant_temp_degC"] - tair) + 300.0 * ch["vent_mode"] + _noise(t.size, 81)
+    var = np.full(t.size, SIGMA_W ** 2)
+    fast = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, max_report=100)
+    monkeypatch.setattr(ex_mod, "_Projector", _Lstsq)
+    ref = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, max_report=100)
+    got = {d.feature: d for d in fast.drivers}
+    assert sorted(got) == sorted(d.feature for d in ref.drivers)
+    for d in ref.drivers:
+        g = got[d.feature]
+        assert abs(g.partial_r - d.partial_r) <= 1e-10
+        assert abs(g.k - d.k) <= 1e-10 * max(abs(d.k), 1.0)
+    assert [d.feature for d in fast.selected] == [d.feature for d in ref.selected]
+
+
+@pytest.mark.parametrize("spec,k,reason", [
+    (FeatureSpec("raw", "solar_glass_W"), 0.4, ""),
+    (FeatureSpec("raw", "solar_glass_W", lag_s=15.0), 1.5, "k = 1.5 exceeds 1: a surface absorbs at most"),
+    (FeatureSpec("raw", "solar_wall_W"), -203.0, "k = -203 has the wrong sign: q = k solar_wall_W needs k > 0"),
+    (FeatureSpec("raw", "ghi_W_m2"), 8.0, ""),
+    (FeatureSpec("raw", "ghi_W_m2"), 824.0, "k = 824 m^2 exceeds the vehicle's sunlit area 9.08 m^2"),
+    (FeatureSpec("diff", "coolant_temp_degC"), -1.0, "k = -1 W/K has the wrong sign"),
+    (FeatureSpec("raw", "heater_power_W"), -0.3, ""),
+    (FeatureSpec("flag", "vent_mode"), -100.0, ""),
+])
+def test_admissibility_one_rule_per_kind(spec, k, reason):
+    from thermid.ident.diagnose.explain import admissibility
+
+    got = admissibility(spec, k, sunlit_area_m2=9.08)
+    assert got.startswith(reason) if reason else got == ""
+
+
+def test_default_sunlit_area_is_the_default_vehicles_exterior():
+    from thermid.ident.diagnose.explain import default_sunlit_area_m2
+    from thermid.sim.geometry import vehicle_geometry
+
+    g = vehicle_geometry()
+    assert default_sunlit_area_m2() == pytest.approx(sum(s.area_m2 for s in g.surfaces), rel=1e-12)
+    assert FeatureSpec("raw", "solar_glass_W").unit_of_k("W") == "-"
+    assert FeatureSpec("raw", "ghi_W_m2").unit_of_k("W/m2") == "m^2"
