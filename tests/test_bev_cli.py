@@ -185,6 +185,15 @@ def test_diagnosis_of_the_clean_fleet_looks_at_the_cabin_only_and_finds_nothing(
             "catalyst model to diagnose, the diagnosis looks at the cabin only") in out
     assert "no candidate is significant at 5 % (Holm)" in out
     assert not run["diagnosis"]["verdict"]["answer"]
+    # an irradiance driver is bounded by this car's sunlit area (its vehicle file's
+    # surfaces), not the default vehicle's
+    from thermid.sim.geometry import geometry_of
+    from thermid.vehicles.spec import load_vehicle
+
+    g = geometry_of(load_vehicle(BEV_MODEL))
+    area = run["diagnosis"]["explanation"]["sunlit_area_m2"]
+    assert area == pytest.approx(g.glass_area_m2 + g.opaque_area_m2, rel=1e-12)
+    assert area == pytest.approx(8.55, abs=1e-9)  # 5.6 m^2 opaque + 2.95 m^2 glass
 
 
 @pytest.mark.slow  # the module fleet: make-sample, import, ingest, fit, diagnose

@@ -545,6 +545,7 @@ class Explanation:
         already has (:func:`is_structural`): the model's own structure is mis-sized
         there, they are never the answer
     small_share : below this share the library's best counts as explaining little [-]
+    sunlit_area_m2 : the vehicle's sunlit area the irradiance drivers were bounded by [m^2]
     """
 
     node: str
@@ -560,6 +561,7 @@ class Explanation:
     wrong_library: list[str] = field(default_factory=list)
     small_share: float = 0.3
     structural: list[Driver] = field(default_factory=list)
+    sunlit_area_m2: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return _jsonable({
@@ -570,6 +572,7 @@ class Explanation:
             "library_best": None if self.library_best is None else list(self.library_best),
             "combined": self.combined, "channel_coverage": self.channel_coverage,
             "verdict": self.verdict, "structural": [d.to_dict() for d in self.structural],
+            "sunlit_area_m2": self.sunlit_area_m2,
         })
 
 
@@ -997,7 +1000,7 @@ def explain_heat_flow(
     rms = float(np.sqrt(np.mean(q[base_ok] ** 2))) if base_ok.any() else 0.0
     ex = Explanation(node, int(base_ok.sum()), rms, drivers, [d for d, _f in selected], answer, lib_best,
                      combined, coverage, "", wrong_library=wrong_lib, small_share=small_share,
-                     structural=structural)
+                     structural=structural, sunlit_area_m2=area)
     ex.verdict = verdict_text(ex)
     return ex
 

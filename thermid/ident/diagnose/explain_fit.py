@@ -118,7 +118,8 @@ def refine_data_prediction(problems: Sequence, values: Mapping[str, float],
 
 
 def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, float] | None = None,
-                      template: ParameterSet | None = None) -> DiagnosisExplanation:
+                      template: ParameterSet | None = None, *,
+                      sunlit_area_m2: float | None = None) -> DiagnosisExplanation:
     """Explain view (b)'s unknown heat flow of ``dg`` by every logged channel.
 
     Parameters
@@ -129,6 +130,8 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, fl
     values, template : the fit's values and parameter set; with them the named driver's
         predicted drop is refined as the library's (:func:`refine_data_prediction`),
         without them it stays the one-step linear prediction
+    sunlit_area_m2 : the fitted vehicle's glass and opaque exterior area [m^2], the bound
+        of an irradiance driver's coefficient (default: the default vehicle's)
     """
     est = dg.extras.get("disturbance")
     if est is None:
@@ -153,7 +156,7 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, fl
         library_shares={n: f.r2 for n, f in fits.items()},
         library_sign_ok={n: f.sign_ok for n, f in fits.items()},
         residual_K=tn - pred, heat_to_output=h2o,
-        output_nuisance=dg.extras.get("output_nuisance"))
+        output_nuisance=dg.extras.get("output_nuisance"), sunlit_area_m2=sunlit_area_m2)
     if ex.answer is not None and values is not None and template is not None:
         a = ex.answer
         sse = float(sens.r @ sens.r)

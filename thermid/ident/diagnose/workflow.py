@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from thermid.errors import ConfigError, EffectError, FitError, LakeError
-from thermid.ident.cabin import NOT_CABIN_SCENARIOS
+from thermid.ident.cabin import NOT_CABIN_SCENARIOS, geometry_from_settings
 from thermid.ident.days import lake_days, parse_days
 from thermid.ident.diagnose.explain import write_effect_file
 from thermid.ident.diagnose.explain_fit import (
@@ -259,7 +259,9 @@ def diagnose_fit(lake: str | Path, fit: str | Path, days: str | Sequence[str] | 
         e = np.concatenate([resid[p.day_id][:, 0] for p in fd.problems])
         e = e[np.isfinite(e)]
         white = acf_with_bounds(e, min(30, max(e.size // 3 - 2, 1)))
-        de = explain_diagnosis(fd.problems, dg, fd.values, fd.template)
+        geom = geometry_from_settings((fd.fit.settings or {}).get("cabin") or {})
+        de = explain_diagnosis(fd.problems, dg, fd.values, fd.template, sunlit_area_m2=(
+            None if geom is None else geom.glass_area_m2 + geom.opaque_area_m2))
     return FitDiagnosis(fd, dg, resid, segs, regimes, xc, white, de, joint_verdict(dg, de),
                         everywhere)
 
