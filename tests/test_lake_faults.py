@@ -13,6 +13,7 @@ from __future__ import annotations
 import errno
 import multiprocessing as mp
 import os
+import re
 import shutil
 import signal
 import threading
@@ -321,8 +322,11 @@ def test_two_concurrent_ingests_list_every_day(world, tmp_path):
     assert len(lk.list_days(lake)) == 4
     assert lk.check_lake(lake) == []
     assert _lake_bytes(lake) == _lake_bytes(world.all_v1)
+    # the holder writes its pid into the lock file just after taking the lock: a waiter
+    # that looks in between names "another process" (seen under load), else the pid
     waited = [log.read_text() for log in logs if log.exists()]
-    assert all("is locked by pid" in w and "waiting" in w for w in waited)
+    assert all(re.fullmatch(rf"lake {re.escape(str(lake))} is locked by (pid \d+.*|another process); "
+                            "waiting for it to finish", w) for w in waited), waited
 
 
 def test_busy_lock_waits_with_a_message_or_times_out(world, tmp_path):
