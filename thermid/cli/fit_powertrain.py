@@ -82,7 +82,8 @@ def fit_coolant_cmd(
     on its flow-bench days in the lake (§2.4; the default curve for a vehicle without
     one), or the --blower fit for every vehicle; the fit result records it by value."""
     from thermid.cli.fit import blower_curve
-    from thermid.ident.coolant import COOLANT_SCENARIOS, CoolantFitter, day_vehicle
+    from thermid.ident.coolant import COOLANT_SCENARIOS, CoolantFitter
+    from thermid.ident.days import day_vehicle
     from thermid.ident.lake_fits import vehicle_blower_curves
     from thermid.ident.vehicle_fits import heldout_lines
 

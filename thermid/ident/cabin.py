@@ -79,6 +79,7 @@ from thermid.ident.days import (
     DayProblem,
     cabin_day,
     day_hash,
+    day_vehicle,
     lake_days,
     load_day,
     parse_days,
@@ -601,10 +602,6 @@ def fit_cabin(
     return between_vehicle_intervals(res, fitter, probs)
 
 
-def _vehicle_of(day_id: str) -> str:
-    return day_id.split("/", 1)[0]
-
-
 def between_vehicle_intervals(result: FitResult, fitter: ThermalMassFitter,
                               problems: Sequence[DayProblem | DayReplay]) -> FitResult:
     """``result`` of a fit pooling the days of several cars, with an interval for each
@@ -632,7 +629,7 @@ def between_vehicle_intervals(result: FitResult, fitter: ThermalMassFitter,
                and result.identifiability.get(p.name, {}).get("status") == "no_interval"]
     cars: dict[str, list] = {}
     for prob in problems:
-        cars.setdefault(_vehicle_of(prob.day_id), []).append(prob)
+        cars.setdefault(day_vehicle(prob.day_id), []).append(prob)
     if len(cars) < 2 or not missing:
         return result
     per_car: dict[str, dict[str, tuple[float, float]]] = {}

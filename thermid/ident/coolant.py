@@ -49,7 +49,7 @@ import numpy as np
 from thermid.errors import ConfigError, FitError
 from thermid.ident.base import Fitter
 from thermid.ident.baselines import baselines_from_series
-from thermid.ident.days import COOLANT_OUTPUT, Day, DayProblem, coolant_day
+from thermid.ident.days import COOLANT_OUTPUT, Day, DayProblem, coolant_day, day_vehicle
 from thermid.ident.greybox import GreyBoxFitter, predict_day
 from thermid.ident.powertrain_inputs import (
     ENGINE_ON_RPM,
@@ -83,11 +83,6 @@ BlowerCurves = BlowerCurve | Mapping[str, BlowerCurve] | None
 
 
 # ----------------------------------------------------------------------------- blower curve
-def day_vehicle(day_id: str) -> str:
-    """The vehicle of a day id ``"<vehicle>/<test_day>"``."""
-    return day_id.split("/", 1)[0]
-
-
 def curve_for(blower: BlowerCurves, vehicle: str) -> BlowerCurve:
     """The blower curve of ``vehicle``: ``blower`` itself, its entry for the vehicle, or the
     default curve (``None``, or a vehicle the mapping lacks)."""
@@ -297,5 +292,5 @@ class CoolantFitter(Fitter):
 
 __all__ = ["COOLANT_EFFECTS", "COOLANT_OPTIONAL_EFFECTS", "COOLANT_OUTPUT", "COOLANT_SCENARIOS",
            "ENGINE_ON_RPM", "HEATER_ON_W", "BlowerCurves", "CoolantFitter", "blower_settings",
-           "coolant_blower", "coolant_parameters", "curve_for", "day_time_s", "day_vehicle",
+           "coolant_blower", "coolant_parameters", "curve_for", "day_time_s",
            "heldout_metrics", "pooled_mae", "powertrain_replay", "prescribed_inputs"]

@@ -40,6 +40,7 @@ from thermid.ident.baselines import manifest_setpoint
 from thermid.ident.lake_day import (
     Day,
     day_hash,
+    day_vehicle,
     frame_days,
     lake_days,
     load_day,
@@ -153,7 +154,7 @@ class DayProblem:
     @property
     def vehicle(self) -> str:
         """The vehicle id (the part of ``day_id`` before ``/``)."""
-        return self.day_id.split("/", 1)[0]
+        return day_vehicle(self.day_id)
 
     def first_measured(self, channel: str) -> float | None:
         """First finite sample of a measured channel [channel unit], ``None`` if none."""
@@ -326,6 +327,6 @@ def catalyst_day(day: Day) -> DayProblem:
 
 
 __all__ = ["CATALYST_OUTPUT", "COOLANT_OUTPUT", "MIN_COOLDOWN_RISE_K", "Day", "DayProblem",
-           "cabin_day", "catalyst_cooldowns", "catalyst_day", "coolant_day", "day_hash",
+           "cabin_day", "catalyst_cooldowns", "catalyst_day", "coolant_day", "day_hash", "day_vehicle",
            "frame_days", "frame_start_hour", "lake_days", "load_day",
            "logged_channels", "parse_days", "read_days", "report_scenario"]

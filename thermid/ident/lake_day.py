@@ -22,6 +22,11 @@ from thermid.errors import ConfigError
 from thermid.pipelines.lake import list_days, read_day, read_day_report
 
 
+def day_vehicle(day_id: str) -> str:
+    """The vehicle id of a day id ``"<vehicle>/<test_day>"`` (the part before ``/``)."""
+    return day_id.split("/", 1)[0]
+
+
 @dataclass(frozen=True)
 class Day:
     """One test day of the lake.
@@ -47,7 +52,7 @@ class Day:
     @property
     def vehicle(self) -> str:
         """The vehicle id (the part of ``day_id`` before ``/``)."""
-        return self.day_id.split("/", 1)[0]
+        return day_vehicle(self.day_id)
 
     @property
     def scenario(self) -> str:
@@ -142,5 +147,5 @@ def frame_days(frames: Mapping[str, pd.DataFrame], hashes: Mapping[str, str | No
     return [Day(d, df, hashes.get(d), dict(manifests.get(d) or {})) for d, df in frames.items()]
 
 
-__all__ = ["Day", "day_hash", "frame_days", "lake_days", "load_day", "parse_days", "read_days",
+__all__ = ["Day", "day_hash", "day_vehicle", "frame_days", "lake_days", "load_day", "parse_days", "read_days",
            "report_scenario"]

@@ -88,11 +88,25 @@ class Effect:
         inputs: Mapping[str, np.ndarray],
     ) -> dict[str, np.ndarray]:
         """Evaluate the numpy heat flow, checking inputs; returns {node: W (B,)}."""
+        self.check_inputs(inputs)
+        return self.heat_flows(params, temps_degC, inputs)
+
+    def check_inputs(self, inputs: Mapping[str, np.ndarray]) -> None:
+        """Raise :class:`EffectError` naming the input channels ``inputs`` lacks."""
         missing = [c for c in self.inputs if c not in inputs]
         if missing:
             raise EffectError(
                 f"effect {self.name} needs input channels {missing}; available: {sorted(inputs)}"
             )
+
+    def heat_flows(
+        self,
+        params: Mapping[str, np.ndarray],
+        temps_degC: Mapping[str, np.ndarray],
+        inputs: Mapping[str, np.ndarray],
+    ) -> dict[str, np.ndarray]:
+        """The numpy heat flow {node: W} for inputs already checked (:meth:`check_inputs`;
+        a stepping loop whose input keys never change checks them once)."""
         assert self.heat_flow is not None
         out = self.heat_flow(params, temps_degC, inputs)
         bad = set(out) - set(NODES)

@@ -519,10 +519,7 @@ class VehicleModel:
         temps = {node: S[:, idx] for node, idx in NODE_STATE.items()}
         col = {node: i for i, node in enumerate(NODES)}
         for e in py_heat:  # the keys of u are the same at every step: check them once
-            missing = [c for c in e.inputs if c not in u]
-            if missing:
-                raise EffectError(f"effect {e.name} needs input channels {missing}; available: {sorted(u)}")
-        flows = [(e.name, e.heat_flow) for e in py_heat]
+            e.check_inputs(u)
         for k in range(U.shape[0]):
             for j in range(n_sub):
                 K.controller_step(k, h, integrated, S, M, P, U, X, D, fan_grid, flow_off, flow_on, pw, eff)
@@ -534,13 +531,8 @@ class VehicleModel:
                 fill_u[:UE.shape[1]] = UE[k][:, None]
                 fill_d[...] = D[:, jd].T
                 QX[:] = 0.0
-                for name, fn in flows:
-                    out = fn(pvals, temps, u)
-                    for node, q in out.items():
-                        if node not in col:
-                            raise EffectError(f"effect {name} returned heat for unknown nodes "
-                                              f"{sorted(set(out) - set(NODES))}")
-                        q = np.asarray(q, dtype=np.float64)
+                for e in py_heat:
+                    for node, q in e.heat_flows(pvals, temps, u).items():
                         QX[:, col[node]] += q if q.shape == (B,) else np.broadcast_to(q, (B,))
                 K.integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm, Y)
         Y[:, SUMMARY_NAMES.index("final_soc_frac")] = S[:, SIDX["soc_frac"]]
