@@ -90,6 +90,7 @@ from thermid.atomic import atomic_write_text
 from thermid.errors import ConfigError, EffectError
 from thermid.ident.diagnose.disturbance import expm_batch
 from thermid.sim.effects import NODES, load_effect_file
+from thermid.sim.geometry import vehicle_geometry
 
 __all__ = [
     "LAGS_S",
@@ -243,8 +244,6 @@ def is_solar_power(channel: str) -> bool:
 def default_sunlit_area_m2() -> float:
     """The default vehicle's sunlit area: its glass and opaque exterior surfaces [m^2]
     (:func:`thermid.sim.geometry.vehicle_geometry`; the Volt's 2.97 + 6.11 = 9.08 m^2)."""
-    from thermid.sim.geometry import vehicle_geometry
-
     g = vehicle_geometry()
     return float(g.glass_area_m2 + g.opaque_area_m2)
 
@@ -617,6 +616,11 @@ def effective_sample_size(a: np.ndarray, b: np.ndarray) -> float:
     return float(min(n, max(n / s, 3.0)))
 
 
+def _mask_key(ok: np.ndarray) -> bytes:
+    """A cache key of a boolean sample mask."""
+    return hashlib.sha256(np.packbits(ok).tobytes()).digest()
+
+
 class _Projector:
     """The weighted least-squares residual on fixed controls ``Z`` (weights ``w``), with
     the orthonormal basis of ``sqrt(w) Z`` factorised once: the heat flow and every
@@ -701,7 +705,7 @@ def _output_drop(r: np.ndarray, dy: np.ndarray, J: np.ndarray | None,
     if sse <= 0:
         return 0.0
     if J is not None and J.shape[1]:
-        key = hashlib.sha256(np.packbits(ok).tobytes()).digest()
+        key = _mask_key(ok)
         if cache is None or key not in cache:
             P = _Projector(np.asarray(J, float)[ok], np.ones(r.size))
             entry = (P, P(r))
@@ -850,7 +854,7 @@ def explain_heat_flow(
                 ) -> tuple[_Projector, np.ndarray]:
         """The projector off the controls (and ``extra``) on the samples ``ok`` and the
         heat flow's residual there, computed once per (samples, controls)."""
-        key = (hashlib.sha256(np.packbits(ok).tobytes()).digest(), extra_key)
+        key = (_mask_key(ok), extra_key)
         if key not in projectors:
             Zk = np.column_stack([Z[ok]] + [e[ok][:, None] for e in extra]) if extra else Z[ok]
             P = _Projector(Zk, w[ok])

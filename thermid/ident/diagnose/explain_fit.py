@@ -171,7 +171,7 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, fl
                              f"free parameters refitted, as the library's predictions")
             ex.verdict = verdict_text(ex)
     prop = proposal_from_driver(ex.answer, node=est.node) if ex.answer is not None else None
-    lead = ex.answer or next((d for d in ex.drivers if d.sign_ok), None)
+    lead = ex.answer or next((d for d in ex.drivers if d.admissible), None)
     drv = None
     if lead is not None:
         drv = lead.k * feature_values(lead.spec, {k: ch[k].to_numpy(float) for k in ch
