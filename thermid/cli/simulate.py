@@ -17,10 +17,6 @@ class KeepWarm(StrEnum):
     pre_cs = "pre-cs"
 
 
-KEEP_WARM_MODE = {KeepWarm.off: 0.0, KeepWarm.coolant: 1.0, KeepWarm.catalyst: 2.0, KeepWarm.pre_cs: 3.0}
-"""CLI value -> ``engine_keep_warm_mode`` (the kernel's KEEP_WARM_OFF ... KEEP_WARM_PRE_CS)."""
-
-
 def register(app: typer.Typer) -> None:
     """Add ``thermid simulate`` to ``app``."""
 
@@ -66,6 +62,7 @@ def register(app: typer.Typer) -> None:
         """Simulate one trip; write trip.parquet, energy.json and a Fig. 5.7-like figure."""
         from thermid.reports.trip_outputs import write_trip_outputs
         from thermid.sim.cycles import load_speed_trace
+        from thermid.sim.layout import KEEP_WARM_MODE_NAMES
         from thermid.sim.trip import TripConditions, simulate_trip
 
         cyc: object = cycle
@@ -76,7 +73,8 @@ def register(app: typer.Typer) -> None:
             occupants=occupants, setpoint_degC=setpoint_c, initial_soc=soc, warm_start=warm_start,
             warm_powertrain=warm_powertrain, duration_s=duration_s or None, start_utc=start_utc,
         )
-        params = {"P1_degC": p1, "P2_degC": p2, "P3_degC": p3, "engine_keep_warm_mode": KEEP_WARM_MODE[keep_warm]}
+        mode = float(KEEP_WARM_MODE_NAMES.index(keep_warm.value.replace("-", "_")))  # its kernel code
+        params = {"P1_degC": p1, "P2_degC": p2, "P3_degC": p3, "engine_keep_warm_mode": mode}
         given = {"T_keep_warm_off_degC": keep_warm_off_c, "keep_warm_band_K": keep_warm_band_k,
                  "soc_keep_warm_window": keep_warm_soc_window}
         params.update({k: v for k, v in given.items() if v is not None})  # (unset: the model's values)
