@@ -12,6 +12,7 @@ import contextlib
 import json
 import os
 import resource
+import time
 from pathlib import Path
 
 import _fleets
@@ -108,15 +109,35 @@ the single DVC pipeline test is the longest. Modules not listed count 0 s and ke
 collection order."""
 
 
+TRAILERS = {"test_pipeline_dvc.py": "test_cli_start.py"}
+"""Cheap module run in the group of a long one, right after it. xdist hands a worker its
+next unit as soon as it has two tests or fewer left (a worker needs a next item to run the
+current one), so a worker starting the two-test DVC module would get the next-costliest
+unit queued behind the 150-200 s pipeline test while the other worker drains the queue;
+the trailer's tests keep the worker's queue above two until the long test ends, and the
+next unit then goes to whichever worker is free first (longest-first list scheduling)."""
+
+
 def pytest_collection_modifyitems(config, items):
-    """Put each module in :data:`GROUPED` into its own ``xdist_group`` and order the
-    modules costliest first (:data:`COST_S`), keeping the order of tests within a module
-    (module fixtures are set up once)."""
+    """Put each module in :data:`GROUPED` into its own ``xdist_group`` (a
+    :data:`TRAILERS` module into its host's, after it) and order the modules costliest
+    first (:data:`COST_S`), keeping the order of tests within a module (module fixtures
+    are set up once)."""
+    host_of = {trailer: host for host, trailer in TRAILERS.items()}
     for item in items:
-        if item.path.name in GROUPED:
-            item.add_marker(pytest.mark.xdist_group(item.path.name))
+        name = item.path.name
+        if name in GROUPED or name in TRAILERS:
+            item.add_marker(pytest.mark.xdist_group(name))
+        elif name in host_of:
+            item.add_marker(pytest.mark.xdist_group(host_of[name]))
     order = {name: i for i, name in enumerate(dict.fromkeys(item.path.name for item in items))}
-    items.sort(key=lambda item: (-COST_S.get(item.path.name, 0.0), order[item.path.name]))
+
+    def key(item):
+        name = item.path.name
+        host = host_of.get(name, name)
+        return (-COST_S.get(host, 0.0), order[host], name != host)
+
+    items.sort(key=key)
 
 
 def _cpu_s() -> float:
@@ -128,15 +149,17 @@ def _cpu_s() -> float:
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """With ``THERMID_TEST_CPU_LOG=<folder>``: add each test's CPU seconds (set-up, call,
-    tear-down) to ``<folder>/<worker>.jsonl``, to keep :data:`COST_S` measured."""
+    tear-down), its start [unix s] and wall seconds to ``<folder>/<worker>.jsonl``, to keep
+    :data:`COST_S` measured and to see where a worker waits."""
     folder = os.environ.get("THERMID_TEST_CPU_LOG")
     if not folder:
         return (yield)
-    t0 = _cpu_s()
+    t0, w0 = _cpu_s(), time.time()
     try:
         return (yield)
     finally:
         Path(folder).mkdir(parents=True, exist_ok=True)
         worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
         with open(Path(folder) / f"{worker}.jsonl", "a", encoding="utf-8") as f:
-            f.write(json.dumps({"nodeid": item.nodeid, "cpu_s": round(_cpu_s() - t0, 3)}) + "\n")
+            f.write(json.dumps({"nodeid": item.nodeid, "cpu_s": round(_cpu_s() - t0, 3),
+                                "start_unix_s": round(w0, 3), "wall_s": round(time.time() - w0, 3)}) + "\n")

@@ -147,8 +147,9 @@ def fit_heater_cmd(
                                      "parameters; default: the simulator defaults"),
 ) -> None:
     """Cabin heater rules (§3.4, Table 5.1) and cumulative heater energy (Fig. 4.11), per vehicle."""
+    from thermid.ident.coolant import coolant_blower
     from thermid.ident.heater_rules import HEATER_SCENARIOS, HeaterRulesFitter, energy_error_lines
-    from thermid.ident.vehicle_fits import read_vehicle_fits, vehicle_values
+    from thermid.ident.vehicle_fits import FLEET, read_vehicle_fits, vehicle_values
 
     try:
         cool = read_vehicle_fits(coolant_fit) if coolant_fit is not None else None
@@ -158,8 +159,11 @@ def fit_heater_cmd(
     def with_coolant(fitter, group):
         if cool is None:
             return fitter
+        fits = cool.get("vehicles") or {}
+        res = fits.get(group.group) or fits.get(FLEET) or {}
         return fitter.set_params(coolant_parameters=vehicle_values(cool, group.group),
-                                 coolant_source=str(coolant_fit), vehicle=group.group)
+                                 coolant_source=str(coolant_fit), vehicle=group.group,
+                                 coolant_blower=coolant_blower(res.get("settings") or {}, group.group))
 
     _fit_vehicles(HeaterRulesFitter(), lake, days, HEATER_SCENARIOS, out,
                   split=(vehicle, pooled, holdout, holdout_days, HEATER_SCENARIOS), model="heater",

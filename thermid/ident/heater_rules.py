@@ -52,6 +52,7 @@ from thermid.ident.base import Fitter
 from thermid.ident.coolant import ENGINE_ON_RPM, HEATER_ON_W, day_time_s
 from thermid.ident.days import Day
 from thermid.ident.results import SCHEMA_VERSION, FitResult, code_version
+from thermid.sim.blower import BlowerCurve
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.model import VehicleModel
 from thermid.sim.parameters import Parameter, ParameterSet
@@ -356,7 +357,8 @@ def drive_inputs(day: pd.DataFrame, *, setpoint_degC: float = 22.0, occupants: i
 
 def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, float], *,
                           params: Mapping[str, float] | None = None, setpoint_degC: float = 22.0,
-                          occupants: int = 1, site: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                          occupants: int = 1, site: Mapping[str, Any] | None = None,
+                          blower: BlowerCurve | None = None) -> dict[str, Any]:
     """Cumulative heater energy of a drive: integrated model with the rules vs CAN (Fig. 4.11).
 
     Parameters
@@ -368,6 +370,9 @@ def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, f
     setpoint_degC : cabin set-point [degC]
     occupants : number of occupants [-]
     site : the day's site (manifest ``site``), for the cloud-following sky (:func:`drive_inputs`)
+    blower : the blower curve of the climate control [m^3 s^-1 per fan setting], e.g. the
+        one the vehicle's coolant fit recorded (:func:`thermid.ident.coolant.coolant_blower`),
+        so the heater core's air flow is the fitted model's; ``None``: the default curve
 
     Returns
     -------
@@ -394,7 +399,7 @@ def predict_heater_energy(day: pd.DataFrame, rules: HeaterRules | Mapping[str, f
             "coolant_temp_degC": tc0, "heater_loop_temp_degC": first("heater_core_inlet_temp_degC", tc0),
             "catalyst_temp_degC": first("catalyst_temp_degC", amb0), "hv_battery_temp_degC":
             first("hv_battery_temp_degC", amb0), "soc_frac": first("soc_frac", 0.91)}
-    model = VehicleModel()
+    model = VehicleModel() if blower is None else VehicleModel(blower=blower)
     known = {k: float(v) for k, v in vals.items() if k in model.parameters}
     res = model.simulate(u, dt_s=dt, params=known, initial=init)
     p_pred = res.output("heater_power_W")[0]
@@ -413,7 +418,8 @@ def validate_heater_energy(rules: HeaterRules, days: Mapping[str, pd.DataFrame],
                            params: Mapping[str, float] | None = None,
                            setpoints: Mapping[str, float] | None = None,
                            series: dict[str, dict[str, np.ndarray]] | None = None,
-                           sites: Mapping[str, Mapping[str, Any] | None] | None = None) -> HeaterRules:
+                           sites: Mapping[str, Mapping[str, Any] | None] | None = None,
+                           blower: BlowerCurve | None = None) -> HeaterRules:
     """Fill ``rules.heldout`` with the cumulative-energy comparison of each held-out drive.
 
     Parameters
@@ -425,11 +431,12 @@ def validate_heater_energy(rules: HeaterRules, days: Mapping[str, pd.DataFrame],
     series : if given, filled with day_id -> ``{time_s, measured, predicted}`` heater
         power (T,) [s, W, W]
     sites : day_id -> the day's site (manifest ``site``; cloud-following sky)
+    blower : the blower curve the drives are run with (:func:`predict_heater_energy`)
     """
     for d, df in days.items():
         sp = (setpoints or {}).get(d, 22.0)
         r = predict_heater_energy(df, rules, params=params, setpoint_degC=sp,
-                                  site=(sites or {}).get(d))
+                                  site=(sites or {}).get(d), blower=blower)
         rules.heldout[d] = {"measured_J": r["measured_J"], "predicted_J": r["predicted_J"],
                             "error_percent": r["error_percent"]}
         if series is not None:
@@ -477,6 +484,9 @@ class HeaterRulesFitter(Fitter):
         given but ``coolant_parameters`` is ``None`` the fit warns that the drives fall
         back to the simulator defaults
     vehicle : the vehicle (or ``"fleet"``) whose drives these are, named in that warning
+    coolant_blower : the blower curve the coolant fit was made with [m^3 s^-1 per fan
+        setting] (:func:`thermid.ident.coolant.coolant_blower`), so the drives run the
+        fitted coolant model's heater-core air flow; ``None``: the default curve
 
     ``fit``, ``validate``, ``predict`` and ``score`` take :class:`~thermid.ident.days.Day`\\ s
     (``setpoint_degC`` [degC] from each day's manifest, default 22).
@@ -493,12 +503,14 @@ class HeaterRulesFitter(Fitter):
 
     def __init__(self, *, seed: int = 0, soc_cs: float | None = None,
                  coolant_parameters: Mapping[str, float] | None = None,
-                 coolant_source: str | None = None, vehicle: str | None = None) -> None:
+                 coolant_source: str | None = None, vehicle: str | None = None,
+                 coolant_blower: BlowerCurve | None = None) -> None:
         self.seed = seed
         self.soc_cs = soc_cs
         self.coolant_parameters = coolant_parameters
         self.coolant_source = coolant_source
         self.vehicle = vehicle
+        self.coolant_blower = coolant_blower
 
     def fit(self, problems: Sequence[Day]) -> HeaterRulesFitter:
         """Recover the rules from the drives; returns ``self`` with ``result_``."""
@@ -543,7 +555,8 @@ class HeaterRulesFitter(Fitter):
                                        params=self.coolant_parameters,
                                        setpoints={d.day_id: self._setpoint(d) for d in days},
                                        series=series,
-                                       sites={d.day_id: d.manifest.get("site") for d in days})
+                                       sites={d.day_id: d.manifest.get("site") for d in days},
+                                       blower=self.coolant_blower)
         self.result_ = replace(self.result_, heldout_metrics=dict(rules.heldout),
                                heldout_series=series)
         return self
@@ -553,7 +566,7 @@ class HeaterRulesFitter(Fitter):
         self._check_fitted("predict")
         r = predict_heater_energy(problem.frame, self._rules(), params=self.coolant_parameters,
                                   setpoint_degC=self._setpoint(problem),
-                                  site=problem.manifest.get("site"))
+                                  site=problem.manifest.get("site"), blower=self.coolant_blower)
         return r["predicted_W"].reshape(-1, 1)
 
     def measured(self, problem: Day) -> np.ndarray:
@@ -569,7 +582,8 @@ class HeaterRulesFitter(Fitter):
         r["days"] = [dict(d) for d in self.result_.days]
         r["coolant_parameters"] = {
             "source": str(self.coolant_source) if self.coolant_parameters else "simulator defaults",
-            "values": dict(self.coolant_parameters or {})}
+            "values": dict(self.coolant_parameters or {}),
+            "blower_curve": None if self.coolant_blower is None else self.coolant_blower.to_dict()}
         return r
 
     def report(self) -> str:
