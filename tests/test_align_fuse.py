@@ -19,6 +19,7 @@ from thermid.pipelines.align import (
 )
 from thermid.pipelines.fuse import (
     Series,
+    cabin_mean_degC,
     fuse_day,
     judge_clock_offset,
     overlap_problem,
@@ -261,3 +262,50 @@ def test_stuck_logger_flagged_only_while_the_cabin_moves():
     assert df["cabin_ip_temp_degC"].iloc[:591].notna().all() and df["cabin_ip_temp_degC"].iloc[600:].isna().all()
     assert rep.skipped[0]["place"].startswith("samples 61-180")
     assert rep.skipped[0]["problem"].endswith("stretch dropped")
+
+
+def test_cabin_mean_does_not_step_when_a_position_drops_out():
+    """Five positions 2 K apart, one stopping early and one with a gap: the mean follows
+    the full set's (a plain mean over those present would step by the missing one's
+    offset divided by the remaining count)."""
+    t = np.arange(200.0)
+    truth = 20.0 + 0.01 * t
+    offsets = np.array([-4.0, -2.0, 0.0, 2.0, 4.0])
+    stack = truth + offsets[:, None] + 0.05 * np.sin(t / 7.0 + np.arange(5)[:, None])
+    stack[4, 150:] = np.nan        # the warmest position stops 50 samples early
+    stack[0, 60:80] = np.nan       # the coldest one has a gap
+    mean, used = cabin_mean_degC(stack)
+    assert used.all()
+    full = np.isfinite(stack).all(axis=0)
+    np.testing.assert_allclose(mean[full], stack[:, full].mean(axis=0), rtol=0, atol=1e-12)
+    assert np.max(np.abs(np.diff(mean))) < 0.05, np.max(np.abs(np.diff(mean)))
+    np.testing.assert_allclose(mean, truth, atol=0.06)
+    naive = np.nanmean(stack, axis=0)
+    assert np.max(np.abs(naive - truth)) > 0.9  # what the plain mean would have done
+
+
+def test_cabin_mean_leaves_out_a_position_never_logged_with_the_others():
+    stack = np.full((3, 10), np.nan)
+    stack[0, :6], stack[1, :6] = 20.0, 22.0
+    stack[2, 6:] = 30.0             # logged only after the others stopped
+    mean, used = cabin_mean_degC(stack)
+    assert used.tolist() == [True, True, False]
+    np.testing.assert_allclose(mean[:6], 21.0)
+    assert np.isnan(mean[6:]).all()
+    mean1, used1 = cabin_mean_degC(stack[2:])
+    assert used1.tolist() == [True] and np.allclose(mean1[6:], 30.0) and np.isnan(mean1[:6]).all()
+    assert np.isnan(cabin_mean_degC(np.full((2, 4), np.nan))[0]).all()
+
+
+def test_fuse_day_cabin_mean_continuous_when_a_logger_ends_early():
+    t = np.arange(0, 600, 0.1)
+    can = {"can_cabin_air_temp_degC": Series(_t(t), 10 + t / 60, "CAN")}
+    tl = np.arange(0, 600, 10.0)
+    easy = {name: Series(_t(tl[: len(tl) - 3 * (k == 4)]), (10 + tl / 60 + 2 * k)[: len(tl) - 3 * (k == 4)],
+                         "EasyLog")
+            for k, name in enumerate(["EL_IP", "EL_FH", "EL_RH", "EL_FW", "EL_RS"])}
+    m = _manifest(clock_offsets_s={n: 0.0 for n in easy})
+    df, rep = fuse_day(m, can=can, easylog=easy)
+    cab = df.set_index("time_s")["cabin_air_temp_degC"].dropna()
+    np.testing.assert_allclose(cab.to_numpy(), 10 + cab.index.to_numpy() / 60 + 4, atol=1e-9)
+    assert "offset to the mean" in rep.sources["cabin_air_temp_degC"]

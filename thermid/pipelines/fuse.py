@@ -142,6 +142,47 @@ def _when(t: pd.Timestamp) -> str:
     return f"{pd.Timestamp(t).tz_convert('UTC'):%Y-%m-%d %H:%M:%S} UTC"
 
 
+def cabin_mean_degC(stack_degC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean cabin air temperature from several sensor positions with gaps [degC].
+
+    The positions differ by several kelvin (stratification: head level against footwell),
+    so a plain mean over the positions present steps whenever one drops out (a logger that
+    stops a few seconds before the others, a sensor gap) -- by up to ~1.5 K at the end of
+    a cold drive. Here every position present estimates the mean of the full set as its
+    reading minus its offset to that mean; the offset is taken at the samples where all
+    positions read, linearly interpolated between them and held beyond them. Where all
+    positions read, the result is their plain mean.
+
+    Parameters
+    ----------
+    stack_degC : (positions, T) readings [degC], NaN where a position has no reading
+
+    Returns
+    -------
+    mean_degC : (T,) mean cabin air temperature [degC], NaN where no position reads
+    used : (positions,) bool, the positions that enter the mean. The full set is every
+        position with a reading; while no sample has all of them, the position with the
+        fewest readings is left out (it cannot be referred to the others' mean).
+    """
+    x = np.asarray(stack_degC, float)
+    ok = np.isfinite(x)
+    used = ok.any(axis=1)
+    while used.sum() > 1 and not ok[used].all(axis=0).any():
+        counts = np.where(used, ok.sum(axis=1), np.iinfo(np.int64).max)
+        used[int(np.argmin(counts))] = False
+    if not used.any():
+        return np.full(x.shape[1], np.nan), used
+    xs, oks = x[used], ok[used]
+    full = oks.all(axis=0)
+    idx = np.arange(x.shape[1])
+    plain = xs[:, full].mean(axis=0)
+    offset = np.vstack([np.interp(idx, idx[full], row[full] - plain) for row in xs])
+    n = oks.sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        mean = np.where(oks, xs - offset, 0.0).sum(axis=0) / np.maximum(n, 1)
+    return np.where(n > 0, mean, np.nan), used
+
+
 def _span(a: pd.Timestamp, b: pd.Timestamp) -> str:
     return f"{_when(a)} to {_when(b)}"
 
@@ -370,12 +411,17 @@ def fuse_day(manifest: TestDayManifest, *, can: dict[str, Series] | None = None,
         put(CABIN_POSITIONS[pos], shifted)
         cabin.append(CABIN_POSITIONS[pos])
     if cabin:
-        stack = np.vstack([cols[c] for c in cabin])
-        n_ok = np.isfinite(stack).sum(axis=0)
-        with np.errstate(invalid="ignore"):
-            cols["cabin_air_temp_degC"] = np.where(
-                n_ok > 0, np.nansum(stack, axis=0) / np.maximum(n_ok, 1), np.nan)
-        rep.sources["cabin_air_temp_degC"] = "mean of " + ", ".join(cabin)
+        mean, used = cabin_mean_degC(np.vstack([cols[c] for c in cabin]))
+        cols["cabin_air_temp_degC"] = mean
+        names = [c for c, u in zip(cabin, used, strict=True) if u]
+        text = "mean of " + ", ".join(names)
+        if len(names) > 1:
+            text += (" (where a position is missing, each remaining one counts with its offset "
+                     "to the mean at the nearest samples that have all of them)")
+        left = [c for c, u in zip(cabin, used, strict=True) if not u]
+        if left:
+            text += f"; left out (never logged together with the others): {', '.join(left)}"
+        rep.sources["cabin_air_temp_degC"] = text
 
     if weather is not None and len(weather):
         shift = pd.Timedelta(seconds=(weather_interval_s or 0.0) / 2)
