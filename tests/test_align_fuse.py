@@ -277,7 +277,7 @@ def test_cabin_mean_does_not_step_when_a_position_drops_out():
     mean, used = cabin_mean_degC(stack)
     assert used.all()
     full = np.isfinite(stack).all(axis=0)
-    np.testing.assert_allclose(mean[full], stack[:, full].mean(axis=0), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(mean[full], np.nansum(stack[:, full], axis=0) / 5)
     assert np.max(np.abs(np.diff(mean))) < 0.05, np.max(np.abs(np.diff(mean)))
     np.testing.assert_allclose(mean, truth, atol=0.06)
     naive = np.nanmean(stack, axis=0)

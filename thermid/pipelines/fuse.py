@@ -180,6 +180,9 @@ def cabin_mean_degC(stack_degC: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = oks.sum(axis=0)
     with np.errstate(invalid="ignore"):
         mean = np.where(oks, xs - offset, 0.0).sum(axis=0) / np.maximum(n, 1)
+    # where every position reads, the plain mean itself (the offset form equals it only to
+    # rounding), with the summation the mean had before gaps were handled
+    mean[full] = np.nansum(xs[:, full], axis=0) / xs.shape[0]
     return np.where(n > 0, mean, np.nan), used
 
 
