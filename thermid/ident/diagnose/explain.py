@@ -108,6 +108,7 @@ __all__ = [
     "check_effect_file",
     "effect_file_text",
     "effective_sample_size",
+    "path_controls",
     "linear_heat_response",
     "verdict_text",
     "is_structural",
@@ -156,6 +157,14 @@ LAG_GAIN = 0.95
 its unexplained variance [-]."""
 ENGINE_ON_RPM = 400.0
 """Engine speed above which the engine counts as on (as the fuse step) [rpm]."""
+EDGE_S = 90.0
+"""The last samples of each day, this long, are left out of the statistics [s]: a heat
+flow shows in the node temperature only after the node's lag, so near a day's end the
+smoothed heat flow has no later readings to be checked against (the smoother's end is the
+filter's estimate) and a step in the last readings (a logger's final sample, key-off)
+becomes a heat flow of any size. On the rich-truth cold-start days such a step made a
+700-970 W spike over the last 60 s of every day: in 3 % of the samples, 69 % of the heat
+flow's variance (docs/diagnosis.md)."""
 
 
 @dataclass(frozen=True)
@@ -665,6 +674,21 @@ def _trend_columns(time_s: np.ndarray, day: np.ndarray | None) -> list[np.ndarra
     return out
 
 
+def _near_day_end(time_s: np.ndarray, day: np.ndarray | None, edge_s: float) -> np.ndarray:
+    """True on the samples within ``edge_s`` [s] of their day's last sample (:data:`EDGE_S`)."""
+    t = np.asarray(time_s, float)
+    out = np.zeros(t.size, bool)
+    if edge_s <= 0 or t.size == 0:
+        return out
+    labels = [None] if day is None else list(dict.fromkeys(day.tolist()))
+    for lab in labels:
+        sel = np.ones(t.size, bool) if lab is None else day == lab
+        ts = t[sel]
+        end = np.nanmax(ts) if np.isfinite(ts).any() else np.nan
+        out[sel] = ts > end - edge_s
+    return out
+
+
 def _coverage(x: np.ndarray, day: np.ndarray | None, days: list[str]) -> tuple[list[str], list[str]]:
     if day is None:
         return (["all"], []) if np.isfinite(x).any() else ([], ["all"])
@@ -715,7 +739,8 @@ def _output_drop(r: np.ndarray, dy: np.ndarray, J: np.ndarray | None,
             entry = cache[key]
         r, dy = entry[1], entry[0](dy)
     dd = float(dy @ dy)
-    return float((r @ dy) ** 2 / dd / sse) if dd > 0 else 0.0
+    # <= 1 by Cauchy-Schwarz; the clip only takes off the rounding
+    return min(float((r @ dy) ** 2 / dd / sse), 1.0) if dd > 0 else 0.0
 
 
 def linear_heat_response(A_by_day: Sequence[np.ndarray], capacity_J_K: float, dt_s: float
@@ -756,6 +781,60 @@ def linear_heat_response(A_by_day: Sequence[np.ndarray], capacity_J_K: float, dt
     return f
 
 
+def path_controls(effects: Iterable[Any], free_parameters: Iterable[str],
+                  trajectories: Sequence[tuple[Mapping[str, np.ndarray], Mapping[str, np.ndarray],
+                                               Mapping[str, np.ndarray]]],
+                  node: str, dt_s: float) -> dict[str, np.ndarray]:
+    """Controls for the model's own paths into ``node`` whose size the fit did not take.
+
+    A heat effect of the model with no free parameter (a parameter-free path such as the
+    supply air's ``m_dot c_p (T_sup - T_i)``, Eq. (3.4), or one whose conductance is
+    fixed) gives two columns over the concatenated days: its heat flow on ``node`` along
+    the fitted trajectory [W] (the path mis-sized) and that heat flow's rate of change
+    [W s^-1] (the path lagging: ``q(t - tau) = q(t) - tau dq/dt`` to first order, a
+    heater whose delivered air lags its outlet sensor). The existing free parameters are
+    already controls through view (b)'s directions (``nuisance_W``); without these two a
+    fixed path's error is credited to whatever logged signal moves with it (the heater's
+    power and on-flag, which the climate control switches against the coolant's
+    temperature, docs/diagnosis.md).
+
+    Parameters
+    ----------
+    effects : the model's effect objects (:class:`thermid.sim.effect_base.Effect`)
+    free_parameters : names of the fit's free parameters
+    trajectories : per day, in the order of the samples, ``(params, temps, inputs)``:
+        parameter arrays, node temperatures [degC] and inputs along the fitted
+        trajectory (:class:`~thermid.ident.diagnose.disturbance.Linearisation`)
+    node : the measured node
+    dt_s : sample period [s]
+
+    Returns
+    -------
+    dict
+        ``"path:<effect>"`` [W] and ``"path_rate:<effect>"`` [W s^-1] per such effect
+        whose heat flow on ``node`` varies.
+    """
+    free = set(free_parameters)
+    out: dict[str, np.ndarray] = {}
+    for e in effects:
+        if e.kind != "heat" or any(p.name in free for p in e.parameters):
+            continue
+        parts = []
+        for params, temps, inputs in trajectories:
+            n_t = next(iter(temps.values())).size
+            qn = e.evaluate(params, temps, inputs).get(node)
+            parts.append(np.zeros(n_t) if qn is None
+                         else np.broadcast_to(np.asarray(qn, float), (n_t,)).astype(float))
+        q = np.concatenate(parts) if parts else np.zeros(0)
+        fin = q[np.isfinite(q)]
+        if fin.size < 3 or np.ptp(fin) == 0:
+            continue
+        out[f"path:{e.name}"] = q
+        out[f"path_rate:{e.name}"] = np.concatenate(
+            [np.gradient(x, dt_s) if x.size > 1 else np.zeros(x.size) for x in parts])
+    return out
+
+
 def explain_heat_flow(
     heat_flow_W: np.ndarray,
     heat_flow_var_W2: np.ndarray,
@@ -782,6 +861,7 @@ def explain_heat_flow(
     small_share: float = 0.3,
     sunlit_area_m2: float | None = None,
     time_trend: bool = False,
+    edge_s: float = EDGE_S,
 ) -> Explanation:
     """Rank the logged channels and derived features that explain ``q_hat``.
 
@@ -821,6 +901,8 @@ def explain_heat_flow(
         :func:`default_sunlit_area_m2`
     time_trend : add a linear time trend per day to the controls (:func:`_trend_columns`;
         off by default, see docs/diagnosis.md, "A slow time-trend control")
+    edge_s : the last samples of each day, this long, are left out of the statistics
+        (:data:`EDGE_S`; the predicted drop still uses every sample) [s]
     """
     q = np.asarray(heat_flow_W, float)
     var = np.asarray(heat_flow_var_W2, float)
@@ -842,7 +924,7 @@ def explain_heat_flow(
     dts = np.diff(t)
     dt = float(np.median(dts[dts > 0])) if np.any(dts > 0) else 1.0
     w = 1.0 / np.maximum(np.where(np.isfinite(var), var, np.inf), 1e-12)
-    base_ok = np.isfinite(q) & np.isfinite(tn) & (w > 0)
+    base_ok = np.isfinite(q) & np.isfinite(tn) & (w > 0) & ~_near_day_end(t, dayv, edge_s)
     area = default_sunlit_area_m2() if sunlit_area_m2 is None else float(sunlit_area_m2)
     Zc = [np.ones(n)] + [np.nan_to_num(np.asarray(v, float)) for v in (controls or {}).values()]
     if time_trend:
@@ -959,7 +1041,7 @@ def explain_heat_flow(
         if not trial:
             break
         trial.sort(key=lambda df: (-round(abs(df[0].partial_r), 9), KIND_ORDER.index(df[0].kind)))
-        pick = trial[0]
+        pick = _preferred_form(trial[0], trial)
         chosen = next(d for d, _f in pool if d.feature == pick[0].feature)
         chosen.significant = True  # significant given the terms selected before it
         selected.append((chosen, pick[1]))
@@ -1007,6 +1089,22 @@ def explain_heat_flow(
                      structural=structural, sunlit_area_m2=area)
     ex.verdict = verdict_text(ex)
     return ex
+
+
+def _preferred_form(pick: tuple[Driver, np.ndarray], trial: Sequence[tuple[Driver, np.ndarray]]
+                    ) -> tuple[Driver, np.ndarray]:
+    """The form physics prefers for the channel of ``pick`` (:data:`KIND_ORDER`: a
+    temperature's difference to the node, the path a heat flow into the node follows,
+    before its difference to the ambient): another significant form of the same channel
+    earlier in that order is taken unless ``pick`` leaves :data:`LAG_GAIN` or less of its
+    unexplained variance, as a lag or a speed threshold must."""
+    d0 = pick[0]
+    rank = KIND_ORDER.index(d0.kind)
+    better = [x for x in trial if x[0].channel == d0.channel and KIND_ORDER.index(x[0].kind) < rank
+              and (1.0 - d0.partial_r ** 2) >= LAG_GAIN * (1.0 - x[0].partial_r ** 2)]
+    if not better:
+        return pick
+    return min(better, key=lambda x: (KIND_ORDER.index(x[0].kind), -abs(x[0].partial_r)))
 
 
 def is_structural(spec: FeatureSpec) -> bool:

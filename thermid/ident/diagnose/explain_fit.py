@@ -3,7 +3,8 @@
 :func:`explain_diagnosis` takes a :class:`~thermid.ident.diagnose.rank.Diagnosis` (its
 disturbance estimate, linearisations and output sensitivities) and the days it was made
 on and calls :func:`~thermid.ident.diagnose.explain.explain_heat_flow` with every logged
-channel, the model's existing parameter directions as controls, the library's shares and
+channel, the model's existing parameter directions and its fixed paths
+(:func:`~thermid.ident.diagnose.explain.path_controls`) as controls, the library's shares and
 the model's own output sensitivity to a heat flow on the node. :func:`joint_verdict`
 ranks the library candidates and the data-driven proposals together by their predicted
 drop of the squared output error; a candidate whose estimate has the wrong sign is never
@@ -30,6 +31,7 @@ from thermid.ident.diagnose.explain import (
     explain_heat_flow,
     feature_values,
     linear_heat_response,
+    path_controls,
     proposal_from_driver,
     verdict_text,
     write_effect_file,
@@ -151,7 +153,11 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, fl
     nu = np.asarray(est.nuisance_W, float)
     ex = explain_heat_flow(
         est.heat_flow_W, est.std_W ** 2, est.time_s, tn, ch,
-        controls={f"nuisance_{i}": nu[:, i] for i in range(nu.shape[1])},
+        controls={**{f"nuisance_{i}": nu[:, i] for i in range(nu.shape[1])},
+                  **path_controls(problems[0].model.effect_objects,
+                                  {nm.partition("@")[0] for nm in sens.names},
+                                  [(lin.params, lin.temps, lin.inputs) for lin in lins],
+                                  est.node, float(problems[0].dt_s))},
         node=est.node, day=days,
         library_shares={n: f.r2 for n, f in fits.items()},
         library_sign_ok={n: f.sign_ok for n, f in fits.items()},
