@@ -25,16 +25,15 @@ from thermid.ident.diagnose.explain import PREDICTION_TOLERANCE
 from thermid.ident.diagnose.workflow import extend_fit, replay_days
 from thermid.testbench.hidden_effects import HIDDEN_EFFECTS
 
-POWERTRAIN_MISSED = (
-    "not met: on these days the coolant warms in step with the engine-assisted heater, the "
-    "base fit takes the firewall heat into its heater and supply parameters, and the residual "
-    "heat flow is dominated by the rich structure (lagging heater, zones): the coolant term "
-    "is estimated right (diff:coolant_temp_degC, k 6.3 W/K, truth 6 W/K) but at partial r "
-    "0.26 (third, after heater_power_W -0.30 and heater_on -0.28) it is not significant "
-    "after Holm, and the verdict names nothing (docs/diagnosis.md)")
-OUT_OF_LIBRARY = (pytest.param("powertrain_heat", marks=pytest.mark.xfail(strict=True,
-                                                                          reason=POWERTRAIN_MISSED)),
-                  "defrost_grid", "ram_air_leak")
+POWERTRAIN_ABSORBED = (
+    "not met: the verdict names diff:coolant_temp_degC (k 7.36 W/K, 95 % 6.11 .. 8.61, truth "
+    "6 W/K, partial r 0.65), but on these cold-start days the base fit's capacities and shell "
+    "conductance already take the firewall heat: the refit of thermid extend moves the effect "
+    "file's k from 7.36 to 5e-8 W/K (LR p 0.94, held-out RMSE 0.284 -> 0.284 K, 100 % of the "
+    "held-out error the effect causes left) and the Gauss-Newton prediction is a drop of 3e-15 "
+    "against 2e-10 realised (docs/diagnosis.md)")
+POWERTRAIN = pytest.param("powertrain_heat", marks=pytest.mark.xfail(strict=True, reason=POWERTRAIN_ABSORBED))
+OUT_OF_LIBRARY = ("powertrain_heat", "defrost_grid", "ram_air_leak")
 """The rich hidden effects, each driven by a different kind of logged signal."""
 VERDICT_CASES = OUT_OF_LIBRARY
 """The verdict check's cases."""
@@ -138,8 +137,8 @@ def _cabin_residual(lake, fit, day: str) -> np.ndarray:
     return resid[day][:, list(probs[0].output_names).index("cabin_air_temp_degC")]
 
 
-REMOVES_HALF = OUT_OF_LIBRARY
-"""The cases of the held-out check."""
+REMOVES_HALF = (POWERTRAIN, "defrost_grid", "ram_air_leak")
+"""The cases of the held-out check and of the predicted-vs-realised check."""
 
 
 @pytest.mark.slow
@@ -165,7 +164,7 @@ def test_effect_file_removes_half_the_heldout_error(cases, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", OUT_OF_LIBRARY)
+@pytest.mark.parametrize("name", REMOVES_HALF)
 def test_predicted_drop_close_to_the_realised_one(cases, name):
     """The proposal's predicted drop of the squared error (the one the effect file was
     written from) against the drop ``thermid extend`` realises with that file."""

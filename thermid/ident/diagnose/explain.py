@@ -1150,8 +1150,19 @@ PREDICTION_TOLERANCE = 0.25
 bound the testbench checks (docs/diagnosis.md, "Beyond the library") [-]."""
 
 
+ABSORBED_DROP = 0.005
+"""Below this refined predicted drop the existing parameters already take the named term's
+heat on the fit days (the refit moves its coefficient to about zero), and the verdict says
+so [-]."""
+
+
 def _how_predicted(d: Driver) -> str:
     """How good the predicted drop is, in words."""
+    if d.drop_method.startswith("gauss_newton") and d.predicted_drop < ABSORBED_DROP:
+        return (f" (Gauss-Newton refit of the effect with the existing parameters, as the library's; "
+                f"one-step linear {d.linear_drop:.0%}): on these days the existing parameters already "
+                f"take its heat, a refit moves its coefficient to about zero; the unknown heat flow "
+                f"names it, the output error of these days cannot confirm it")
     if d.drop_method.startswith("gauss_newton"):
         return (f" (Gauss-Newton refit of the effect with the existing parameters, as the library's; "
                 f"one-step linear {d.linear_drop:.0%}; on the testbench within "
