@@ -41,7 +41,11 @@ def test_heat_flow_view_reads_the_written_json(diagnosed):
     assert hf is not None and sorted(hf.days) == sorted(series)
     assert hf.node == d["explanation"]["node"] == "cabin_air"
     lead = D.lead_driver(d["explanation"])
-    assert lead is not None and hf.driver_name == lead["feature"] and hf.k == lead["k"]
+    if lead is None:  # no driver of physical sign on these days: the view overlays none
+        assert hf.k is None and hf.driver_name == "driver"
+        assert not any("driver" in v for v in hf.days.values())
+        return
+    assert hf.driver_name == lead["feature"] and hf.k == lead["k"]
     day, s = next(iter(sorted(series.items())))
     assert hf.days[day]["heat_flow_W"] == s["heat_flow_W"]
     drv = np.array([np.nan if v is None else v for v in hf.days[day]["driver"]], float)
@@ -63,7 +67,8 @@ def test_report_section_shows_the_heat_flow_figure(diagnosed):
     first = sorted(d[DIAGNOSIS_HEAT_FLOW_SERIES])[0]
     n = len(d[DIAGNOSIS_HEAT_FLOW_SERIES][first]["heat_flow_W"])
     assert q.size == n  # every stored sample of the first day drawn
-    assert len(f.fig.axes) == 3  # heat flow, its driver's twin axis, the scatter
+    # heat flow, its driver's twin axis (only with a driver of physical sign), the scatter
+    assert len(f.fig.axes) == (3 if D.heat_flow_view(d).k is not None else 2)
     plt.close("all")
 
 
