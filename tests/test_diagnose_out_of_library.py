@@ -31,7 +31,8 @@ POWERTRAIN_ABSORBED = (
     "conductance already take the firewall heat: the refit of thermid extend moves the effect "
     "file's k from 7.36 to 5e-8 W/K (LR p 0.94, held-out RMSE 0.284 -> 0.284 K, 100 % of the "
     "held-out error the effect causes left) and the Gauss-Newton prediction is a drop of 3e-15 "
-    "against 2e-10 realised (docs/diagnosis.md)")
+    "against 2e-10 realised; a fresh fit with the file ends at k 6e-8 too, and k fixed at 6 W/K "
+    "doubles the fit's chi-square (docs/diagnosis.md)")
 POWERTRAIN = pytest.param("powertrain_heat", marks=pytest.mark.xfail(strict=True, reason=POWERTRAIN_ABSORBED))
 OUT_OF_LIBRARY = ("powertrain_heat", "defrost_grid", "ram_air_leak")
 """The rich hidden effects, each driven by a different kind of logged signal."""
