@@ -18,10 +18,12 @@ from thermid.ident.diagnose.explain import (
     effective_sample_size,
     explain_heat_flow,
     feature_values,
+    path_controls,
     proposal_from_driver,
     write_effect_file,
 )
 from thermid.sim.effects import get_effect
+from thermid.sim.geometry import CP_AIR_J_KG_K
 from thermid.testbench.hidden_effects import HIDDEN_EFFECTS
 from thermid.testbench.rich_truth import TruthStructure, lumped_air_residual_W, rich_day
 from thermid.testbench.scenarios import build_day
@@ -111,6 +113,83 @@ def test_speed_form_and_flag_found_with_their_units():
     assert sp.k_unit == "W s^1.5/(m^1.5 K)" and 0.15 < sp.k < 0.25
     fl = by["flag:vent_mode"]
     assert fl.k_unit == "W" and fl.k_ci95[0] < 300.0 < fl.k_ci95[1] or abs(fl.k - 300.0) < 60.0
+
+
+def test_a_step_in_the_last_readings_of_a_day_is_left_out():
+    """The smoother turns a step in a day's last readings into a large heat flow over its
+    last samples; those 90 s (EDGE_S) are not evidence for or against a driver."""
+    t, tair, ch, day, ctrl = _synthetic(seed=0)
+    k_true = 5.0
+    clean = k_true * (ch["coolant_temp_degC"] - tair) + _noise(t.size, 1)
+    q = clean.copy()
+    for d in np.unique(day):
+        last = np.flatnonzero(day == d)[-60:]
+        q[last] += np.linspace(0.0, 3000.0, last.size)  # the day end's spike
+    var = np.full(t.size, SIGMA_W ** 2)
+    ex = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day)
+    assert ex.n_samples == t.size - 2 * 90
+    assert ex.answer is not None and ex.answer.feature == "diff:coolant_temp_degC"
+    assert abs(ex.answer.k - k_true) < 0.3
+    # the spike's samples are out: the same answer as without the spike
+    ref = explain_heat_flow(clean, var, t, tair, ch, ctrl, day=day)
+    assert ex.answer.k == pytest.approx(ref.answer.k, rel=1e-12)
+    assert ex.answer.partial_r == pytest.approx(ref.answer.partial_r, rel=1e-12)
+    # kept in, it hides the driver
+    kept = explain_heat_flow(q, var, t, tair, ch, ctrl, day=day, edge_s=0.0)
+    assert kept.n_samples == t.size and kept.answer is None
+    d0 = next(d for d in kept.drivers if d.feature.startswith("diff:coolant_temp_degC"))
+    assert abs(d0.partial_r) < 0.5 * abs(ex.answer.partial_r)
+
+
+def test_a_channels_difference_to_the_node_is_preferred_to_its_difference_to_the_ambient():
+    """A node that follows the ambient closely makes ``T_x - T_node`` and ``T_x - T_amb`` the
+    same regressor to within noise: the form the heat-flow physics prescribes is named
+    unless the other leaves 5 % less unexplained variance."""
+    t, _tair, ch, day, _ctrl = _synthetic(seed=15)
+    amb = ch["ambient_temp_degC"]
+    node = amb + 0.3 * np.sin(t / 37.0)
+    ch = {**ch, "cabin_air_temp_degC": node}
+    q = 5.0 * (ch["coolant_temp_degC"] - amb) + _noise(t.size, 16)
+    ex = explain_heat_flow(q, np.full(t.size, SIGMA_W ** 2), t, node, ch, {}, day=day)
+    by = {d.feature: d for d in ex.drivers}
+    r_node, r_amb = by["diff:coolant_temp_degC"].partial_r, by["diff_ambient:coolant_temp_degC"].partial_r
+    assert r_amb > r_node and 1.0 - r_amb ** 2 > 0.95 * (1.0 - r_node ** 2)
+    assert ex.answer is not None and ex.answer.feature == "diff:coolant_temp_degC"
+    # a node far from the ambient: the ambient form is the better regressor by far and named
+    tair = 18.0 + 4.0 * np.sin(t / 90.0)
+    ch = {**ch, "cabin_air_temp_degC": tair}
+    ex = explain_heat_flow(q, np.full(t.size, SIGMA_W ** 2), t, tair, ch, {}, day=day)
+    assert ex.answer is not None and ex.answer.feature == "diff_ambient:coolant_temp_degC"
+
+
+def test_path_controls_are_the_fixed_paths_heat_flows_and_their_rates():
+    n, dt = 50, 10.0
+    rng = np.random.default_rng(17)
+    days = []
+    for _ in range(2):
+        temps = {"cabin_air": 10.0 + rng.normal(0, 1, n), "interior_mass": 5.0 + rng.normal(0, 1, n),
+                 "walls": np.zeros(n)}
+        inputs = {"supply_mass_flow_kg_s": 0.1 + 0.01 * rng.random(n),
+                  "supply_air_temp_degC": 40.0 + rng.normal(0, 2, n), "vehicle_on": np.ones(n),
+                  "ambient_temp_degC": rng.normal(0, 1, n)}
+        days.append(({"UA_im": np.full(n, 60.0), "Q_aux_W": np.full(n, 400.0), "UA_ew": np.full(n, 50.0)},
+                     temps, inputs))
+    effects = [get_effect(e) for e in ("supply_air", "conv_air_mass", "conv_ext_wall", "auxiliary")]
+    got = path_controls(effects, {"UA_ew"}, days, "cabin_air", dt)
+    # conv_ext_wall has a free parameter (and heats the walls only); the auxiliaries, on all
+    # the time, are a constant the controls hold anyway
+    assert sorted(got) == ["path:conv_air_mass", "path:supply_air", "path_rate:conv_air_mass",
+                           "path_rate:supply_air"]
+    sup = [u["supply_mass_flow_kg_s"] * CP_AIR_J_KG_K * (u["supply_air_temp_degC"] - x["cabin_air"])
+           for _p, x, u in days]
+    np.testing.assert_allclose(got["path:supply_air"], np.concatenate(sup), rtol=1e-12)
+    # the rate restarts per day (no difference across the day boundary)
+    np.testing.assert_allclose(got["path_rate:supply_air"], np.concatenate([np.gradient(v, dt) for v in sup]),
+                               rtol=1e-12)
+    conv = np.concatenate([-60.0 * (x["cabin_air"] - x["interior_mass"]) for _p, x, _u in days])
+    np.testing.assert_allclose(got["path:conv_air_mass"], conv, rtol=1e-12)
+    # a free conductance is view (b)'s direction already: no path control for it
+    assert "path:conv_air_mass" not in path_controls(effects, {"UA_im", "UA_ew"}, days, "cabin_air", dt)
 
 
 def test_no_driver_on_noise():

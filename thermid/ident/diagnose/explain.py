@@ -36,7 +36,9 @@ in the drivers table with its reason (``Driver.inadmissible_reason``), never nam
 never kept by the stepwise regression.
 
 Each feature may also be taken ``lag`` seconds late (``LAGS_S``). The existing inputs of
-the model (the directions a refit could already take) and a constant are the controls,
+the model (the directions a refit could already take; on a diagnosed fit also the heat
+flows of its fixed paths and their rates, :func:`path_controls`) and a constant are the
+controls,
 optionally with a linear time trend per day (``time_trend``; off by default: on the
 20-set rich-truth control it traded the irradiance alarms, which admissibility already
 rejects, for a catalyst warm-up matching the slow residual's curvature, docs/diagnosis.md):
@@ -65,6 +67,12 @@ without a sensitivity it is the share of the heat flow (said so). On a diagnosed
 answer's drop is then refined as the library's, by Gauss-Newton steps of the refit with
 its effect file (:func:`~thermid.ident.diagnose.explain_fit.refine_data_prediction`); the
 one-step value stays as ``Driver.linear_drop``.
+
+The last :data:`EDGE_S` of each day are left out of the statistics (the smoother's end,
+where a step in the last readings becomes a heat flow of any size). Of two forms of one
+channel the stepwise regression takes the earlier in :data:`KIND_ORDER` (a temperature's
+difference to the node before its difference to the ambient) unless the other leaves
+:data:`LAG_GAIN` or less of its unexplained variance.
 
 Missing data: a channel with NaN spans (a day without it) is used on the samples and days
 that have it; :class:`Driver` says which days it used and which it lacked.
