@@ -7,7 +7,8 @@ written as BLF + EasyLog + TOA5, ingested, fitted (``thermid fit cabin``) and di
 Every case is three cold-start MTUDC days of the rich truth (4 air zones, 3-layer shell,
 thermal bridge, lagging heater): two fit days (-10 and -4 degC) and one held-out day
 (-7 degC), the same seeds with and without the effect, so that the held-out error the
-effect causes is the base fit's held-out squared error with it less without it.
+effect causes is the base fit's held-out squared error with it less without it. The
+powertrain case also fits an indoor thermal-mass day (:data:`THERMAL_MASS_FIT_DAY`).
 """
 
 from __future__ import annotations
@@ -25,15 +26,15 @@ from thermid.ident.diagnose.explain import PREDICTION_TOLERANCE
 from thermid.ident.diagnose.workflow import extend_fit, replay_days
 from thermid.testbench.hidden_effects import HIDDEN_EFFECTS
 
-POWERTRAIN_ABSORBED = (
-    "not met: the verdict names diff:coolant_temp_degC (k 7.36 W/K, 95 % 6.11 .. 8.61, truth "
-    "6 W/K, partial r 0.65), but on these cold-start days the base fit's capacities and shell "
-    "conductance already take the firewall heat: the refit of thermid extend moves the effect "
-    "file's k from 7.36 to 5e-8 W/K (LR p 0.94, held-out RMSE 0.284 -> 0.284 K, 100 % of the "
-    "held-out error the effect causes left) and the Gauss-Newton prediction is a drop of 3e-15 "
-    "against 2e-10 realised; a fresh fit with the file ends at k 6e-8 too, and k fixed at 6 W/K "
-    "doubles the fit's chi-square (docs/diagnosis.md)")
-POWERTRAIN = pytest.param("powertrain_heat", marks=pytest.mark.xfail(strict=True, reason=POWERTRAIN_ABSORBED))
+POWERTRAIN_HALF_LEFT = (
+    "not met: with the indoor thermal-mass day among the fit days the extension is accepted "
+    "(LR p 6e-12, held-out RMSE 0.426 -> 0.355 K; predicted drop 18.1 % of the squared error, "
+    "realised 19.6 %), but the refit takes the effect file's k from the diagnosis's 7.03 W/K "
+    "(95 % 6.02 .. 8.03, truth 6 W/K) to 1.62 W/K: the truth puts the firewall heat into its "
+    "front-lower air zone, which one of the five cabin sensors sees first, and the 3-node "
+    "model's lumped air node, capacities and shell conductance take part of it; 71 % of the "
+    "held-out error the effect causes is left (248 of 348 K^2) (docs/diagnosis.md)")
+POWERTRAIN = pytest.param("powertrain_heat", marks=pytest.mark.xfail(strict=True, reason=POWERTRAIN_HALF_LEFT))
 OUT_OF_LIBRARY = ("powertrain_heat", "defrost_grid", "ram_air_leak")
 """The rich hidden effects, each driven by a different kind of logged signal."""
 VERDICT_CASES = OUT_OF_LIBRARY
@@ -41,6 +42,12 @@ VERDICT_CASES = OUT_OF_LIBRARY
 DAYS = (("fit", 1, -10.0, "2026-01-11"), ("fit", 2, -4.0, "2026-01-12"),
         ("heldout", 3, -7.0, "2026-01-13"))
 """(role, seed, ambient [degC], date) of a case's days."""
+THERMAL_MASS_FIT_DAY = {"powertrain_heat": 4}
+"""Case -> seed of an indoor thermal-mass day (engine asleep, test heater) added to its fit
+days. The firewall heat follows the coolant's warm-up, which on cold-start drives alone
+rises with the cabin's own warm-up: the capacities and the shell conductance take it (the
+extension's refit then moves its k to 0). The indoor day pins them without it, as the
+thesis identifies the thermal masses (§3.2) before the drives."""
 
 EXPECTED_FORM = {
     "powertrain_heat": ("diff", "coolant_temp_degC"),
@@ -52,9 +59,12 @@ registry's ``driver``)."""
 
 
 def _days(effects: tuple[str, ...]) -> list:
-    return [[role, {"scenario": "cold_mtudc", "effects": list(effects), "seed": seed,
+    days = [[role, {"scenario": "cold_mtudc", "effects": list(effects), "seed": seed,
                     "date": date, "truth": "rich", "ambient_degC": amb}]
             for role, seed, amb, date in DAYS]
+    seeds = [THERMAL_MASS_FIT_DAY[e] for e in effects if e in THERMAL_MASS_FIT_DAY]
+    return [["fit", {"scenario": "thermal_mass", "effects": list(effects), "seed": seed,
+                     "truth": "rich"}] for seed in seeds] + days
 
 
 def _invoke(args: list[str]) -> str:
@@ -139,7 +149,9 @@ def _cabin_residual(lake, fit, day: str) -> np.ndarray:
 
 
 REMOVES_HALF = (POWERTRAIN, "defrost_grid", "ram_air_leak")
-"""The cases of the held-out check and of the predicted-vs-realised check."""
+"""The cases of the held-out check."""
+PREDICTED_DROP = OUT_OF_LIBRARY
+"""The cases of the predicted-vs-realised check."""
 
 
 @pytest.mark.slow
@@ -165,7 +177,7 @@ def test_effect_file_removes_half_the_heldout_error(cases, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", REMOVES_HALF)
+@pytest.mark.parametrize("name", PREDICTED_DROP)
 def test_predicted_drop_close_to_the_realised_one(cases, name):
     """The proposal's predicted drop of the squared error (the one the effect file was
     written from) against the drop ``thermid extend`` realises with that file."""
