@@ -170,9 +170,10 @@ EDGE_S = 90.0
 flow shows in the node temperature only after the node's lag, so near a day's end the
 smoothed heat flow has no later readings to be checked against (the smoother's end is the
 filter's estimate) and a step in the last readings (a logger's final sample, key-off)
-becomes a heat flow of any size. On the rich-truth cold-start days such a step made a
-700-970 W spike over the last 60 s of every day: in 3 % of the samples, 69 % of the heat
-flow's variance (docs/diagnosis.md)."""
+becomes a heat flow of any size. On the rich-truth cold-start days such a step (the
+ingest's cabin mean changing its set of positions as the loggers stopped, since fixed in
+:func:`thermid.pipelines.fuse.cabin_mean_degC`) made a 700-970 W spike over the last 60 s
+of every day: in 3 % of the samples, 69 % of the heat flow's variance (docs/diagnosis.md)."""
 
 
 @dataclass(frozen=True)
