@@ -62,6 +62,40 @@ def test_fitted_parameters_from_fit_jsons(tmp_path):
         fitted_parameters(tmp_path / "nope")
 
 
+
+def test_fitted_model_blows_the_air_its_coolant_fit_drew_heat_with(tmp_path):
+    # issue 16: the coolant fit's draw fixes the scale of alpha, the loss table and C_cool
+    # with the vehicle's own flow-bench curve; the model replaying them takes that curve,
+    # not the fleet's pooled blower.json (1 % more air on the demo's V01, its restarts on
+    # the §5.2.1 trip 10-80 s early)
+    from thermid.ident.coolant import blower_settings
+    from thermid.ident.vehicle_model import coolant_fit_blower_curve
+    from thermid.sim.blower import BlowerCurve, default_blower_curve
+
+    def scaled(f: float, source: str) -> BlowerCurve:
+        base = default_blower_curve()
+        return BlowerCurve(base.fan_settings, {k: tuple(f * x for x in v) for k, v in base.flows_m3_s.items()},
+                           source=source)
+
+    root = _write_fits(tmp_path / "fits")
+    pooled, own = scaled(1.02, "pooled bench"), scaled(1.01, "V07 bench")
+    c = pooled.to_dict()
+    (root / "blower.json").write_text(json.dumps({"kind": "thermid.blower_fit", "curve": {
+        "fan_settings": c["fan_settings"], "flows_m3_s": c["flows_m3_s"]}}))
+    # a coolant fit written before the curves were recorded: the pooled curve
+    assert coolant_fit_blower_curve(root, "V07") is None
+    assert fitted_vehicle_model(root, "V07").blower.flows_m3_s == pooled.flows_m3_s
+    d = json.loads((root / "coolant.json").read_text())
+    d["vehicles"]["V07"]["settings"] = {"coolant": {"blower_curves": blower_settings({"V07": own}, ["V07"])}}
+    (root / "coolant.json").write_text(json.dumps(d))
+    m = fitted_vehicle_model(root, "V07")
+    assert m.blower == own and m.blower.source == "V07 bench"
+    assert fitted_vehicle_model(root, "V07", use_blower=False).blower == VehicleModel().blower
+    # a pooled coolant fit records every vehicle's curve under "fleet"
+    d["vehicles"] = {"fleet": d["vehicles"]["V07"]}
+    (root / "coolant.json").write_text(json.dumps(d))
+    assert coolant_fit_blower_curve(root, "V07") == own
+
 def test_cycle_with_duration_cuts_and_repeats():
     c = load_cycle("mtudc")
     short = c.with_duration(600.0)

@@ -18,8 +18,17 @@ catalyst.json  ``thermid.vehicle_fits``      hA_cat_*, k_cat_T, C_cat, C1..C8
 heater.json    ``thermid.vehicle_fits``      P1/P2/P3 (the vehicle's own Table 5.1),
                                              heater powers, T_heater_alone_off
 heater-core    ``thermid.heater_core_fit``   UA_core_W_K (Eq. (3.14)-(3.20))
-blower.json    ``thermid.blower_fit``        the blower curve
+blower.json    ``thermid.blower_fit``        the blower curve (when coolant.json
+                                             records none for the vehicle)
 ============== ============================= ==========================================
+
+The blower curve is the one the vehicle's coolant fit drew its heater-core heat with
+(``settings["coolant"]["blower_curves"]`` of coolant.json, the car's own flow-bench
+fit): that draw is the known heat flow fixing the scale of alpha, the loss table and
+``C_cool`` (:mod:`thermid.ident.coolant`), so the model that replays them must blow the
+same air. The pooled blower.json of the demo fleet blows 1 % more than V01's own curve
+with the engine off, and its 1 % faster coolant cool-downs moved V01's engine restarts on
+the §5.2.1 trip by 10-80 s (issue 16).
 """
 
 from __future__ import annotations
@@ -30,9 +39,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from thermid.errors import ConfigError
+from thermid.ident.coolant import coolant_blower
 from thermid.ident.model_file import check_fit_vehicle
+from thermid.ident.vehicle_fits import FLEET, vehicle_values
 from thermid.ident.vehicle_fits import KIND as VEHICLE_FITS_KIND
-from thermid.ident.vehicle_fits import vehicle_values
 from thermid.sim.blower import BlowerCurve
 from thermid.sim.layout import ALL_PARAMETERS
 from thermid.sim.model import VehicleModel
@@ -131,16 +141,32 @@ def fitted_blower_curve(fits_dir: str | Path) -> BlowerCurve | None:
         raise ConfigError(f"{p}: curve.fan_settings / curve.flows_m3_s missing ({exc})") from exc
 
 
+def coolant_fit_blower_curve(fits_dir: str | Path, vehicle: str) -> BlowerCurve | None:
+    """The blower curve ``fits_dir/coolant.json`` drew ``vehicle``'s heater-core heat with
+    [m^3 s^-1] (its entry, or the pooled ``"fleet"`` fit's), or ``None`` (no file, or a
+    fit written before the curves were recorded)."""
+    p = Path(fits_dir) / "coolant.json"
+    if not p.is_file():
+        return None
+    fits = _read(p).get("vehicles") or {}
+    for group in (vehicle, FLEET):
+        curve = coolant_blower((fits.get(group) or {}).get("settings") or {}, vehicle)
+        if curve is not None:
+            return curve
+    return None
+
+
 def fitted_vehicle_model(fits_dir: str | Path, vehicle: str = "V01", *, base: VehicleModel | None = None,
                          use_blower: bool = True, vehicles_dir: str | Path | None = None) -> VehicleModel:
     """The :class:`VehicleModel` of ``vehicle`` with every identified value of ``fits_dir``
-    (and the fitted blower curve when ``use_blower``); the rest stays at ``base``'s. A fit
-    whose vehicle file changed since is refused (:func:`fitted_parameters`; the file is
+    (and, when ``use_blower``, the blower curve of its coolant fit, else the fitted
+    blower.json curve: module docstring); the rest stays at ``base``'s. A fit whose
+    vehicle file changed since is refused (:func:`fitted_parameters`; the file is
     searched in ``vehicles_dir`` first)."""
     model = base or VehicleModel()
     vals = {k: v for k, (v, _) in fitted_parameters(fits_dir, vehicle, vehicles_dir=vehicles_dir).items()}
     model = model.with_parameters(**vals) if vals else model
-    curve = fitted_blower_curve(fits_dir) if use_blower else None
+    curve = (coolant_fit_blower_curve(fits_dir, vehicle) or fitted_blower_curve(fits_dir)) if use_blower else None
     if curve is not None and "face/engine_off" in curve.flows_m3_s and "face/engine_on" in curve.flows_m3_s:
         model = replace(model, blower=curve)
     return model
@@ -158,4 +184,4 @@ def vehicle_ids(fits_dir: str | Path) -> list[str]:
     return sorted(ids)
 
 
-__all__ = ["FIT_FILES", "fitted_blower_curve", "fitted_parameters", "fitted_vehicle_model", "vehicle_ids"]
+__all__ = ["FIT_FILES", "coolant_fit_blower_curve", "fitted_blower_curve", "fitted_parameters", "fitted_vehicle_model", "vehicle_ids"]
