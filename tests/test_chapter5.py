@@ -66,8 +66,8 @@ def test_fitted_parameters_from_fit_jsons(tmp_path):
 def test_fitted_model_blows_the_air_its_coolant_fit_drew_heat_with(tmp_path):
     # issue 16: the coolant fit's draw fixes the scale of alpha, the loss table and C_cool
     # with the vehicle's own flow-bench curve; the model replaying them takes that curve,
-    # not the fleet's pooled blower.json (1 % more air on the demo's V01, its restarts on
-    # the §5.2.1 trip 10-80 s early)
+    # not the fleet's pooled blower.json (0.5-1.5 % more air than the demo V01's own curve
+    # with the engine off: its last §5.2.1 restart 60 s early)
     from thermid.ident.coolant import blower_settings
     from thermid.ident.vehicle_model import coolant_fit_blower_curve
     from thermid.sim.blower import BlowerCurve, default_blower_curve

@@ -26,9 +26,10 @@ The blower curve is the one the vehicle's coolant fit drew its heater-core heat 
 (``settings["coolant"]["blower_curves"]`` of coolant.json, the car's own flow-bench
 fit): that draw is the known heat flow fixing the scale of alpha, the loss table and
 ``C_cool`` (:mod:`thermid.ident.coolant`), so the model that replays them must blow the
-same air. The pooled blower.json of the demo fleet blows 1 % more than V01's own curve
-with the engine off, and its 1 % faster coolant cool-downs moved V01's engine restarts on
-the §5.2.1 trip by 10-80 s (issue 16).
+same air. The pooled blower.json of the demo fleet blows 0.5-1.5 % more than V01's own
+curve with the engine off; with every other parameter at the truth's, that alone moved
+V01's last engine restart on the §5.2.1 baseline trip 60 s early and its promised vs
+delivered gaps from +0.26 / +0.22 to +2.0 / +1.8 pp (issue 16).
 """
 
 from __future__ import annotations
