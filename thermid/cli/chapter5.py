@@ -41,6 +41,32 @@ def _models(fits: Path | None, vehicle: str | None, truth: bool, fleet_seed: int
              _truth(v, fleet_seed) if truth else None) for v in vids]
 
 
+def _uncertainty(fits: Path | None, vehicle: str, vehicles_dir: Path | None = None):
+    """The fits' covariances for ``vehicle`` (:func:`~thermid.ident.vehicle_model.fitted_uncertainty`),
+    ``None`` for the nominal model (no fits)."""
+    from thermid.ident.vehicle_model import fitted_uncertainty
+
+    if fits is None or not fits.is_dir():
+        return None
+    return fitted_uncertainty(fits, vehicle, vehicles_dir=vehicles_dir)
+
+
+def _promise_line(row: dict) -> str:
+    """One console line of a promised-vs-delivered row, the promise's band beside it."""
+    flag = " [red]FLAG[/red]" if row["flagged"] else ""
+    band = row.get("promised_band_percent")
+    if band is None:
+        return (f"  {row['vehicle']} {row['case']}: promised {row['promised_saving_percent']:.1f} %, "
+                f"delivered {row['delivered_saving_percent']:.1f} % (gap {row['gap_pp']:+.1f} pp){flag}")
+    ev = row["baseline_engine_on_events_draws"]
+    inside = "inside" if row["within_fit_uncertainty"] else "outside"
+    drivers = ", ".join(d["name"] for d in row["promise_drivers"][:2]) or "none"
+    return (f"  {row['vehicle']} {row['case']}: promised {row['promised_saving_percent']:.1f} % "
+            f"(95 % band {band[0]:.1f} .. {band[1]:.1f} % over {row['promise_n_draws']} fit draws; baseline "
+            f"engine-on events {min(ev)}..{max(ev)}; most: {drivers}), delivered "
+            f"{row['delivered_saving_percent']:.1f} % ({inside} the band; gap {row['gap_pp']:+.1f} pp){flag}")
+
+
 def _range(lo: float | None, hi: float | None, name: str) -> tuple[float, float] | None:
     if lo is None and hi is None:
         return None
@@ -66,10 +92,14 @@ def register(app: typer.Typer) -> None:
         duration_s: float = typer.Option(0.0, "--duration-s", help="trip length [s]; 0 = 45-min MTUDC"),
         truth: bool = typer.Option(True, help="replay each recommendation on the testbench truth vehicle"),
         fleet_seed: int = typer.Option(0, "--fleet-seed", help="fleet seed of the truth vehicles"),
+        promise_draws: int = typer.Option(32, "--promise-draws", help="parameter sets drawn from the fits' "
+                                          "covariances for the promise's 95 % band (0: no band)"),
+        promise_seed: int = typer.Option(0, "--promise-seed", help="seed of those draws (SeedSequence)"),
         out: Path = typer.Option(Path("results/chapter5/optimize.json"), help="output JSON"),
     ) -> None:
         """§5.1 P1/P2/P3 optimum (Table 5.2), the §5.2 keep-warm example (Table 5.3, Fig. 5.6) and
-        §5.2.1 Cases A/B (Table 5.4) per vehicle."""
+        §5.2.1 Cases A/B (Table 5.4) per vehicle; each recommendation's promise with its 95 % band
+        over the fits' own uncertainty, beside what the truth vehicle delivers."""
         from thermid.ident.results import write_json_atomic
         from thermid.sim.chapter5 import optimize_document, promise_rows
         from thermid.sim.trip import TripConditions
@@ -78,10 +108,14 @@ def register(app: typer.Typer) -> None:
                 "duration_s": duration_s or None}
         c51 = TripConditions(**base)
         c52 = TripConditions(**base, warm_start=True, warm_powertrain=False)
+        if promise_draws < 0:
+            raise typer.BadParameter(f"--promise-draws must be >= 0, got {promise_draws}")
         docs = []
         for vid, model, src, tm in _models(fits, vehicle or None, truth, fleet_seed, vehicles_dir):
+            unc = _uncertainty(fits, vid, vehicles_dir) if tm is not None else None
             d = optimize_document(model, vehicle=vid, model_source=src, truth_model=tm, cond_integrated=c51,
-                                  cond_coordinated=c52, optimiser=optimiser, grid_n=grid_n, seed=seed)
+                                  cond_coordinated=c52, optimiser=optimiser, grid_n=grid_n, seed=seed,
+                                  uncertainty=unc, promise_draws=promise_draws, promise_seed=promise_seed)
             docs.append(d)
             r = d["integrated"]["result"]
             console.print(
@@ -99,9 +133,7 @@ def register(app: typer.Typer) -> None:
                 f"{w[2]['fuel_MJ']:.1f} MJ")
         rows = promise_rows(docs)
         for row in rows:
-            flag = " [red]FLAG[/red]" if row["flagged"] else ""
-            console.print(f"  {row['vehicle']} {row['case']}: promised {row['promised_saving_percent']:.1f} %, "
-                          f"delivered {row['delivered_saving_percent']:.1f} %{flag}")
+            console.print(_promise_line(row))
         write_json_atomic(out, {"kind": "thermid.chapter5_optimize_set", "schema_version": 1,
                                 "vehicles": docs, "promised_vs_delivered": rows})
         console.print(f"  wrote {out}")

@@ -39,13 +39,16 @@ from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from thermid.errors import ConfigError
 from thermid.ident.coolant import coolant_blower
 from thermid.ident.model_file import check_fit_vehicle
 from thermid.ident.vehicle_fits import FLEET, vehicle_values
 from thermid.ident.vehicle_fits import KIND as VEHICLE_FITS_KIND
 from thermid.sim.blower import BlowerCurve
-from thermid.sim.layout import ALL_PARAMETERS
+from thermid.sim.calibration import FitUncertainty, ParameterFamily
+from thermid.sim.layout import ALL_PARAMETERS, PIDX
 from thermid.sim.model import VehicleModel
 
 FIT_FILES: tuple[str, ...] = ("cabin.json", "coolant.json", "catalyst.json", "heater.json", "heater-core.json")
@@ -173,6 +176,84 @@ def fitted_vehicle_model(fits_dir: str | Path, vehicle: str = "V01", *, base: Ve
     return model
 
 
+def _bound(q: dict, key: str, default: float) -> float:
+    v = q.get(key)
+    return default if v is None else float(v)
+
+
+def _covariance_family(path: Path, label: str, res: dict, used: dict[str, tuple[float, str]],
+                       mine: Sequence[str]) -> tuple[ParameterFamily | None, list[str], str]:
+    """The family of one fit result (``res``: a ``thermid.fit_result`` or one vehicle of a
+    per-vehicle file) over the parameters ``mine`` the model takes from it, the fitted ones
+    left out, and why."""
+    cov = res.get("covariance") if isinstance(res.get("covariance"), dict) else {}
+    names, mat = list(cov.get("names") or []), cov.get("matrix")
+    pars = {q["name"]: q for q in res.get("parameters") or [] if not q.get("per_day")}
+    fitted = [k for k in mine if pars.get(k, {}).get("vary", True) is not False]
+    if not names or mat is None:
+        return None, fitted, "no covariance"
+    m = np.asarray(mat, dtype=float)
+    if m.shape != (len(names), len(names)):
+        raise ConfigError(f"{path}: covariance of {label} is {m.shape} for {len(names)} names; rerun the fit")
+    drawn = [k for k in mine if k in names and k in PIDX]
+    left = [k for k in fitted if k not in drawn]
+    if not drawn:
+        return None, left, "not in the fit's covariance"
+    idx = [names.index(k) for k in drawn]
+    fam = ParameterFamily(label, tuple(drawn), np.array([used[k][0] for k in drawn]), m[np.ix_(idx, idx)],
+                          np.array([_bound(pars.get(k, {}), "min", -np.inf) for k in drawn]),
+                          np.array([_bound(pars.get(k, {}), "max", np.inf) for k in drawn]))
+    return fam, left, "not in the fit's covariance"
+
+
+def fitted_uncertainty(fits_dir: str | Path, vehicle: str = "V01", files: Sequence[str] = FIT_FILES, *,
+                       vehicles_dir: str | Path | None = None) -> FitUncertainty:
+    """The fits' own uncertainty of the values :func:`fitted_vehicle_model` takes for
+    ``vehicle``: one :class:`~thermid.sim.calibration.ParameterFamily` per fit that recorded
+    a covariance (cabin.json's top level; the vehicle's, or the pooled ``"fleet"``, entry of
+    coolant.json / catalyst.json; heater-core.json's one-parameter standard error), over
+    the parameters whose value the model takes from that file; the fitted values without
+    one (heater.json's rules, the catalyst heat-up C1..C8 with standard errors only) are
+    named in ``held``. Parameters fixed in a fit (``vary: false``) are neither.
+
+    Raises
+    ------
+    ConfigError
+        as :func:`fitted_parameters`, or a covariance whose shape does not match its names.
+    """
+    used = fitted_parameters(fits_dir, vehicle, files, vehicles_dir=vehicles_dir)
+    root = Path(fits_dir)
+    families: list[ParameterFamily] = []
+    held: list[str] = []
+    for name in files:
+        p = root / name
+        mine = [k for k, (_, f) in used.items() if f == name]
+        if not mine or not p.is_file():
+            continue
+        doc = _read(p)
+        kind = doc.get("kind")
+        if kind == "thermid.heater_core_fit":
+            se = (doc.get("summary") or {}).get("ua_stderr_W_K")
+            if se is None:
+                held.append(f"{name}: {', '.join(mine)} (no standard error)")
+                continue
+            families.append(ParameterFamily(name, ("UA_core_W_K",), np.array([used["UA_core_W_K"][0]]),
+                                            np.array([[float(se) ** 2]]), np.array([0.0]), np.array([np.inf])))
+            continue
+        if kind == VEHICLE_FITS_KIND:
+            fits = doc.get("vehicles") or {}
+            group = vehicle if vehicle in fits else FLEET
+            label, res = f"{name} {group}", fits.get(group) or {}
+        else:
+            label, res = name, doc
+        fam, left, why = _covariance_family(p, label, res, used, mine)
+        if fam is not None:
+            families.append(fam)
+        if left:
+            held.append(f"{label}: {', '.join(left)} ({why})")
+    return FitUncertainty(tuple(families), tuple(held))
+
+
 def vehicle_ids(fits_dir: str | Path) -> list[str]:
     """Vehicle ids of the per-vehicle fits in ``fits_dir`` (sorted; empty if none)."""
     ids: set[str] = set()
@@ -185,4 +266,5 @@ def vehicle_ids(fits_dir: str | Path) -> list[str]:
     return sorted(ids)
 
 
-__all__ = ["FIT_FILES", "coolant_fit_blower_curve", "fitted_blower_curve", "fitted_parameters", "fitted_vehicle_model", "vehicle_ids"]
+__all__ = ["FIT_FILES", "coolant_fit_blower_curve", "fitted_blower_curve", "fitted_parameters", "fitted_uncertainty",
+           "fitted_vehicle_model", "vehicle_ids"]

@@ -189,12 +189,62 @@ def _f(x: Any, spec: str = ".2f") -> str:
     return fmt(x, spec)
 
 
+def promise_drivers_text(row: Mapping[str, Any], min_abs_correlation: float = 0.3, most: int = 3) -> str:
+    """The drawn parameters the promise moves with most: those of ``promise_drivers`` with
+    |correlation| >= ``min_abs_correlation`` (at most ``most``; the first if none is), as
+    ``"C_w / k_heater_loss"``; ``""`` without drivers."""
+    d = list(row.get("promise_drivers") or [])
+    names = [x["name"] for x in d if abs(x["correlation"]) >= min_abs_correlation][:most] or [x["name"] for x in d[:1]]
+    return " / ".join(names)
+
+
+def promise_verdict(row: Mapping[str, Any]) -> str:
+    """The sentence of one promised-vs-delivered row: the flag (|gap| > tolerance, kept as
+    it is) and, with the promise's band, whether the delivered saving lies within the
+    fitted model's own uncertainty and which parameters move the promise most."""
+    gap, tol = float(row["gap_pp"]), float(row.get("tolerance_pp", 2.0))
+    band = row.get("promised_band_percent")
+    head = f"flagged: the gap {abs(gap):.1f} pp" if row["flagged"] else f"ok: the gap {abs(gap):.1f} pp <= {tol:g} pp"
+    if not band:
+        return f"{head}; no fit covariance recorded, so the promise has no band"
+    b = f"the fitted model's 95 % band {band[0]:.1f} .. {band[1]:.1f} %"
+    drivers = promise_drivers_text(row)
+    if row.get("within_fit_uncertainty"):
+        if not row["flagged"]:
+            return f"{head}; the delivered saving lies within {b}"
+        why = f": the fit days do not pin {drivers}" if drivers else ""
+        return f"{head} is within {b}{why}"
+    moves = f" (the promise moves most with {drivers})" if drivers else ""
+    return (f"{head}; the delivered {float(row['delivered_saving_percent']):.1f} % lies outside {b}: the gap is "
+            f"more than the fit's own uncertainty{moves}")
+
+
+def _event_counts(events: Any) -> str:
+    """Baseline engine-on events over the draws as ``"4 ×28, 5 ×4"`` ("n/a" without draws)."""
+    if not events:
+        return "n/a"
+    vals, counts = np.unique(np.asarray(events, dtype=int), return_counts=True)
+    return ", ".join(f"{v} ×{c}" for v, c in zip(vals.tolist(), counts.tolist(), strict=True))
+
+
+def _promise_fits(rows: Any) -> list[dict]:
+    """Per vehicle: the fits drawn for the promise's band and the fitted values held."""
+    seen: dict[str, dict] = {}
+    for r in rows:
+        if r.get("promised_band_percent") and r["vehicle"] not in seen:
+            seen[r["vehicle"]] = {"vehicle": r["vehicle"], "n": r.get("promise_n_draws"),
+                                  "seed": r.get("promise_seed"),
+                                  "drawn": ", ".join(r.get("promise_drawn_fits") or []) or "none",
+                                  "held": "; ".join(r.get("promise_held_fits") or []) or "none"}
+    return list(seen.values())
+
+
 def section(inp: ReportInputs) -> dict[str, Any]:
     """Template data of the Chapter 5 section: formatted rows, no computation."""
     opt = inp.extra.get(OPTIMIZE_JSON)
     mc = inp.extra.get(MONTECARLO_JSON)
     out: dict[str, Any] = {"present": bool(opt or mc), "table52": [], "table53": [], "table54": [], "promise": [],
-                           "mc": []}
+                           "mc": [], "promise_fits": []}
     if opt:
         for v in opt.get("vehicles", []):
             ref = v["thesis"]["table_5_2"]
@@ -226,11 +276,17 @@ def section(inp: ReportInputs) -> dict[str, Any]:
                     "dtotal": _f(r["delta_total_percent"], ".1f"), "events": r["engine_on_events"],
                     "pcs": _f(r["cold_start_penalty_s"], ".0f"), "pcat": _f(r["catalyst_penalty_s"], ".0f")})
         for r in opt.get("promised_vs_delivered", []):
+            band = r.get("promised_band_percent")
             out["promise"].append({
                 "vehicle": r["vehicle"], "case": r["case"],
                 "P": f"{r['recommended_P1_degC']:.1f}/{r['recommended_P2_degC']:.1f}/{r['recommended_P3_degC']:.1f}",
                 "promised": _f(r["promised_saving_percent"], ".1f"), "delivered": _f(r["delivered_saving_percent"], ".1f"),
-                "gap": _f(r["gap_pp"], "+.1f"), "flagged": bool(r["flagged"])})
+                "gap": _f(r["gap_pp"], "+.1f"), "flagged": bool(r["flagged"]),
+                "band": f"{band[0]:.1f} .. {band[1]:.1f}" if band else "n/a",
+                "within": r.get("within_fit_uncertainty"),
+                "events": _event_counts(r.get("baseline_engine_on_events_draws")),
+                "verdict": promise_verdict(r)})
+        out["promise_fits"] = _promise_fits(opt.get("promised_vs_delivered", []))
         out["table54_thesis"] = _f(opt["vehicles"][0]["thesis"]["table_5_4"]["delta_total_percent"], ".1f") \
             if opt.get("vehicles") else "n/a"
     if mc:
@@ -254,4 +310,4 @@ def section(inp: ReportInputs) -> dict[str, Any]:
 
 
 __all__ = ["MONTECARLO_JSON", "OPTIMIZE_JSON", "fig_5_4", "fig_5_5", "fig_5_6", "fig_5_7", "fig_5_8", "fig_5_10", "figures",
-           "section"]
+           "promise_drivers_text", "promise_verdict", "section"]

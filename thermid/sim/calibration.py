@@ -28,7 +28,7 @@ import pandas as pd
 from scipy.optimize import differential_evolution
 
 from thermid.errors import ConfigError
-from thermid.sim.layout import SUMMARY_NAMES, YIDX
+from thermid.sim.layout import PIDX, SUMMARY_NAMES, YIDX
 from thermid.sim.model import VehicleModel
 from thermid.sim.trip import TripConditions, kernel_trip, p_grid
 
@@ -337,10 +337,203 @@ PROMISE_TOLERANCE_PP = 2.0
 """Promised and delivered savings differing by more than this are flagged [percentage points]."""
 
 
+PROMISE_DRAWS = 32
+"""Default number of parameter sets drawn from the fits' covariances for the promise's band [-]."""
+
+PROMISE_BAND_PERCENTILES: tuple[float, float] = (2.5, 97.5)
+"""Percentiles of the drawn promises that bound the promise's 95 % band [%]."""
+
+
+@dataclass(frozen=True, eq=False)
+class ParameterFamily:
+    """One fit's estimates of the simulator parameters it identified and their covariance:
+    the Gaussian approximation its 95 % intervals come from (the fit's Jacobian,
+    inflated for autocorrelated residuals), so the draws carry the fit's correlations
+    (e.g. the cabin's C_m and C_w, -0.98 on the thermal-mass days).
+
+    Attributes
+    ----------
+    source : the fit it comes from (e.g. ``"coolant.json V01"``)
+    names : simulator parameter names (units as :data:`thermid.sim.layout.ALL_PARAMETERS`)
+    values : (k,) the estimates [units of ``names``]
+    covariance : (k, k) covariance of the estimates [unit_i unit_j]
+    lower, upper : (k,) the fit's bounds [units of ``names``]; draws outside are redrawn
+    """
+
+    source: str
+    names: tuple[str, ...]
+    values: np.ndarray
+    covariance: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+    def __post_init__(self) -> None:
+        k = len(self.names)
+        for attr, shape in (("values", (k,)), ("covariance", (k, k)), ("lower", (k,)), ("upper", (k,))):
+            a = np.array(getattr(self, attr), dtype=float)
+            if a.shape != shape:
+                raise ConfigError(f"{self.source}: {attr} has shape {a.shape}, expected {shape} for {list(self.names)}")
+            object.__setattr__(self, attr, a)
+        if not (np.all(np.isfinite(self.values)) and np.all(np.isfinite(self.covariance))):
+            raise ConfigError(f"{self.source}: estimates or covariance not finite; rerun the fit")
+        out = (self.values < self.lower) | (self.values > self.upper)
+        if out.any():
+            raise ConfigError(f"{self.source}: estimates of {[n for n, o in zip(self.names, out, strict=True) if o]} lie "
+                              "outside their bounds")
+
+
+@dataclass(frozen=True)
+class FitUncertainty:
+    """What the fits recorded about their own values: ``families`` drawn together (one
+    :class:`ParameterFamily` per fit with a covariance) and ``held``, the fitted values
+    without one (kept at their values; each entry names the file and parameters)."""
+
+    families: tuple[ParameterFamily, ...] = ()
+    held: tuple[str, ...] = ()
+
+
+def _square_root(fam: ParameterFamily) -> np.ndarray:
+    """L with L L^T = the family's covariance: Cholesky, or the eigen square root when the
+    covariance is only semi-definite (a zero covariance gives L = 0: every draw is the estimate)."""
+    c = 0.5 * (fam.covariance + fam.covariance.T)
+    try:
+        return np.linalg.cholesky(c)
+    except np.linalg.LinAlgError:
+        w, v = np.linalg.eigh(c)
+        if w.size and w.min() < -1e-9 * max(float(np.abs(w).max()), np.finfo(float).tiny):
+            raise ConfigError(f"{fam.source}: covariance is not positive semi-definite (eigenvalue "
+                              f"{w.min():.3g}); rerun the fit") from None
+        return v * np.sqrt(np.clip(w, 0.0, None))
+
+
+def draw_family(fam: ParameterFamily, n: int, rng: np.random.Generator, max_rounds: int = 1000) -> np.ndarray:
+    """(n, k) draws of the multivariate normal N(values, covariance) truncated to the fit's
+    bounds (rows outside are redrawn, so the correlations hold inside the box) [units of
+    ``fam.names``].
+
+    Raises
+    ------
+    ConfigError
+        fewer than ``n`` of ``n * max_rounds`` draws fell inside the bounds.
+    """
+    L = _square_root(fam)
+    kept: list[np.ndarray] = []
+    got = 0
+    for _ in range(max_rounds):
+        x = fam.values + rng.standard_normal((n, len(fam.names))) @ L.T
+        ok = np.all((x >= fam.lower) & (x <= fam.upper), axis=1)
+        kept.append(x[ok])
+        got += int(ok.sum())
+        if got >= n:
+            return np.concatenate(kept)[:n]
+    raise ConfigError(f"{fam.source}: only {got} of {n * max_rounds} draws fell inside the bounds of "
+                      f"{list(fam.names)}; the covariance is far wider than the bounds")
+
+
+def draw_parameter_sets(uncertainty: FitUncertainty, n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """``n`` parameter sets drawn family by family (:func:`draw_family`; family ``i`` from
+    the ``i``-th child of ``SeedSequence(seed)``, so the draws are the same bytes for a seed)
+    as {parameter: (n,) values [its unit]}. Parameters of no family are not in the result."""
+    if n < 1:
+        raise ConfigError(f"the promise's band needs n >= 1 draws, got {n}")
+    kids = np.random.SeedSequence(int(seed)).spawn(len(uncertainty.families))
+    out: dict[str, np.ndarray] = {}
+    for fam, ss in zip(uncertainty.families, kids, strict=True):
+        x = draw_family(fam, n, np.random.default_rng(ss))
+        for j, name in enumerate(fam.names):
+            if name in out:
+                raise ConfigError(f"parameter {name!r} is drawn by two fits ({fam.source} and an earlier one)")
+            out[name] = x[:, j]
+    return out
+
+
+def promise_drivers(promised_percent: np.ndarray, draws: Mapping[str, np.ndarray],
+                    sources: Mapping[str, str]) -> list[dict]:
+    """The drawn parameters ranked by how strongly the drawn promise follows them:
+    [{"name", "source", "correlation" [-]}], largest |Pearson correlation| of the draws'
+    promised saving with the parameter first. Parameters (or a promise) that do not vary
+    across the draws have no correlation and are left out."""
+    p = np.asarray(promised_percent, dtype=float)
+    rows: list[dict] = []
+    if np.ptp(p) == 0.0:
+        return rows
+    for name, x in draws.items():
+        x = np.asarray(x, dtype=float)
+        if np.ptp(x) == 0.0:
+            continue
+        rows.append({"name": name, "source": sources.get(name, ""), "correlation": float(np.corrcoef(x, p)[0, 1])})
+    rows.sort(key=lambda r: (-abs(r["correlation"]), r["name"]))
+    return rows
+
+
+@dataclass(frozen=True)
+class PromiseBand:
+    """The promise re-made on ``n_draws`` parameter sets drawn from the fits' covariances
+    (:func:`draw_parameter_sets`), baseline and recommendation on each.
+
+    Attributes
+    ----------
+    band_percent : (low, high) the 2.5 and 97.5 percentiles of the drawn promises [%]
+    promised_percent : the promised saving of each draw [%]
+    baseline_events, recommended_events : engine-on events of each draw [-]
+    recommended_feasible : draws on which the recommendation keeps the comfort band [-]
+    drivers : :func:`promise_drivers` of the draws
+    drawn : the families drawn (their ``source``); ``held`` the fitted values kept
+    n_draws, seed : the draws [-]
+    """
+
+    band_percent: tuple[float, float]
+    promised_percent: tuple[float, ...]
+    baseline_events: tuple[int, ...]
+    recommended_events: tuple[int, ...]
+    recommended_feasible: int
+    drivers: tuple[dict, ...]
+    drawn: tuple[str, ...]
+    held: tuple[str, ...]
+    n_draws: int
+    seed: int
+
+
+def promise_band(
+    result: CalibrationResult,
+    cond: TripConditions,
+    model: VehicleModel,
+    uncertainty: FitUncertainty,
+    *,
+    n_draws: int = PROMISE_DRAWS,
+    seed: int = 0,
+    baseline: Mapping[str, float] = BASELINE_P,
+    comfort_degC: tuple[float, float] = ASHRAE55_DEGC,
+    t_warmup_s: float = 900.0,
+) -> PromiseBand:
+    """The recommending ``model``'s promise for ``result.best_P`` against ``baseline`` on
+    the trip ``cond``, re-made on ``n_draws`` parameter sets of the fits' own uncertainty:
+    baseline and recommendation of every draw in one batched simulator call."""
+    draws = draw_parameter_sets(uncertainty, n_draws, seed)
+    unbatched = sorted(set(draws) - set(PIDX))
+    if unbatched:
+        raise ConfigError(f"parameters {unbatched} are not kernel parameters and cannot be drawn in the batch")
+    P = {k: np.repeat([float(baseline[k]), float(result.best_P[k])], n_draws) for k in P_NAMES}
+    y = _summaries(model, cond, {**P, **{k: np.tile(v, 2) for k, v in draws.items()}}, t_warmup_s)
+    yb, yr = y[:n_draws], y[n_draws:]
+    eb, er = total_vehicle_energy_J(yb), total_vehicle_energy_J(yr)
+    promised = 100.0 * (eb - er) / eb
+    ok = feasible(yr, P["P1_degC"][n_draws:], P["P2_degC"][n_draws:], P["P3_degC"][n_draws:], comfort_degC)
+    lo, hi = np.percentile(promised, PROMISE_BAND_PERCENTILES)
+    sources = {name: fam.source for fam in uncertainty.families for name in fam.names}
+    ev = YIDX["engine_on_events"]
+    return PromiseBand(
+        (float(lo), float(hi)), tuple(float(x) for x in promised),
+        tuple(int(round(x)) for x in yb[:, ev]), tuple(int(round(x)) for x in yr[:, ev]), int(ok.sum()),
+        tuple(promise_drivers(promised, draws, sources)), tuple(f.source for f in uncertainty.families),
+        tuple(uncertainty.held), int(n_draws), int(seed))
+
+
 @dataclass(frozen=True)
 class PromiseCheck:
     """A calibration recommended by one model (the fitted one) replayed on another (the
-    truth vehicle): the savings promised and delivered [%], their gap [pp] and the flag.
+    truth vehicle): the savings promised and delivered [%], their gap [pp] and the flag,
+    and, when the fits' covariances are given, the promise's own 95 % band.
 
     Attributes
     ----------
@@ -349,8 +542,12 @@ class PromiseCheck:
     promised_saving_percent : total vehicle energy saving the recommending model predicts [%]
     delivered_saving_percent : the saving on the truth model, same trip and sets [%]
     gap_pp : promised minus delivered [percentage points]
-    flagged : ``|gap_pp| > tolerance_pp``
+    flagged : ``|gap_pp| > tolerance_pp`` (the band does not change it)
     truth_baseline, truth_recommended : truth-model energies of both sets
+    promised_band_percent : (low, high) 95 % band of the promise over the fits' own
+        uncertainty [%] (:func:`promise_band`), ``None`` without covariances
+    within_fit_uncertainty : the delivered saving lies inside that band (``None`` without it)
+    band : the draws behind the band (``None`` without it)
     """
 
     case: str
@@ -362,11 +559,26 @@ class PromiseCheck:
     tolerance_pp: float
     truth_baseline: TripEnergy
     truth_recommended: TripEnergy
+    promised_band_percent: tuple[float, float] | None = None
+    within_fit_uncertainty: bool | None = None
+    band: PromiseBand | None = None
 
     def as_dict(self) -> dict:
-        d = dict(self.__dict__)
+        """JSON-ready, the band's draws flat beside the check (module :mod:`thermid.sim.chapter5`
+        documents the keys)."""
+        d = {k: v for k, v in self.__dict__.items() if k != "band"}
         d["truth_baseline"] = self.truth_baseline.as_dict()
         d["truth_recommended"] = self.truth_recommended.as_dict()
+        d["promised_band_percent"] = list(self.promised_band_percent) if self.promised_band_percent else None
+        b = self.band
+        if b is not None:
+            d.update({"promise_n_draws": b.n_draws, "promise_seed": b.seed,
+                      "promised_draws_percent": list(b.promised_percent),
+                      "baseline_engine_on_events_draws": list(b.baseline_events),
+                      "recommended_engine_on_events_draws": list(b.recommended_events),
+                      "recommended_feasible_draws": b.recommended_feasible,
+                      "promise_drivers": [dict(r) for r in b.drivers], "promise_drawn_fits": list(b.drawn),
+                      "promise_held_fits": list(b.held)})
         return d
 
 
@@ -376,25 +588,43 @@ def promised_vs_delivered(
     truth_model: VehicleModel,
     *,
     case: str = "",
+    model: VehicleModel | None = None,
+    uncertainty: FitUncertainty | None = None,
+    n_draws: int = PROMISE_DRAWS,
+    seed: int = 0,
     baseline: Mapping[str, float] = BASELINE_P,
     tolerance_pp: float = PROMISE_TOLERANCE_PP,
     t_warmup_s: float = 900.0,
 ) -> PromiseCheck:
     """Replay ``result``'s recommendation and the baseline on ``truth_model`` (e.g.
-    :meth:`thermid.testbench.truth.FleetVehicle.model`) over the same trip ``cond``."""
+    :meth:`thermid.testbench.truth.FleetVehicle.model`) over the same trip ``cond``.
+
+    With ``uncertainty`` (the fits' covariances, :func:`thermid.ident.vehicle_model.fitted_uncertainty`)
+    and ``n_draws > 0`` the promise is re-made on ``n_draws`` draws of the recommending
+    ``model`` (:func:`promise_band`, seeded by ``seed``): its 95 % band [%] and whether the
+    delivered saving lies inside. ``flagged`` stays ``|gap| > tolerance_pp`` either way."""
     P = {k: np.array([float(baseline[k]), float(result.best_P[k])]) for k in P_NAMES}
     y = _summaries(truth_model, cond, P, t_warmup_s)
     tb, tr = TripEnergy.from_summary(y[0]), TripEnergy.from_summary(y[1])
     delivered = 100.0 * (tb.total_MJ - tr.total_MJ) / tb.total_MJ
     promised = result.total_saving_percent
     gap = promised - delivered
+    band = within = b = None
+    if uncertainty is not None and n_draws > 0:
+        if model is None:
+            raise ConfigError("the promise's band needs the recommending model: pass model= beside uncertainty=")
+        b = promise_band(result, cond, model, uncertainty, n_draws=n_draws, seed=seed, baseline=baseline,
+                         comfort_degC=result.comfort_degC, t_warmup_s=t_warmup_s)
+        band = b.band_percent
+        within = bool(band[0] <= delivered <= band[1])
     return PromiseCheck(case, dict(result.best_P), promised, delivered, gap, bool(abs(gap) > tolerance_pp),
-                        float(tolerance_pp), tb, tr)
+                        float(tolerance_pp), tb, tr, band, within, b)
 
 
 __all__ = [
     "ASHRAE55_DEGC", "BASELINE_P", "COORDINATED_DOMAIN", "CalibrationResult", "CoordinatedCases",
-    "INTEGRATED_DOMAIN", "PROMISE_TOLERANCE_PP", "P_NAMES", "PromiseCheck", "promised_vs_delivered", "SUMMARY_NAMES", "TripEnergy", "coordinated_cases", "feasible",
-    "grid_params", "hvac_energy_J", "optimise", "optimise_continuous", "optimise_grid", "select_best",
-    "total_vehicle_energy_J",
+    "FitUncertainty", "INTEGRATED_DOMAIN", "PROMISE_BAND_PERCENTILES", "PROMISE_DRAWS", "PROMISE_TOLERANCE_PP",
+    "P_NAMES", "ParameterFamily", "PromiseBand", "PromiseCheck", "SUMMARY_NAMES", "TripEnergy", "coordinated_cases", "draw_family",
+    "draw_parameter_sets", "feasible", "grid_params", "hvac_energy_J", "optimise", "optimise_continuous",
+    "optimise_grid", "promise_band", "promise_drivers", "promised_vs_delivered", "select_best", "total_vehicle_energy_J",
 ]

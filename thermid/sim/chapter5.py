@@ -5,6 +5,32 @@ and the report reads (it computes nothing): Tables 5.2, 5.3 and 5.4, the series 
 Every number a document holds comes from :mod:`thermid.sim.calibration` and
 :mod:`thermid.sim.montecarlo`; the thesis's own figures sit beside them under
 ``"thesis"`` (reference values quoted from the text).
+
+Promised vs delivered (``optimize.json``: each vehicle's ``"promised_vs_delivered"``
+list, and the flat top-level list of ``thermid optimize`` with ``vehicle`` and
+``recommended_P*_degC`` added), one entry per case:
+
+=================================== ==========================================================
+key                                 meaning
+=================================== ==========================================================
+case, recommended_P                 the trip, the fitted model's recommendation [degC]
+promised_saving_percent             total vehicle energy saving the fitted model predicts [%]
+delivered_saving_percent            the saving on the testbench truth vehicle [%]
+gap_pp, flagged, tolerance_pp       promised - delivered [pp]; ``|gap_pp| > tolerance_pp``
+truth_baseline, truth_recommended   the truth's energies [MJ], events, penalties [s]
+promised_band_percent               [low, high]: 2.5 / 97.5 percentiles of the promise
+                                    re-made on draws of the fits' covariances [%]
+                                    (``null`` without covariances or with 0 draws)
+within_fit_uncertainty              delivered inside that band (``null`` without it)
+promise_n_draws, promise_seed       the draws (``SeedSequence(promise_seed)``, one child per fit)
+promised_draws_percent              the promise of each draw [%]
+baseline_engine_on_events_draws     the baseline's engine-on events of each draw [-]
+recommended_engine_on_events_draws  the recommendation's engine-on events of each draw [-]
+recommended_feasible_draws          draws on which the recommendation keeps 19-27 degC [-]
+promise_drivers                     [{name, source, correlation [-]}]: drawn parameters by
+                                    |correlation| of the drawn promise with them, largest first
+promise_drawn_fits, promise_held_fits  the fits drawn; the fitted values kept at their values
+=================================== ==========================================================
 """
 
 from __future__ import annotations
@@ -16,7 +42,9 @@ import numpy as np
 
 from thermid.sim.calibration import (
     BASELINE_P,
+    PROMISE_DRAWS,
     CalibrationResult,
+    FitUncertainty,
     coordinated_cases,
     optimise,
     promised_vs_delivered,
@@ -182,11 +210,16 @@ def optimize_document(
     optimiser: str = "grid",
     grid_n: int = 10,
     seed: int = 0,
+    uncertainty: FitUncertainty | None = None,
+    promise_draws: int = PROMISE_DRAWS,
+    promise_seed: int = 0,
 ) -> dict:
     """§5.1 and §5.2 on one vehicle model: Table 5.2 (§5.1.1 trip), Table 5.3 and Fig. 5.6
     (the §5.2 warm-ambient keep-warm example, :func:`table_5_3`), Table 5.4 (§5.2.1
     Cases A/B), the series of Figs. 5.4/5.5/5.7/5.8, and with ``truth_model`` the
-    promised vs delivered savings of each recommendation. JSON-ready."""
+    promised vs delivered savings of each recommendation (module docstring), with
+    ``uncertainty`` (the fits' covariances) the promise's 95 % band over
+    ``promise_draws`` draws seeded by ``promise_seed``. JSON-ready."""
     c51 = cond_integrated or TripConditions()
     c52 = cond_coordinated or TripConditions(warm_start=True, warm_powertrain=False)
     kw = {"model": model, **({"n": grid_n} if optimiser == "grid" else {"seed": seed})}
@@ -207,9 +240,10 @@ def optimize_document(
     }
     doc["warm_example"] = table_5_3(model)
     if truth_model is not None:
-        checks = [promised_vs_delivered(r51, c51, truth_model, case="§5.1.1 integrated"),
-                  promised_vs_delivered(cc.integrated, c52, truth_model, case="§5.2.1 integrated"),
-                  promised_vs_delivered(cc.case_b, c52, truth_model, case="§5.2.1 Case B coordinated")]
+        pk = {"model": model, "uncertainty": uncertainty, "n_draws": promise_draws, "seed": promise_seed}
+        checks = [promised_vs_delivered(r51, c51, truth_model, case="§5.1.1 integrated", **pk),
+                  promised_vs_delivered(cc.integrated, c52, truth_model, case="§5.2.1 integrated", **pk),
+                  promised_vs_delivered(cc.case_b, c52, truth_model, case="§5.2.1 Case B coordinated", **pk)]
         doc["promised_vs_delivered"] = [c.as_dict() for c in checks]
     return doc
 
