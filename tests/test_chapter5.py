@@ -231,10 +231,16 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     from thermid.reports.inputs import ReportInputs
 
     fits = _write_fits(tmp_path / "fits")
+    cool = json.loads((fits / "coolant.json").read_text())
+    cool["vehicles"]["V07"]["covariance"] = {"names": ["C_cool", "alpha_fuel"], "matrix": [[1e8, 0.0], [0.0, 1e-4]]}
+    (fits / "coolant.json").write_text(json.dumps(cool))
     run = CliRunner()
-    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--out", str(tmp_path / "c5" / "optimize.json")])
+    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "4",
+                         "--out", str(tmp_path / "c5" / "optimize.json")])
     assert r.exit_code == 0, r.output
     assert "V07 §5.1.1: P1/P2/P3" in r.output and "(thesis -14 %)" in r.output
+    flat = " ".join(r.output.split())  # rich wraps the console lines
+    assert "(95 % band " in flat and " % over 4 fit draws; baseline engine-on events " in flat
     out_opt = r.output
     r = run.invoke(app, ["montecarlo", "--n", "4", "--grid-n", "3", "--fits", str(fits), "--vehicle", "V07",
                          "--chunk-size", "2", "--out", str(tmp_path / "c5" / "montecarlo.json")])
@@ -246,11 +252,18 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     assert v["vehicle"] == "V07" and [row["case"] for row in v["integrated"]["table_5_2"]] == ["Baseline", "Optimal"]
     assert {row["case"] for row in opt["promised_vs_delivered"]} == {
         "§5.1.1 integrated", "§5.2.1 integrated", "§5.2.1 Case B coordinated"}
+    for row in opt["promised_vs_delivered"]:
+        lo, hi = row["promised_band_percent"]
+        assert lo <= hi and row["promise_n_draws"] == 4 and len(row["baseline_engine_on_events_draws"]) == 4
+        assert row["within_fit_uncertainty"] is (lo <= row["delivered_saving_percent"] <= hi)
+        assert row["promise_drawn_fits"] == ["coolant.json V07"]
     assert mc["n"] == 4 and len(mc["draws"]["draw"]) == 4 and mc["thesis"]["integrated_mean_total_saving_percent"] == 3.0
     inp = ReportInputs(results=tmp_path, lake=tmp_path, extra={rc5.OPTIMIZE_JSON: opt, rc5.MONTECARLO_JSON: mc})
     sec = rc5.section(inp)
     assert sec["present"] and sec["table52"][0]["fuel_t"] == "29.9" and sec["table52"][1]["dhvac_t"] == "-14"
     assert sec["table54_thesis"] == "-24.3" and len(sec["promise"]) == 3
+    assert all(" .. " in row["band"] and "95 % band" in row["verdict"] for row in sec["promise"])
+    assert sec["promise_fits"][0]["drawn"] == "coolant.json V07"
     assert [m["strategy"] for m in sec["mc"]] == ["integrated", "coordinated"]
     figs = rc5.figures(inp)
     assert [f.thesis for f in figs] == ["Fig. 5.4", "Fig. 5.5", "Fig. 5.6", "Fig. 5.7", "Fig. 5.8", "Fig. 5.10",
@@ -284,3 +297,227 @@ def test_mc_with_differential_evolution_is_seeded():
     pd.testing.assert_frame_equal(a, montecarlo(2, **kw).draws, check_exact=True)
     assert a.integrated_feasible.all() and (a.integrated_total_saving_percent > 0).all()
     assert (a.integrated_P1_degC > a.integrated_P2_degC).all()
+
+
+# ----------------------------------------------------------------------------- the promise's band
+def _coolant_family(model, sd_c_cool_frac: float, sd_alpha: float, rho: float = 0.0, source: str = "coolant"):
+    from thermid.sim.calibration import ParameterFamily
+
+    v = np.array([model.parameters["C_cool"].value, model.parameters["alpha_fuel"].value])
+    s = np.array([sd_c_cool_frac * v[0], sd_alpha])
+    cov = np.outer(s, s) * np.array([[1.0, rho], [rho, 1.0]])
+    return ParameterFamily(source, ("C_cool", "alpha_fuel"), v, cov, np.array([1e3, 0.0]), np.array([1e7, 1.0]))
+
+
+def test_fitted_uncertainty_reads_each_fits_covariance(tmp_path):
+    from thermid.ident.vehicle_model import fitted_uncertainty
+
+    root = _write_fits(tmp_path / "fits")
+    cabin = json.loads((root / "cabin.json").read_text())
+    cabin["parameters"][0].update(min=1000.0, max=2e6)
+    cabin["parameters"] += [{"name": "UA_im", "value": 60.0, "per_day": False, "vary": False}]
+    # a per-day start value inside the covariance: the shared parameters' block is kept
+    cabin["covariance"] = {"names": ["C_i", "T_i0@V07/d1", "C_m"],
+                           "matrix": [[4.0, 1.0, -2.0], [1.0, 9.0, 0.5], [-2.0, 0.5, 16.0]]}
+    (root / "cabin.json").write_text(json.dumps(cabin))
+    cool = json.loads((root / "coolant.json").read_text())
+    cool["vehicles"]["V07"]["covariance"] = {"names": ["alpha_fuel", "C_cool"], "matrix": [[1e-4, 0.1], [0.1, 1e4]]}
+    (root / "coolant.json").write_text(json.dumps(cool))
+    core = {"kind": "thermid.heater_core_fit", "summary": {"ua_W_K": 250.0, "ua_stderr_W_K": 2.0}}
+    (root / "heater-core.json").write_text(json.dumps(core))
+    u = fitted_uncertainty(root, "V07")
+    fam = {f.source: f for f in u.families}
+    assert list(fam) == ["cabin.json", "coolant.json V07", "heater-core.json"]
+    c = fam["cabin.json"]
+    assert c.names == ("C_i", "C_m") and c.values.tolist() == [31000.0, 79000.0]
+    assert c.covariance.tolist() == [[4.0, -2.0], [-2.0, 16.0]]
+    assert c.lower.tolist() == [1000.0, -np.inf] and c.upper.tolist() == [2e6, np.inf]
+    assert fam["coolant.json V07"].names == ("C_cool", "alpha_fuel")
+    assert fam["coolant.json V07"].covariance.tolist() == [[1e4, 0.1], [0.1, 1e-4]]
+    assert fam["heater-core.json"].covariance.tolist() == [[4.0]]
+    # fixed in the fit (UA_im) is neither drawn nor held; heater.json has no covariance
+    assert u.held == ("heater.json V07: P1_degC (no covariance)",)
+    cool["vehicles"] = {"fleet": cool["vehicles"]["V07"]}
+    (root / "coolant.json").write_text(json.dumps(cool))
+    assert "coolant.json fleet" in [f.source for f in fitted_uncertainty(root, "V07").families]
+    cabin["covariance"]["matrix"] = [[4.0]]
+    (root / "cabin.json").write_text(json.dumps(cabin))
+    with pytest.raises(ConfigError, match=r"cabin.json: covariance of cabin.json is \(1, 1\) for 3 names"):
+        fitted_uncertainty(root, "V07")
+
+
+def test_draws_are_correlated_truncated_and_seeded():
+    from thermid.sim.calibration import (
+        FitUncertainty,
+        ParameterFamily,
+        draw_family,
+        draw_parameter_sets,
+    )
+
+    cov = np.array([[1.0, 0.9], [0.9, 1.0]])
+    fam = ParameterFamily("f", ("C_cool", "alpha_fuel"), np.array([10.0, 0.5]), cov, np.array([10.0, -np.inf]),
+                          np.array([np.inf, np.inf]))
+    d = draw_parameter_sets(FitUncertainty((fam,)), 2000, seed=3)
+    assert d["C_cool"].min() >= 10.0  # truncated at the estimate: half the rows redrawn
+    assert np.corrcoef(d["C_cool"], d["alpha_fuel"])[0, 1] > 0.6
+    # the half-normal above the estimate: mean sd sqrt(2/pi), and alpha_fuel follows it
+    assert d["C_cool"].mean() - 10.0 == pytest.approx(np.sqrt(2 / np.pi), abs=0.06)
+    assert d["alpha_fuel"].mean() - 0.5 == pytest.approx(0.9 * np.sqrt(2 / np.pi), abs=0.08)
+    again = draw_parameter_sets(FitUncertainty((fam,)), 2000, seed=3)
+    assert all(again[k].tobytes() == d[k].tobytes() for k in d)
+    assert not np.array_equal(draw_parameter_sets(FitUncertainty((fam,)), 2000, seed=4)["C_cool"], d["C_cool"])
+    zero = ParameterFamily("z", ("C_cool",), np.array([10.0]), np.zeros((1, 1)), np.array([0.0]), np.array([20.0]))
+    assert draw_parameter_sets(FitUncertainty((zero,)), 5)["C_cool"].tolist() == [10.0] * 5
+    narrow = ParameterFamily("n", ("C_cool",), np.array([10.0]), np.array([[1e6]]), np.array([9.999]),
+                             np.array([10.001]))
+    with pytest.raises(ConfigError, match=r"n: only \d+ of 20 draws fell inside the bounds of \['C_cool'\]"):
+        draw_family(narrow, 10, np.random.default_rng(0), max_rounds=2)
+    bad = ParameterFamily("b", ("C_cool", "alpha_fuel"), np.array([10.0, 0.5]), np.array([[1.0, 2.0], [2.0, 1.0]]),
+                          np.array([-np.inf] * 2), np.array([np.inf] * 2))
+    with pytest.raises(ConfigError, match="b: covariance is not positive semi-definite"):
+        draw_family(bad, 3, np.random.default_rng(0))
+    with pytest.raises(ConfigError, match=r"estimates of \['C_cool'\] lie outside their bounds"):
+        ParameterFamily("o", ("C_cool",), np.array([30.0]), np.zeros((1, 1)), np.array([0.0]), np.array([20.0]))
+
+
+def test_promise_band_from_the_fit_covariance():
+    from thermid.sim.calibration import (
+        BASELINE_P,
+        P_NAMES,
+        FitUncertainty,
+        _summaries,
+        draw_parameter_sets,
+        total_vehicle_energy_J,
+    )
+
+    truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
+    fit = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+    cond = TripConditions()
+    res = optimise_grid(cond, model=fit, n=4)
+    plain = promised_vs_delivered(res, cond, truth)
+    assert plain.promised_band_percent is None and plain.within_fit_uncertainty is None
+    # a fit with zero covariance: every draw is the estimate, the band is the promise
+    zero = promised_vs_delivered(res, cond, truth, model=fit, n_draws=8,
+                                 uncertainty=FitUncertainty((_coolant_family(fit, 0.0, 0.0),)))
+    lo, hi = zero.promised_band_percent
+    assert lo == pytest.approx(zero.promised_saving_percent, abs=1e-12)
+    assert hi == pytest.approx(zero.promised_saving_percent, abs=1e-12)
+    assert zero.flagged == plain.flagged and zero.gap_pp == plain.gap_pp
+    assert zero.band.drivers == () and zero.within_fit_uncertainty is (lo <= zero.delivered_saving_percent <= hi)
+    # a wide one: 20 % on C_cool, 0.05 on alpha_fuel
+    wide_u = FitUncertainty((_coolant_family(fit, 0.2, 0.05, rho=0.5),), ("heater.json: P1_degC (no covariance)",))
+    wide = promised_vs_delivered(res, cond, truth, model=fit, uncertainty=wide_u, n_draws=16, seed=7)
+    lo, hi = wide.promised_band_percent
+    assert lo < wide.promised_saving_percent < hi and hi - lo > 1.0
+    assert wide.within_fit_uncertainty is (lo <= wide.delivered_saving_percent <= hi)
+    d = wide.as_dict()
+    assert d["promise_n_draws"] == 16 and d["promise_seed"] == 7 and len(d["promised_draws_percent"]) == 16
+    assert d["promise_drawn_fits"] == ["coolant"] and d["promise_held_fits"] == ["heater.json: P1_degC (no covariance)"]
+    assert len(d["baseline_engine_on_events_draws"]) == 16 and 0 <= d["recommended_feasible_draws"] <= 16
+    # each draw's promise is the drawn model's, replayed alone
+    draws = draw_parameter_sets(wide_u, 16, seed=7)
+    for j in (0, 9):
+        m = fit.with_parameters(**{k: float(v[j]) for k, v in draws.items()})
+        y = _summaries(m, cond, {k: np.array([BASELINE_P[k], res.best_P[k]]) for k in P_NAMES}, 900.0)
+        e = total_vehicle_energy_J(y)
+        assert d["promised_draws_percent"][j] == pytest.approx(100 * (e[0] - e[1]) / e[0], abs=1e-9)
+    # deterministic for a seed
+    again = promised_vs_delivered(res, cond, truth, model=fit, uncertainty=wide_u, n_draws=16, seed=7)
+    assert json.dumps(again.as_dict(), sort_keys=True) == json.dumps(d, sort_keys=True)
+    other = promised_vs_delivered(res, cond, truth, model=fit, uncertainty=wide_u, n_draws=16, seed=8)
+    assert other.as_dict()["promised_draws_percent"] != d["promised_draws_percent"]
+    assert promised_vs_delivered(res, cond, truth, model=fit, uncertainty=FitUncertainty()).promised_band_percent is None
+    with pytest.raises(ConfigError, match="the promise's band needs the recommending model"):
+        promised_vs_delivered(res, cond, truth, uncertainty=wide_u)
+
+
+def test_promise_names_the_parameters_with_the_widest_effect():
+    from thermid.reports.chapter5 import promise_drivers_text
+    from thermid.sim.calibration import (
+        FitUncertainty,
+        ParameterFamily,
+        chance_correlation,
+        promise_drivers,
+        quadratic_correlation,
+    )
+
+    rng = np.random.default_rng(0)
+    a, b, c = rng.normal(size=(3, 64))
+    ranked = promise_drivers(3.0 * a + 0.3 * b, {"b": b, "a": a, "c": np.zeros(64)}, {"a": "fa", "b": "fb"})
+    assert [r["name"] for r in ranked] == ["a", "b"] and ranked[0]["source"] == "fa"
+    assert ranked[0]["correlation"] == pytest.approx(np.corrcoef(a, 3.0 * a + 0.3 * b)[0, 1])
+    assert promise_drivers(np.ones(64), {"a": a}, {}) == []
+    # a promise peaking inside the draws: no linear correlation, the quadratic one sees it
+    assert abs(np.corrcoef(a, a * a)[0, 1]) < 0.3 and quadratic_correlation(a, a * a) == pytest.approx(1.0)
+    assert quadratic_correlation(a, 2.0 * a + 1.0) == pytest.approx(1.0)
+    # no effect: above the chance level in about 5 % of 32 draws
+    noise = np.random.default_rng(1).normal(size=(2000, 2, 32))
+    hits = np.mean([quadratic_correlation(x, y) > chance_correlation(32) for x, y in noise])
+    assert hits == pytest.approx(0.05, abs=0.015)
+    # on the simulator: of the shell conductance and the heater's loss-table reduction, the
+    # one drawn wide leads and alone beats chance; the other, drawn 0.01 % wide, has no say
+    # beyond the chance correlation of its draws with the promise
+    model = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
+    cond = TripConditions()
+    res = optimise_grid(cond, model=model, n=4)
+
+    def one(name: str, rel: float, source: str) -> ParameterFamily:
+        p = model.parameters[name]
+        return ParameterFamily(source, (name,), np.array([p.value]), np.array([[(rel * p.value) ** 2]]),
+                               np.array([p.min]), np.array([p.max]))
+
+    for wide, rel, narrow, n in (("UA_ew", 0.3, "k_heater_loss", 32), ("k_heater_loss", 0.1, "UA_ew", 24)):
+        u = FitUncertainty((one(narrow, 1e-4, "narrow fit"), one(wide, rel, "wide fit")))
+        chk = promised_vs_delivered(res, cond, model, model=model, uncertainty=u, n_draws=n)
+        top, other = chk.band.drivers
+        assert top["name"] == wide and top["source"] == "wide fit"
+        assert top["quadratic_correlation"] > chk.band.chance_correlation > other["quadratic_correlation"]
+        assert promise_drivers_text(chk.as_dict()) == wide
+
+
+def _promise_row(**kw) -> dict:
+    row = {"vehicle": "V01", "case": "§5.2.1 integrated", "recommended_P1_degC": 62.8, "recommended_P2_degC": 60.0,
+           "recommended_P3_degC": 40.0, "promised_saving_percent": 14.94, "delivered_saving_percent": 11.94,
+           "gap_pp": 3.0, "flagged": True, "tolerance_pp": 2.0, "promised_band_percent": [11.5, 15.6],
+           "within_fit_uncertainty": True, "promise_n_draws": 32, "promise_seed": 0,
+           "baseline_engine_on_events_draws": [4] * 28 + [5] * 4,
+           "promise_drivers": [{"name": "C_w", "source": "cabin.json", "correlation": -0.71,
+                                "quadratic_correlation": 0.74},
+                               {"name": "k_heater_loss", "source": "coolant.json V01", "correlation": 0.55,
+                                "quadratic_correlation": 0.56},
+                               {"name": "C_i", "source": "cabin.json", "correlation": 0.1,
+                                "quadratic_correlation": 0.3}],
+           "promise_driver_chance_correlation": 0.43,
+           "promise_drawn_fits": ["cabin.json", "coolant.json V01"],
+           "promise_held_fits": ["heater.json V01: P1_degC (no covariance)"]}
+    return {**row, **kw}
+
+
+def test_report_says_whether_a_flagged_gap_is_within_the_fit_uncertainty(tmp_path):
+    from thermid.reports import chapter5 as rc5
+    from thermid.reports.inputs import ReportInputs
+
+    assert rc5.promise_verdict(_promise_row()) == (
+        "flagged: the gap 3.0 pp is within the fitted model's 95 % band 11.5 .. 15.6 %: "
+        "the fit days do not pin C_w / k_heater_loss")
+    out = rc5.promise_verdict(_promise_row(promised_band_percent=[13.1, 15.0], within_fit_uncertainty=False))
+    assert out == ("flagged: the gap 3.0 pp; the delivered 11.9 % lies outside the fitted model's 95 % band "
+                   "13.1 .. 15.0 %: the gap is more than the fit's own uncertainty (the promise moves most with "
+                   "C_w / k_heater_loss)")
+    weak = [{"name": "C_i", "source": "cabin.json", "correlation": -0.19, "quadratic_correlation": 0.35}]
+    assert rc5.promise_verdict(_promise_row(promise_drivers=weak)).endswith(
+        "; no drawn parameter moves the promise beyond chance (largest correlation 0.35, C_i)")
+    assert rc5.promise_verdict(_promise_row(gap_pp=0.4, flagged=False)) == (
+        "ok: the gap 0.4 pp <= 2 pp; the delivered saving lies within the fitted model's 95 % band 11.5 .. 15.6 %")
+    assert rc5.promise_verdict(_promise_row(promised_band_percent=None, within_fit_uncertainty=None)) == (
+        "flagged: the gap 3.0 pp; no fit covariance recorded, so the promise has no band")
+    opt = {"vehicles": [], "promised_vs_delivered": [_promise_row(), _promise_row(
+        case="§5.1.1 integrated", promised_band_percent=None, within_fit_uncertainty=None, flagged=False,
+        gap_pp=-0.04, baseline_engine_on_events_draws=None)]}
+    sec = rc5.section(ReportInputs(results=tmp_path, lake=tmp_path, extra={rc5.OPTIMIZE_JSON: opt}))
+    first, second = sec["promise"]
+    assert first["band"] == "11.5 .. 15.6" and first["events"] == "4 ×28, 5 ×4" and first["flagged"]
+    assert first["verdict"].startswith("flagged: the gap 3.0 pp is within")
+    assert second["band"] == "n/a" and second["events"] == "n/a" and second["gap"] == "-0.0"
+    assert sec["promise_fits"] == [{"vehicle": "V01", "n": 32, "seed": 0, "drawn": "cabin.json, coolant.json V01",
+                                    "held": "heater.json V01: P1_degC (no covariance)"}]

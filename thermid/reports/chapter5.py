@@ -189,13 +189,14 @@ def _f(x: Any, spec: str = ".2f") -> str:
     return fmt(x, spec)
 
 
-def promise_drivers_text(row: Mapping[str, Any], min_abs_correlation: float = 0.3, most: int = 3) -> str:
-    """The drawn parameters the promise moves with most: those of ``promise_drivers`` with
-    |correlation| >= ``min_abs_correlation`` (at most ``most``; the first if none is), as
-    ``"C_w / k_heater_loss"``; ``""`` without drivers."""
+def promise_drivers_text(row: Mapping[str, Any], most: int = 3) -> str:
+    """The drawn parameters the promise moves with most: those of ``promise_drivers`` whose
+    ``quadratic_correlation`` exceeds what no effect reaches by chance in 5 % of the draws
+    (``promise_driver_chance_correlation``), at most ``most``, as ``"C_w / k_heater_loss"``;
+    ``""`` when none does."""
+    chance = float(row.get("promise_driver_chance_correlation") or 0.0)
     d = list(row.get("promise_drivers") or [])
-    names = [x["name"] for x in d if abs(x["correlation"]) >= min_abs_correlation][:most] or [x["name"] for x in d[:1]]
-    return " / ".join(names)
+    return " / ".join([x["name"] for x in d if x["quadratic_correlation"] > chance][:most])
 
 
 def promise_verdict(row: Mapping[str, Any]) -> str:
@@ -209,14 +210,18 @@ def promise_verdict(row: Mapping[str, Any]) -> str:
         return f"{head}; no fit covariance recorded, so the promise has no band"
     b = f"the fitted model's 95 % band {band[0]:.1f} .. {band[1]:.1f} %"
     drivers = promise_drivers_text(row)
+    d = list(row.get("promise_drivers") or [])
+    none_alone = (f"no drawn parameter moves the promise beyond chance (largest correlation "
+                  f"{d[0]['quadratic_correlation']:.2f}, {d[0]['name']})" if d else "the draws do not move the promise")
     if row.get("within_fit_uncertainty"):
         if not row["flagged"]:
             return f"{head}; the delivered saving lies within {b}"
-        why = f": the fit days do not pin {drivers}" if drivers else ""
+        why = f": the fit days do not pin {drivers}" if drivers else f"; {none_alone}"
         return f"{head} is within {b}{why}"
-    moves = f" (the promise moves most with {drivers})" if drivers else ""
-    return (f"{head}; the delivered {float(row['delivered_saving_percent']):.1f} % lies outside {b}: the gap is "
-            f"more than the fit's own uncertainty{moves}")
+    moves = f"the promise moves most with {drivers}" if drivers else none_alone
+    return (f"{head}{'; yet' if not row['flagged'] else ';'} the delivered "
+            f"{float(row['delivered_saving_percent']):.1f} % lies outside {b}: the gap is "
+            f"more than the fit's own uncertainty ({moves})")
 
 
 def _event_counts(events: Any) -> str:

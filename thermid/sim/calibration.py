@@ -16,6 +16,11 @@ The §5.2 coordinated thermal management (:func:`coordinated_cases`) widens the 
 that the engine restart may fall below the cold-start threshold or after the catalyst
 cooled below light-off: the kernel charges the fuel penalties (cold start ``k_cs``,
 light-off ``10 k_cs``) and counts their seconds, so the optimiser weighs them.
+
+:func:`promised_vs_delivered` replays a recommendation on a second model (the testbench
+truth) and, given the fits' covariances (:class:`FitUncertainty`), re-makes the promise
+on parameter sets drawn from them (:func:`promise_band`): the promise's own 95 % band,
+so a flagged gap can be told apart from what the fit days do not pin.
 """
 
 from __future__ import annotations
@@ -447,12 +452,31 @@ def draw_parameter_sets(uncertainty: FitUncertainty, n: int, seed: int = 0) -> d
     return out
 
 
+def quadratic_correlation(x: np.ndarray, y: np.ndarray) -> float:
+    """Multiple correlation of ``y`` with ``x`` and ``x**2`` [-]: the square root of the R^2
+    of the least-squares fit y ~ a + b x + c x^2; |Pearson r| when ``y`` is linear in ``x``,
+    and it also sees a promise that peaks inside the draws (non-monotone), which r misses."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    z = (x - x.mean()) / x.std()
+    a = np.column_stack([np.ones_like(z), z, z * z])
+    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
+    res, tot = y - a @ coef, y - y.mean()
+    return float(np.sqrt(max(0.0, 1.0 - float(res @ res) / float(tot @ tot))))
+
+
+def chance_correlation(n: int, level: float = 0.05) -> float:
+    """The :func:`quadratic_correlation` a parameter without effect exceeds by chance in
+    ``level`` of ``n`` independent normal draws [-]: R^2 ~ Beta(1, (n - 3) / 2) under
+    the null (two regressors), so R^2 = 1 - level ** (2 / (n - 3)). 1 for n <= 3."""
+    return 1.0 if n <= 3 else float(np.sqrt(1.0 - level ** (2.0 / (n - 3))))
+
+
 def promise_drivers(promised_percent: np.ndarray, draws: Mapping[str, np.ndarray],
                     sources: Mapping[str, str]) -> list[dict]:
     """The drawn parameters ranked by how strongly the drawn promise follows them:
-    [{"name", "source", "correlation" [-]}], largest |Pearson correlation| of the draws'
-    promised saving with the parameter first. Parameters (or a promise) that do not vary
-    across the draws have no correlation and are left out."""
+    [{"name", "source", "correlation" (Pearson r [-]), "quadratic_correlation" [-]}],
+    largest :func:`quadratic_correlation` first. Parameters (or a promise) that do not vary
+    across the draws have none and are left out."""
     p = np.asarray(promised_percent, dtype=float)
     rows: list[dict] = []
     if np.ptp(p) == 0.0:
@@ -461,8 +485,9 @@ def promise_drivers(promised_percent: np.ndarray, draws: Mapping[str, np.ndarray
         x = np.asarray(x, dtype=float)
         if np.ptp(x) == 0.0:
             continue
-        rows.append({"name": name, "source": sources.get(name, ""), "correlation": float(np.corrcoef(x, p)[0, 1])})
-    rows.sort(key=lambda r: (-abs(r["correlation"]), r["name"]))
+        rows.append({"name": name, "source": sources.get(name, ""), "correlation": float(np.corrcoef(x, p)[0, 1]),
+                     "quadratic_correlation": quadratic_correlation(x, p)})
+    rows.sort(key=lambda r: (-r["quadratic_correlation"], r["name"]))
     return rows
 
 
@@ -478,6 +503,7 @@ class PromiseBand:
     baseline_events, recommended_events : engine-on events of each draw [-]
     recommended_feasible : draws on which the recommendation keeps the comfort band [-]
     drivers : :func:`promise_drivers` of the draws
+    chance_correlation : :func:`chance_correlation` of ``n_draws``: drivers below it are noise
     drawn : the families drawn (their ``source``); ``held`` the fitted values kept
     n_draws, seed : the draws [-]
     """
@@ -488,6 +514,7 @@ class PromiseBand:
     recommended_events: tuple[int, ...]
     recommended_feasible: int
     drivers: tuple[dict, ...]
+    chance_correlation: float
     drawn: tuple[str, ...]
     held: tuple[str, ...]
     n_draws: int
@@ -525,7 +552,8 @@ def promise_band(
     return PromiseBand(
         (float(lo), float(hi)), tuple(float(x) for x in promised),
         tuple(int(round(x)) for x in yb[:, ev]), tuple(int(round(x)) for x in yr[:, ev]), int(ok.sum()),
-        tuple(promise_drivers(promised, draws, sources)), tuple(f.source for f in uncertainty.families),
+        tuple(promise_drivers(promised, draws, sources)), chance_correlation(n_draws),
+        tuple(f.source for f in uncertainty.families),
         tuple(uncertainty.held), int(n_draws), int(seed))
 
 
@@ -577,7 +605,8 @@ class PromiseCheck:
                       "baseline_engine_on_events_draws": list(b.baseline_events),
                       "recommended_engine_on_events_draws": list(b.recommended_events),
                       "recommended_feasible_draws": b.recommended_feasible,
-                      "promise_drivers": [dict(r) for r in b.drivers], "promise_drawn_fits": list(b.drawn),
+                      "promise_drivers": [dict(r) for r in b.drivers],
+                      "promise_driver_chance_correlation": b.chance_correlation, "promise_drawn_fits": list(b.drawn),
                       "promise_held_fits": list(b.held)})
         return d
 
@@ -602,7 +631,8 @@ def promised_vs_delivered(
     With ``uncertainty`` (the fits' covariances, :func:`thermid.ident.vehicle_model.fitted_uncertainty`)
     and ``n_draws > 0`` the promise is re-made on ``n_draws`` draws of the recommending
     ``model`` (:func:`promise_band`, seeded by ``seed``): its 95 % band [%] and whether the
-    delivered saving lies inside. ``flagged`` stays ``|gap| > tolerance_pp`` either way."""
+    delivered saving lies inside. Fits without any covariance give no band (``None``), not
+    a zero-width one. ``flagged`` stays ``|gap| > tolerance_pp`` either way."""
     P = {k: np.array([float(baseline[k]), float(result.best_P[k])]) for k in P_NAMES}
     y = _summaries(truth_model, cond, P, t_warmup_s)
     tb, tr = TripEnergy.from_summary(y[0]), TripEnergy.from_summary(y[1])
@@ -610,7 +640,7 @@ def promised_vs_delivered(
     promised = result.total_saving_percent
     gap = promised - delivered
     band = within = b = None
-    if uncertainty is not None and n_draws > 0:
+    if uncertainty is not None and uncertainty.families and n_draws > 0:
         if model is None:
             raise ConfigError("the promise's band needs the recommending model: pass model= beside uncertainty=")
         b = promise_band(result, cond, model, uncertainty, n_draws=n_draws, seed=seed, baseline=baseline,
@@ -623,8 +653,8 @@ def promised_vs_delivered(
 
 __all__ = [
     "ASHRAE55_DEGC", "BASELINE_P", "COORDINATED_DOMAIN", "CalibrationResult", "CoordinatedCases",
-    "FitUncertainty", "INTEGRATED_DOMAIN", "PROMISE_BAND_PERCENTILES", "PROMISE_DRAWS", "PROMISE_TOLERANCE_PP",
+    "FitUncertainty", "INTEGRATED_DOMAIN", "chance_correlation", "PROMISE_BAND_PERCENTILES", "PROMISE_DRAWS", "PROMISE_TOLERANCE_PP",
     "P_NAMES", "ParameterFamily", "PromiseBand", "PromiseCheck", "SUMMARY_NAMES", "TripEnergy", "coordinated_cases", "draw_family",
     "draw_parameter_sets", "feasible", "grid_params", "hvac_energy_J", "optimise", "optimise_continuous",
-    "optimise_grid", "promise_band", "promise_drivers", "promised_vs_delivered", "select_best", "total_vehicle_energy_J",
+    "optimise_grid", "promise_band", "promise_drivers", "promised_vs_delivered", "quadratic_correlation", "select_best", "total_vehicle_energy_J",
 ]
