@@ -480,7 +480,7 @@ def _promise_row(**kw) -> dict:
            "recommended_P3_degC": 40.0, "promised_saving_percent": 14.94, "delivered_saving_percent": 11.94,
            "gap_pp": 3.0, "flagged": True, "tolerance_pp": 2.0, "promised_band_percent": [11.5, 15.6],
            "within_fit_uncertainty": True, "promise_n_draws": 32, "promise_seed": 0,
-           "baseline_engine_on_events_draws": [4] * 28 + [5] * 4,
+           "baseline_engine_on_events_draws": [4] * 28 + [5] * 4, "recommended_feasible_draws": 30,
            "promise_drivers": [{"name": "C_w", "source": "cabin.json", "correlation": -0.71,
                                 "quadratic_correlation": 0.74},
                                {"name": "k_heater_loss", "source": "coolant.json V01", "correlation": 0.55,
@@ -502,22 +502,25 @@ def test_report_says_whether_a_flagged_gap_is_within_the_fit_uncertainty(tmp_pat
         "the fit days do not pin C_w / k_heater_loss")
     out = rc5.promise_verdict(_promise_row(promised_band_percent=[13.1, 15.0], within_fit_uncertainty=False))
     assert out == ("flagged: the gap 3.0 pp; the delivered 11.9 % lies outside the fitted model's 95 % band "
-                   "13.1 .. 15.0 %: the gap is more than the fit's own uncertainty (the promise moves most with "
-                   "C_w / k_heater_loss)")
+                   "13.1 .. 15.0 %: the gap is more than the fit's own uncertainty; the promise moves most with "
+                   "C_w / k_heater_loss")
     weak = [{"name": "C_i", "source": "cabin.json", "correlation": -0.19, "quadratic_correlation": 0.35}]
     assert rc5.promise_verdict(_promise_row(promise_drivers=weak)).endswith(
-        "; no drawn parameter moves the promise beyond chance (largest correlation 0.35, C_i)")
+        "; no drawn parameter moves the promise beyond chance, the largest correlation being 0.35 (C_i)")
     assert rc5.promise_verdict(_promise_row(gap_pp=0.4, flagged=False)) == (
         "ok: the gap 0.4 pp <= 2 pp; the delivered saving lies within the fitted model's 95 % band 11.5 .. 15.6 %")
     assert rc5.promise_verdict(_promise_row(promised_band_percent=None, within_fit_uncertainty=None)) == (
         "flagged: the gap 3.0 pp; no fit covariance recorded, so the promise has no band")
     opt = {"vehicles": [], "promised_vs_delivered": [_promise_row(), _promise_row(
         case="§5.1.1 integrated", promised_band_percent=None, within_fit_uncertainty=None, flagged=False,
-        gap_pp=-0.04, baseline_engine_on_events_draws=None)]}
+        gap_pp=-0.04, baseline_engine_on_events_draws=None, recommended_feasible_draws=None)]}
     sec = rc5.section(ReportInputs(results=tmp_path, lake=tmp_path, extra={rc5.OPTIMIZE_JSON: opt}))
     first, second = sec["promise"]
     assert first["band"] == "11.5 .. 15.6" and first["events"] == "4 ×28, 5 ×4" and first["flagged"]
+    assert first["comfort"] == "30/32"
     assert first["verdict"].startswith("flagged: the gap 3.0 pp is within")
     assert second["band"] == "n/a" and second["events"] == "n/a" and second["gap"] == "-0.0"
+    assert second["comfort"] == "n/a" and second["verdict"] == (
+        "ok: the gap 0.0 pp <= 2 pp; no fit covariance recorded, so the promise has no band")
     assert sec["promise_fits"] == [{"vehicle": "V01", "n": 32, "seed": 0, "drawn": "cabin.json, coolant.json V01",
                                     "held": "heater.json V01: P1_degC (no covariance)"}]

@@ -60,10 +60,11 @@ def _promise_line(row: dict) -> str:
                 f"delivered {row['delivered_saving_percent']:.1f} % (gap {row['gap_pp']:+.1f} pp){flag}")
     ev = row["baseline_engine_on_events_draws"]
     inside = "inside" if row["within_fit_uncertainty"] else "outside"
-    drivers = ", ".join(d["name"] for d in row["promise_drivers"][:2]) or "none"
+    chance = row["promise_driver_chance_correlation"]
+    drivers = ", ".join([d["name"] for d in row["promise_drivers"] if d["quadratic_correlation"] > chance][:2])
     return (f"  {row['vehicle']} {row['case']}: promised {row['promised_saving_percent']:.1f} % "
             f"(95 % band {band[0]:.1f} .. {band[1]:.1f} % over {row['promise_n_draws']} fit draws; baseline "
-            f"engine-on events {min(ev)}..{max(ev)}; most: {drivers}), delivered "
+            f"engine-on events {min(ev)}..{max(ev)}; moved most by: {drivers or 'none beyond chance'}), delivered "
             f"{row['delivered_saving_percent']:.1f} % ({inside} the band; gap {row['gap_pp']:+.1f} pp){flag}")
 
 

@@ -211,8 +211,8 @@ def promise_verdict(row: Mapping[str, Any]) -> str:
     b = f"the fitted model's 95 % band {band[0]:.1f} .. {band[1]:.1f} %"
     drivers = promise_drivers_text(row)
     d = list(row.get("promise_drivers") or [])
-    none_alone = (f"no drawn parameter moves the promise beyond chance (largest correlation "
-                  f"{d[0]['quadratic_correlation']:.2f}, {d[0]['name']})" if d else "the draws do not move the promise")
+    none_alone = (f"no drawn parameter moves the promise beyond chance, the largest correlation being "
+                  f"{d[0]['quadratic_correlation']:.2f} ({d[0]['name']})" if d else "the draws do not move the promise")
     if row.get("within_fit_uncertainty"):
         if not row["flagged"]:
             return f"{head}; the delivered saving lies within {b}"
@@ -221,7 +221,7 @@ def promise_verdict(row: Mapping[str, Any]) -> str:
     moves = f"the promise moves most with {drivers}" if drivers else none_alone
     return (f"{head}{'; yet' if not row['flagged'] else ';'} the delivered "
             f"{float(row['delivered_saving_percent']):.1f} % lies outside {b}: the gap is "
-            f"more than the fit's own uncertainty ({moves})")
+            f"more than the fit's own uncertainty; {moves}")
 
 
 def _event_counts(events: Any) -> str:
@@ -290,6 +290,8 @@ def section(inp: ReportInputs) -> dict[str, Any]:
                 "band": f"{band[0]:.1f} .. {band[1]:.1f}" if band else "n/a",
                 "within": r.get("within_fit_uncertainty"),
                 "events": _event_counts(r.get("baseline_engine_on_events_draws")),
+                "comfort": (f"{r['recommended_feasible_draws']}/{r['promise_n_draws']}"
+                            if r.get("recommended_feasible_draws") is not None else "n/a"),
                 "verdict": promise_verdict(r)})
         out["promise_fits"] = _promise_fits(opt.get("promised_vs_delivered", []))
         out["table54_thesis"] = _f(opt["vehicles"][0]["thesis"]["table_5_4"]["delta_total_percent"], ".1f") \
