@@ -4,8 +4,10 @@
 writes) and returns the simulator parameter values they identify for one vehicle, with the
 file each came from; :func:`fitted_vehicle_model` builds the
 :class:`~thermid.sim.model.VehicleModel` from them (and the fitted blower curve), the
-model the §5.1-§5.3 optimisers recommend calibrations with. ``thermid.sim`` reads no
-files: this is where the results folder meets the simulator.
+model the §5.1-§5.3 optimisers recommend calibrations with; :func:`fitted_uncertainty`
+reads what the fits recorded about their own values (each fit's covariance), from which
+:func:`thermid.sim.calibration.promised_vs_delivered` draws the promise's 95 % band.
+``thermid.sim`` reads no files: this is where the results folder meets the simulator.
 
 Files used (each optional; a missing one leaves those parameters at their defaults):
 
