@@ -447,6 +447,11 @@ class Driver:
         feature varies); :attr:`consistent` when they share the pooled sign
     inadmissible_reason : why ``k`` is physically impossible (:func:`admissibility`),
         ``""`` when it is admissible
+    k_refit : the coefficient where the refined prediction's Gauss-Newton refit ends,
+        with every existing free parameter moved with it (the ``k`` a full refit of the
+        effect file tends to) [k_unit]; NaN when the drop was not refined. Outside
+        ``k_ci95`` (:attr:`refit_confounded`) the model's own error on the fit days
+        follows the driver too, and a refit splits the heat between them
     """
 
     feature: str
@@ -474,6 +479,12 @@ class Driver:
     linear_drop: float = float("nan")
     threshold: float = 0.0
     inadmissible_reason: str = ""
+    k_refit: float = float("nan")
+
+    @property
+    def refit_confounded(self) -> bool:
+        """The refined prediction's refit moves ``k`` out of its 95 % interval."""
+        return bool(np.isfinite(self.k_refit)) and not (self.k_ci95[0] <= self.k_refit <= self.k_ci95[1])
 
     @property
     def admissible(self) -> bool:
@@ -495,6 +506,7 @@ class Driver:
         d["k_ci95"] = [float(self.k_ci95[0]), float(self.k_ci95[1])]
         d["consistent"] = self.consistent
         d["admissible"] = self.admissible
+        d["refit_confounded"] = self.refit_confounded
         return _jsonable(d)
 
 
@@ -1172,9 +1184,15 @@ def _how_predicted(d: Driver) -> str:
                 f"take its heat, a refit moves its coefficient to about zero; the unknown heat flow "
                 f"names it, the output error of these days cannot confirm it")
     if d.drop_method.startswith("gauss_newton"):
-        return (f" (Gauss-Newton refit of the effect with the existing parameters, as the library's; "
+        text = (f" (Gauss-Newton refit of the effect with the existing parameters, as the library's; "
                 f"one-step linear {d.linear_drop:.0%}; on the testbench within "
                 f"{PREDICTION_TOLERANCE:.0%} of the drop a full refit realises)")
+        if d.refit_confounded:
+            text += (f". That refit takes k to {d.k_refit:.4g} {d.k_unit}, outside its 95 % interval: "
+                     f"on these days the model's own error follows {d.channel} too, and a refit splits "
+                     f"the heat between the new term and the existing parameters; the unknown heat flow "
+                     f"sizes the term, a refit of the effect file on these days will not")
+        return text
     if d.drop_method.startswith("output sensitivity"):
         return " (one-step linear: it underrates what a refit with the existing parameters realises)"
     return ""

@@ -96,8 +96,10 @@ def refine_data_prediction(problems: Sequence, values: Mapping[str, float],
 
     Returns
     -------
-    (drop, steps)
-        ``drop / sse_before`` [-] (0 when the steps do not lower the SSE) and the steps taken.
+    (drop, steps, k_refit)
+        ``drop / sse_before`` [-] (0 when the steps do not lower the SSE), the steps taken
+        and the coefficient where they end [the driver's k_unit] (NaN without a step that
+        lowers the SSE).
     """
     prop = proposal_from_driver(driver, node=node)
     probe = replace(prop, name=f"{prop.name}_probe", parameter=f"k_{prop.name}_probe")
@@ -116,7 +118,8 @@ def refine_data_prediction(problems: Sequence, values: Mapping[str, float],
             if best is None or pr.sse_after < best.sse_after:
                 best = pr
     drop = best.drop if best is not None and best.drop > 0 else 0.0
-    return (drop / sse_before if sse_before > 0 else 0.0), (best.steps if best else 0)
+    k_refit = float(best.value) if drop > 0 else float("nan")
+    return (drop / sse_before if sse_before > 0 else 0.0), (best.steps if best else 0), k_refit
 
 
 def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, float] | None = None,
@@ -167,7 +170,7 @@ def explain_diagnosis(problems: Sequence, dg: Diagnosis, values: Mapping[str, fl
         a = ex.answer
         sse = float(sens.r @ sens.r)
         try:
-            share, steps = refine_data_prediction(problems, values, template, a, est.node, sse)
+            share, steps, a.k_refit = refine_data_prediction(problems, values, template, a, est.node, sse)
         except (EffectError, ConfigError, FitError, ValueError) as exc:
             share, steps = None, 0
             a.drop_method += f" (the Gauss-Newton refinement could not run: {exc})"
