@@ -22,7 +22,7 @@ from _fleets import build_testbench_lake
 from typer.testing import CliRunner
 
 from thermid.cli import app
-from thermid.ident.diagnose.explain import PREDICTION_TOLERANCE
+from thermid.ident.diagnose.explain import PREDICTION_TOLERANCE, REFIT_K_RATIO
 from thermid.ident.diagnose.workflow import extend_fit, replay_days
 from thermid.testbench.hidden_effects import HIDDEN_EFFECTS
 
@@ -192,6 +192,15 @@ def test_predicted_drop_close_to_the_realised_one(cases, name):
         pytest.approx(ans["predicted_drop"], rel=1e-12)
     assert ans["drop_method"].startswith("gauss_newton")
     assert np.isfinite(ans["linear_drop"]) and "Gauss-Newton refit" in v["statement"]
+    # the prediction's refit ends at the k the full refit realises, and the verdict says
+    # when that k leaves the driver's interval (the model's own error follows the driver)
+    k_ext = ext.result[ext.candidate.parameter].value
+    assert ans["k_refit"] == pytest.approx(k_ext, rel=PREDICTION_TOLERANCE), (name, ans["k_refit"], k_ext)
+    ratio = ans["k_refit"] / ans["k"]
+    assert ans["refit_confounded"] == (not 1 / REFIT_K_RATIO <= ratio <= REFIT_K_RATIO)
+    assert (f"That refit takes k to {ans['k_refit']:.4g}" in v["statement"]) == ans["refit_confounded"]
+    # the cold drives' own error follows the coolant too (docs/diagnosis.md)
+    assert ans["refit_confounded"] == (name == "powertrain_heat"), (name, ratio)
 
 
 @pytest.mark.slow

@@ -449,9 +449,10 @@ class Driver:
         ``""`` when it is admissible
     k_refit : the coefficient where the refined prediction's Gauss-Newton refit ends,
         with every existing free parameter moved with it (the ``k`` a full refit of the
-        effect file tends to) [k_unit]; NaN when the drop was not refined. Outside
-        ``k_ci95`` (:attr:`refit_confounded`) the model's own error on the fit days
-        follows the driver too, and a refit splits the heat between them
+        effect file tends to) [k_unit]; NaN when the drop was not refined. Off ``k`` by
+        more than a factor :data:`REFIT_K_RATIO` (:attr:`refit_confounded`) the model's own
+        error on the fit days follows the driver too, and a refit splits the heat between
+        them
     """
 
     feature: str
@@ -483,8 +484,12 @@ class Driver:
 
     @property
     def refit_confounded(self) -> bool:
-        """The refined prediction's refit moves ``k`` out of its 95 % interval."""
-        return bool(np.isfinite(self.k_refit)) and not (self.k_ci95[0] <= self.k_refit <= self.k_ci95[1])
+        """The refined prediction's refit keeps less than 1/:data:`REFIT_K_RATIO` of ``k``
+        or more than :data:`REFIT_K_RATIO` times it."""
+        if not (np.isfinite(self.k_refit) and self.k != 0.0):
+            return False
+        ratio = self.k_refit / self.k
+        return not 1.0 / REFIT_K_RATIO <= ratio <= REFIT_K_RATIO
 
     @property
     def admissible(self) -> bool:
@@ -1170,6 +1175,14 @@ PREDICTION_TOLERANCE = 0.25
 bound the testbench checks (docs/diagnosis.md, "Beyond the library") [-]."""
 
 
+REFIT_K_RATIO = 2.0
+"""Factor between the refined prediction's refit coefficient and the diagnosed ``k``
+beyond which the verdict says that the model's own error on the fit days follows the
+driver too (the 95 % interval of ``k`` is the heat flow's, narrower than a refit moves it
+on every testbench case: ram-air 0.0354 -> 0.0317, defrost 245 -> 174 W, powertrain
+7.03 -> 1.74 W/K) [-]."""
+
+
 ABSORBED_DROP = 0.005
 """Below this refined predicted drop the existing parameters already take the named term's
 heat on the fit days (the refit moves its coefficient to about zero), and the verdict says
@@ -1188,7 +1201,7 @@ def _how_predicted(d: Driver) -> str:
                 f"one-step linear {d.linear_drop:.0%}; on the testbench within "
                 f"{PREDICTION_TOLERANCE:.0%} of the drop a full refit realises)")
         if d.refit_confounded:
-            text += (f". That refit takes k to {d.k_refit:.4g} {d.k_unit}, outside its 95 % interval: "
+            text += (f". That refit takes k to {d.k_refit:.4g} {d.k_unit} ({d.k_refit / d.k:.0%} of it): "
                      f"on these days the model's own error follows {d.channel} too, and a refit splits "
                      f"the heat between the new term and the existing parameters; the unknown heat flow "
                      f"sizes the term, a refit of the effect file on these days will not")
