@@ -12,6 +12,7 @@ import pytest
 
 from thermid.errors import ConfigError, EffectError
 from thermid.ident.diagnose.explain import (
+    REFIT_K_RATIO,
     FeatureSpec,
     check_effect_file,
     effect_file_text,
@@ -20,6 +21,7 @@ from thermid.ident.diagnose.explain import (
     feature_values,
     path_controls,
     proposal_from_driver,
+    verdict_text,
     write_effect_file,
 )
 from thermid.sim.effects import get_effect
@@ -247,6 +249,26 @@ def test_verdict_against_the_library():
     ex2 = explain_heat_flow(_noise(t.size, 13), np.full(t.size, SIGMA_W ** 2), t, tair, ch, ctrl, day=day,
                             library_shares={"solar_glass": 0.8})
     assert ex2.answer is None and "The library's best, solar_glass, explains 80%." in ex2.verdict
+
+
+def test_verdict_says_when_the_refit_moves_k_far():
+    """The refined prediction's refit coefficient (``k_refit``) off the diagnosed ``k`` by
+    more than :data:`REFIT_K_RATIO` either way is reported as the model's own error
+    following the driver; closer, or not refined, it is not."""
+    t, tair, ch, day, ctrl = _synthetic(seed=11)
+    q = 5.0 * (ch["coolant_temp_degC"] - tair) + _noise(t.size, 12)
+    ex = explain_heat_flow(q, np.full(t.size, SIGMA_W ** 2), t, tair, ch, ctrl, day=day)
+    a = ex.answer
+    assert a is not None and np.isnan(a.k_refit) and not a.refit_confounded
+    a.drop_method, a.linear_drop, a.predicted_drop = "gauss_newton_8: refitted", 0.5, 0.2
+    for ratio, far in ((1.0, False), (1.9, False), (0.55, False), (2.1, True), (0.25, True)):
+        a.k_refit = ratio * a.k
+        text = verdict_text(ex)
+        assert a.refit_confounded == far == (not 1 / REFIT_K_RATIO <= ratio <= REFIT_K_RATIO), ratio
+        assert a.to_dict()["refit_confounded"] == far
+        said = f"That refit takes k to {a.k_refit:.4g} W/K ({ratio:.0%} of it)"
+        assert (said in text) == far, (ratio, text)
+        assert ("the model's own error follows coolant_temp_degC too" in text) == far
 
 
 def test_predicted_drop_uses_the_output_sensitivity():
