@@ -28,12 +28,14 @@ from thermid.testbench.hidden_effects import HIDDEN_EFFECTS
 
 POWERTRAIN_HALF_LEFT = (
     "not met: with the indoor thermal-mass day among the fit days the extension is accepted "
-    "(LR p 6e-12, held-out RMSE 0.426 -> 0.355 K; predicted drop 18.1 % of the squared error, "
-    "realised 19.6 %), but the refit takes the effect file's k from the diagnosis's 7.03 W/K "
-    "(95 % 6.02 .. 8.03, truth 6 W/K) to 1.62 W/K: the truth puts the firewall heat into its "
-    "front-lower air zone, which one of the five cabin sensors sees first, and the 3-node "
-    "model's lumped air node, capacities and shell conductance take part of it; 71 % of the "
-    "held-out error the effect causes is left (248 of 348 K^2) (docs/diagnosis.md)")
+    "(LR p 6e-12, held-out RMSE 0.426 -> 0.355 K; predicted drop 18.1 %, realised 19.6 %), but "
+    "the refit takes k from the diagnosis's 7.03 W/K (95 % 6.02 .. 8.03, truth 6) to 1.62 W/K "
+    "and leaves 71 % of the held-out error the effect causes (248 of 348 K^2). Not the lumped "
+    "air node: the base fit with k = 6 reproduces the effect's held-out signature (0.2 % left). "
+    "The 3-node model's own error on these cold-start drives has the coolant term's shape (with "
+    "nothing hidden the term refits to k = -4.0 W/K, SSE 133 -> 46 K^2), and the refit nets "
+    "the two; at k = 6 the held-out RMSE is 0.62 K and the extension would be rejected "
+    "(docs/diagnosis.md, 'What is not met'); the verdict now says the refit keeps 25 % of k")
 POWERTRAIN = pytest.param("powertrain_heat", marks=pytest.mark.xfail(strict=True, reason=POWERTRAIN_HALF_LEFT))
 OUT_OF_LIBRARY = ("powertrain_heat", "defrost_grid", "ram_air_leak")
 """The rich hidden effects, each driven by a different kind of logged signal."""
