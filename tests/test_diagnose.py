@@ -1,6 +1,7 @@
 """Diagnose-and-extend on simulator days with a hidden effect (thermid.ident.diagnose)."""
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -163,6 +164,16 @@ def test_verdict_statements():
     sc = {"a": _score("a", 0.001, 0.4), "b": _score("b", 0.002, 0.3)}
     best, st = verdict(["a", "b"], ["a"], ["a"], sc, [("a", "b", 0.95)])
     assert best is None and "a and b cannot be separated on these days" in st[-1]
+    # refined, a significant candidate still predicted one-step is one whose Gauss-Newton
+    # steps lowered nothing: not named; refined (or no refinement asked), it is
+    sc = {"a": _score("a", 0.001, 0.3), "b": _score("b", 0.5, 0.1)}
+    best, st = verdict(["a", "b"], ["a"], ["a"], sc, [], refined=True)
+    assert best is None and st[-1] == ("a: a Gauss-Newton refit with the existing parameters lowers "
+                                       "nothing, from the fit or from their priors (one-step "
+                                       "prediction 30 %); it is not named as the answer")
+    assert verdict(["a", "b"], ["a"], ["a"], sc, [])[0] == "a"
+    sc["a"] = replace(sc["a"], predicted_drop_method="gauss_newton_3")
+    assert verdict(["a", "b"], ["a"], ["a"], sc, [], refined=True)[0] == "a"
     sc = {"a": _score("a", 0.001, 0.4, beta=-2.0)}
     best, st = verdict(["a"], ["a"], ["a"], sc, [])
     assert best is None and st[-1] == ("a: the predicted parameter -2 has the wrong sign; it is not "

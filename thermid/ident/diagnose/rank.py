@@ -180,15 +180,15 @@ def diagnose(problems: Sequence, values, template, candidates: Sequence[Candidat
             row.update({f"xcorr_{k}": v for k, v in xc[n].items()})
             row["rank_c"] = rc.index(n) + 1
         rows.append(row)
-    best, st = verdict(ra, rb, rc, score, conf)
+    best, st = verdict(ra, rb, rc, score, conf, refined=refit_steps > 0)
     return Diagnosis(rows, ra, best, conf, st, float(sens.r @ sens.r),
                      {**extras, "sensitivities": sens, "score": score, "disturbance_fits": dist,
                       "refit_predictions": refits})
 
 
 def verdict(ra: Sequence[str], rb: Sequence[str], rc: Sequence[str],
-            score: Mapping[str, ScoreResult], confounded: Sequence[tuple[str, str, float]]
-            ) -> tuple[str | None, list[str]]:
+            score: Mapping[str, ScoreResult], confounded: Sequence[tuple[str, str, float]],
+            *, refined: bool = False) -> tuple[str | None, list[str]]:
     """The candidate all evidence points to (``None`` if none) and the statements saying
     why: significance (Holm), agreement of the views, confounding, practical size, sign.
 
@@ -198,6 +198,10 @@ def verdict(ra: Sequence[str], rb: Sequence[str], rc: Sequence[str],
     score : view (a) results by candidate
     confounded : ``(a, b, correlation)`` pairs whose projected sensitivities correlate
         above :data:`CONFOUND_CORR`
+    refined : the significant candidates' predictions were refined by Gauss-Newton steps
+        (:func:`~.score.refine_predictions`); one still ``"linear"`` then is one whose
+        steps lowered nothing from either start, and it is not named: a refit would not
+        realise its one-step prediction
     """
     st: list[str] = []
     top = {"a": ra[0] if ra else None, "b": rb[0] if rb else None, "c": rc[0] if rc else None}
@@ -230,6 +234,11 @@ def verdict(ra: Sequence[str], rb: Sequence[str], rc: Sequence[str],
         st.append(f"{top_a} is significant but small: it would remove "
                   f"{100 * score[top_a].predicted_share:.2g} % of the squared error (the "
                   "model misses little that these candidates describe)")
+    if best is not None and refined and score[best].predicted_drop_method == "linear":
+        st.append(f"{best}: a Gauss-Newton refit with the existing parameters lowers nothing, from "
+                  f"the fit or from their priors (one-step prediction "
+                  f"{100 * score[best].predicted_share:.0f} %); it is not named as the answer")
+        best = None
     if best is not None and not score[best].sign_ok:
         st.append(f"{best}: the predicted parameter {score[best].beta_hat:.3g} has the wrong sign; "
                   "it is not named as the answer")
