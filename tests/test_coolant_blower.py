@@ -103,3 +103,29 @@ def test_valve_lag_only_widens_the_accepted_gap(tau):
     wide = prescribed_inputs(day, inlet_tau_s=tau)["coolant_heat_draw_W"] > 0
     narrow = prescribed_inputs(day, inlet_tau_s=0.0)["coolant_heat_draw_W"] > 0
     assert np.all(wide | ~narrow)  # every sample open without the lag stays open
+
+
+def test_valve_opening_from_the_hotter_heater_loop_is_counted_from_its_first_samples():
+    # the electric-heater loop at 70 degC feeds the core until sample 40, then the valve
+    # opens to the 60 degC engine coolant: the 5 s inlet thermocouple takes ~8 s to come
+    # within the 2 K tolerance, and every second of it is open-valve draw (~3.4 kW on the
+    # demo's -10 degC drive, 27 kJ the coolant fit missed and made up with a lower
+    # k_heater_loss: 0.088 against the truth's 0.15)
+    n, t_open, tau = 120, 40, 5.0
+    t = np.arange(n, dtype=float)
+    cool = np.full(n, 60.0)
+    inlet_true = np.where(t < t_open, 70.0, cool)
+    noise = np.random.default_rng(0).normal(0.0, 0.1, n)  # the 0.01 degC probe's noise
+    day = pd.DataFrame({
+        "time_s": t, "ambient_temp_degC": np.full(n, -10.0), "coolant_temp_degC": cool,
+        "heater_core_inlet_temp_degC": sensor_lag(inlet_true, 1.0, tau) + noise,
+        "supply_air_temp_degC": np.full(n, 35.0), "cabin_air_temp_degC": np.full(n, 20.0),
+        "blower_pct": np.full(n, 60.0), "engine_speed_rpm": np.full(n, 3000.0),
+        "fuel_rate_kg_s": np.full(n, 4e-3), "vehicle_speed_m_s": np.full(n, 10.0),
+    })
+    open_ = prescribed_inputs(day, inlet_tau_s=tau)["coolant_heat_draw_W"] > 0
+    assert not open_[:t_open].any()  # the loop 10 K above the coolant: closed
+    assert open_[t_open + 2:].all()  # the de-lagged reading meets the coolant at once
+    # the probe's reading alone (no de-lagging) reaches the coolant only after ~8 s
+    raw = np.abs(day["heater_core_inlet_temp_degC"].to_numpy() - cool) < 2.0
+    assert not raw[t_open:t_open + 7].any()

@@ -100,3 +100,20 @@ def test_heater_energy_on_testbench(fitted):
     assert rules["P1_degC"] == pytest.approx(65.0, abs=0.6)
     assert rules["P3_degC"] == pytest.approx(49.0, abs=0.6)
     assert f"{VEHICLE}: worst {err:+.2f} %" in text
+
+
+
+def test_heater_loss_interval_holds_the_testbench_truth(fitted):
+    # issue 16: the loss reduction with the heater on rests on the cold drive's heater-on
+    # seconds; the valve opening from the hotter heater loop, missed for ~8 s while the
+    # inlet probe settled, had pulled it to 0.09-0.10 on the demo fleet (truth 0.15). A
+    # ratio, it does not take the scale of the default blower curve this lake (no
+    # flow-bench day) gives the draw, which moves alpha, the table and C_cool together
+    from thermid.cli.chapter5 import _truth
+
+    d, _ = fitted["coolant"]
+    truth = _truth(VEHICLE, 0).parameters["k_heater_loss"].value
+    k = {p["name"]: p for p in d["vehicles"][VEHICLE]["parameters"]}["k_heater_loss"]
+    lo, hi = k["ci95"]
+    assert lo <= truth <= hi, (k["value"], (lo, hi), truth)
+    assert abs(k["value"] - truth) < 0.03, (k["value"], truth)

@@ -313,3 +313,53 @@ def test_full_blower_day_ingests(tmp_path):
     summary = _ingest(tmp_path, [(cold, cold.truth)])
     # the DBC value at full blower is 255 * 0.392157 = 100.000035 %: the schema allows it
     assert not summary.rejected, json.dumps([r.to_dict() for r in summary.rejected])
+
+
+def test_truth_fuel_rate_is_the_mean_over_each_second(monkeypatch):
+    # the truth engine stops on its 0.5 s sub-steps; the logged rate must carry the fuel
+    # of each second, not the sample at its start held over it
+    import thermid.testbench.scenarios as scen
+    from thermid.sim.geometry import GASOLINE_LHV_J_KG
+    from thermid.testbench.truth import simulate_truth
+
+    seen = {}
+
+    def spy(model, inputs, **kw):
+        seen.update(model=model, inputs=inputs, kw=kw)
+        return simulate_truth(model, inputs, **kw)
+
+    monkeypatch.setattr(scen, "simulate_truth", spy)
+    day = scen.cold_mtudc(duration_s=1500)
+    frame, summary = simulate_truth(seen["model"], seen["inputs"], **seen["kw"])
+    held = seen["model"].simulate(seen["inputs"], dt_s=1.0, n_sub=2, initial=seen["kw"]["initial"])
+    ref = held.frame()
+    # every state and power at the whole seconds is the 1 s, 2-sub-step run's
+    for c in ref.columns.drop("fuel_rate_kg_s"):
+        np.testing.assert_allclose(frame[c], ref[c], rtol=0, atol=1e-9, err_msg=c)
+    # and so are the trip summaries, the comfort window's included (it opened at
+    # 2 t_warmup with 2 sub-steps before the kernel took t_warmup per sample)
+    assert summary == pytest.approx(held.summary_dict(), rel=1e-12, abs=1e-12)
+    fuel_J = float(frame["fuel_rate_kg_s"].sum()) * GASOLINE_LHV_J_KG
+    held_J = float(ref["fuel_rate_kg_s"].sum()) * GASOLINE_LHV_J_KG
+    assert fuel_J == pytest.approx(summary["fuel_energy_J"], rel=1e-12)
+    assert held.summary_dict()["engine_on_events"] >= 1
+    assert held_J > summary["fuel_energy_J"] * (1 + 1e-4)  # the held sample over-counts a stop
+    np.testing.assert_allclose(day.truth["fuel_rate_kg_s"], frame["fuel_rate_kg_s"], rtol=0, atol=0)
+
+
+def test_comfort_window_opens_at_the_warm_up_time_whatever_the_sub_steps():
+    from thermid.sim.model import VehicleModel
+
+    n = 1200
+    u = {"ambient_temp_degC": np.full(n, -5.0), "vehicle_speed_m_s": np.full(n, 10.0),
+         "vehicle_on": np.ones(n), "setpoint_degC": np.full(n, 22.0)}
+    model = VehicleModel(control="integrated")
+    mins = []
+    for n_sub in (1, 2, 4):
+        res = model.simulate(u, dt_s=1.0, n_sub=n_sub, t_warmup_s=600.0)
+        cabin = res.frame()["cabin_air_temp_degC"].to_numpy()
+        mins.append((res.summary_dict()["cabin_min_after_warmup_degC"], cabin[600:].min()))
+    for got, rec in mins:
+        # the summary sees the sub-steps too, so its minimum is at most the recorded one,
+        # and within the cabin's change over one second of it
+        assert rec - 0.05 <= got <= rec + 1e-12, mins

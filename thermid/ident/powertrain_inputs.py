@@ -25,7 +25,13 @@ still sit at ambient). The inlet thermocouple reads through a first-order lag
 to the coolant temperature through the same lag: during an engine burst the coolant warms
 ~0.8 K/s, and the unlagged gap of rate x lag (3-4 K) rejected 15-20 s of open-valve draw
 per burst (~40 kJ, ~0.35 K of coolant temperature the model then kept after the restart,
-issue 17). ``r`` is the recirculated
+issue 17). The valve opening itself is the mirror case: the probe comes down from the
+hotter electric-heater loop (70 degC against 60 degC on the demo's -10 degC drive) and
+took ~8 s to come within the tolerance, so the gap also takes the de-lagged reading
+``T + tau dT/dt`` (:func:`~thermid.ident.sensor_lag.delag`, slope of a 5 s moving mean,
+:data:`INLET_DELAG_HALF_WINDOW_S`): the probe's input, which meets the coolant from the
+first or second sample after the valve opens. The ~27 kJ of draw those 8 s carry had been
+made up by a lower ``k_heater_loss`` (0.088 against the truth's 0.15, issue 16). ``r`` is the recirculated
 fraction (``recirc_frac``, 0.5) and ``rho`` the inlet air density (ideal gas, as the model).
 While the valve is open the electric heater power also goes into the shared loop:
 ``heater_to_coolant_W = heater_power_W`` (else 0).
@@ -37,7 +43,7 @@ import numpy as np
 import pandas as pd
 
 from thermid.errors import ConfigError
-from thermid.ident.sensor_lag import sensor_lag
+from thermid.ident.sensor_lag import delag, sensor_lag
 from thermid.sim.blower import BlowerCurve, blower_pct_to_setting, default_blower_curve
 from thermid.sim.geometry import CP_AIR_J_KG_K
 
@@ -48,6 +54,11 @@ HEATER_ON_W = 50.0
 INLET_TAU_S = 5.0
 """Time constant of the heater-core inlet thermocouple [s] (the project's CAN
 thermocouples, as the catalyst's)."""
+INLET_DELAG_HALF_WINDOW_S = 2.0
+"""Half-width of the moving mean whose slope de-lags the inlet probe for the valve test
+[s]: the exact inverse amplifies the probe's ~0.1-0.2 K noise ~5x, past the 2 K tolerance
+within the 11-sample look-ahead on one demo drive in three; +-2 s keeps the settling seen
+from the first or second sample on every cold drive of both fleets."""
 
 
 def _col(day: pd.DataFrame, name: str, default: float | None = None) -> np.ndarray:
@@ -91,7 +102,8 @@ def prescribed_inputs(
         now and over the next ``valve_window_s`` samples
     valve_window_s : look-ahead of that test [samples of the 1 Hz grid]
     inlet_tau_s : time constant of the heater-core inlet probe [s]; the valve test also
-        accepts the coolant temperature passed through the same lag (0 = none)
+        accepts the coolant temperature passed through the same lag and the probe reading
+        de-lagged by it (0 = none)
 
     Returns
     -------
@@ -127,10 +139,13 @@ def prescribed_inputs(
         t_hc = _col(day, "heater_core_inlet_temp_degC")
         t = day_time_s(day)
         dt = float(np.median(np.diff(t))) if n > 1 else 1.0
-        # the nearer of the coolant reading and its lagged copy: an unlagged inlet
-        # channel (a simulator day) matches the first, a thermocouple the second
+        # the nearest of three: an unlagged inlet channel (a simulator day) matches the
+        # coolant reading, a thermocouple its lagged copy while the coolant ramps, and the
+        # de-lagged thermocouple the coolant while the probe settles after the valve opens
         lagged = sensor_lag(t_cool, dt, inlet_tau_s)
-        gap = np.nan_to_num(np.minimum(np.abs(t_hc - t_cool), np.abs(t_hc - lagged)), nan=np.inf)
+        unlagged = delag(t_hc, inlet_tau_s, dt, half_window_s=INLET_DELAG_HALF_WINDOW_S)
+        gap = np.nan_to_num(np.fmin.reduce([np.abs(t_hc - t_cool), np.abs(t_hc - lagged),
+                                            np.abs(unlagged - t_cool)]), nan=np.inf)
         # forward-looking max: both at ambient after a cold soak is not an open valve
         ahead = pd.Series(gap[::-1]).rolling(valve_window_s + 1, min_periods=1).max()
         valve = ahead.to_numpy()[::-1] < valve_tol_K
@@ -168,4 +183,4 @@ def engine_segments(engine_on: np.ndarray, value: int, min_len: int) -> list[tup
     return out
 
 
-__all__ = ["ENGINE_ON_RPM", "HEATER_ON_W", "INLET_TAU_S", "day_time_s", "engine_segments", "prescribed_inputs"]
+__all__ = ["ENGINE_ON_RPM", "HEATER_ON_W", "INLET_DELAG_HALF_WINDOW_S", "INLET_TAU_S", "day_time_s", "engine_segments", "prescribed_inputs"]

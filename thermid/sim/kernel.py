@@ -1607,6 +1607,10 @@ def run_batch(S, M, P, U, F, dt, n_sub, integrated, fan_grid, flow_off, flow_on,
     n_threads = numba.get_num_threads() if B > 1 else 1  # (the call takes ~0.2 ms: not for one member)
     order, bounds = _sharing_units(S, M, P, Y, trip, n_threads)
     h = float(dt) / int(n_sub)
+    # the kernels compare k * h (k the sample, h the sub-step) with the warm-up time, so
+    # they take it in units of h per sample: t_warm / n_sub (with n_sub = 2 the comfort
+    # window opened at 2 t_warm before)
+    t_warm = float(t_warm) / int(n_sub)
     if U.shape[0] == 1:
         X = input_terms(U[0])[None]
     else:

@@ -534,7 +534,7 @@ class VehicleModel:
                 for e in py_heat:
                     for node, q in e.heat_flows(pvals, temps, u).items():
                         QX[:, col[node]] += q if q.shape == (B,) else np.broadcast_to(q, (B,))
-                K.integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm, Y)
+                K.integrate_step(k, h, integrated, S, M, P, U, X, D, F, QX, t_warm / n_sub, Y)  # k h vs t_warm, as run_batch
         Y[:, SUMMARY_NAMES.index("final_soc_frac")] = S[:, SIDX["soc_frac"]]
         Y[:, SUMMARY_NAMES.index("final_coolant_degC")] = S[:, SIDX["coolant_temp_degC"]]
 

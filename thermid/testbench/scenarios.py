@@ -75,6 +75,7 @@ from thermid.testbench.truth import (
     CabinNonUniformity,
     FleetVehicle,
     check_finite,
+    simulate_truth,
     summarise_series,
     truth_table,
 )
@@ -285,8 +286,7 @@ def _run(
     n = len(inputs["ambient_temp_degC"])
     sim_in = {k: np.asarray(v, float) for k, v in inputs.items()
               if k not in ("ghi_W_m2", "albedo", "sun_elevation_deg")}
-    res = model.simulate(sim_in, dt_s=1.0, n_sub=TRUTH_N_SUB, initial=dict(initial))
-    sim = res.frame()
+    sim, summary = simulate_truth(model, sim_in, initial=initial)
     inp = pd.DataFrame({k: np.broadcast_to(np.asarray(v, float), (n,)) for k, v in inputs.items()})
     truth = truth_table(
         sim, inp, start_utc=start, model=model, bus_profile=bus_profile, vent_mode=vent_mode,
@@ -314,7 +314,7 @@ def _run(
         "initial": {k: float(v) for k, v in initial.items()},
         "duration_s": float(n),
         "bus_profile": bus_profile,
-        "summary": res.summary_dict(),
+        "summary": summary,
         "cabin_mean_minus_model_degC": float(np.mean(truth[pos_cols].mean(axis=1)
                                                      - truth["truth_cabin_air_temp_degC"])),
         "series_60s": summarise_series(truth, [

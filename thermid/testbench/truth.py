@@ -45,6 +45,7 @@ __all__ = [
     "cabin_position_temperatures",
     "can_side_quantities",
     "truth_table",
+    "simulate_truth",
     "BUS_PROFILES",
     "summarise_series",
     "check_finite",
@@ -58,6 +59,17 @@ POSITIONS: tuple[str, ...] = tuple(POSITION_COLUMNS)
 
 TRUTH_N_SUB = 2
 """Euler sub-steps per 1 s sample of the truth simulation (step 0.5 s)."""
+
+INTERVAL_MEAN_CHANNELS: tuple[str, ...] = ("fuel_rate_kg_s",)
+"""Truth outputs logged as their mean over the 1 s sample that they open, not as the
+instantaneous value at its start: an engine controller's fuel-rate signal is the fuel
+injected over its broadcast period. The truth engine starts and stops on its 0.5 s
+sub-steps, so the instantaneous sample held over the second counts 0 or 0.5 s of fuel
+too much at every stop, +0.15 % of the fuel energy on the -10 degC MTUDC, and that bias
+went into the coolant fit's alpha and loss table (-0.4 % on noise-free data). The
+sample's mean, held over its second as the fit holds every input, carries the truth's
+fuel energy exactly. Power and state channels stay instantaneous samples, as their
+CAN signals are."""
 
 FLEET_SPREAD: Mapping[str, float] = MappingProxyType({
     "C_i": 0.05, "C_m": 0.05, "C_w": 0.05, "C_cool": 0.05, "C_hl": 0.05, "C_cat": 0.05,
@@ -346,6 +358,45 @@ BUS_PROFILES: Mapping[str, tuple[str, ...]] = MappingProxyType({
 awake; the body controller still publishes outside air, its bulk cabin estimate and
 the sun sensor (1 s messages), powertrain and HVAC modules are silent. This keeps a
 24 h soak day to ~260 000 frames. ``none``: no CAN log (flow bench)."""
+
+
+def simulate_truth(
+    model: VehicleModel,
+    inputs: Mapping[str, np.ndarray],
+    *,
+    initial: Mapping[str, float],
+    n_sub: int = TRUTH_N_SUB,
+) -> tuple[pd.DataFrame, dict[str, float]]:
+    """Simulate the truth vehicle on 1 Hz inputs and sample it as the loggers do.
+
+    The simulation outputs every Euler sub-step (``1 / n_sub`` s, the inputs held over
+    their second as in a 1 s, ``n_sub``-step run, which it equals at every whole second);
+    states and powers are taken at the whole seconds, :data:`INTERVAL_MEAN_CHANNELS` as
+    their mean over the second.
+
+    Parameters
+    ----------
+    model : the truth model
+    inputs : input channels, one row per second (arrays of one length, or scalars)
+    initial : initial states by name
+    n_sub : Euler sub-steps per second
+
+    Returns
+    -------
+    (frame, summary): :meth:`SimResult.frame` at 1 Hz (``time_s`` 0, 1, ...) and the
+    trip summaries (energies integrated over the sub-steps).
+    """
+    if n_sub < 1:
+        raise ConfigError(f"n_sub must be >= 1, got {n_sub}")
+    fine = {k: (np.repeat(np.asarray(v, float), n_sub, axis=0) if np.ndim(v) > 0 else v)
+            for k, v in inputs.items()}
+    res = model.simulate(fine, dt_s=1.0 / n_sub, n_sub=1, initial=dict(initial))
+    full = res.frame()
+    frame = full.iloc[::n_sub].reset_index(drop=True)
+    frame["time_s"] = np.arange(len(frame), dtype=float)
+    for c in INTERVAL_MEAN_CHANNELS:
+        frame[c] = full[c].to_numpy(float).reshape(-1, n_sub).mean(axis=1)
+    return frame, res.summary_dict()
 
 
 def truth_table(
