@@ -257,6 +257,19 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
         assert lo <= hi and row["promise_n_draws"] == 4 and len(row["baseline_engine_on_events_draws"]) == 4
         assert row["within_fit_uncertainty"] is (lo <= row["delivered_saving_percent"] <= hi)
         assert row["promise_drawn_fits"] == ["coolant.json V07"]
+        # robust by default: the expected saving is promised, the point optimum's beside it
+        assert row["recommendation"] == "expected"
+        assert row["promised_saving_percent"] == row["expected_saving_percent"]
+        assert {"point_P1_degC", "expected_point_saving_percent", "expected_feasible_fraction"} <= set(row)
+    assert set(v["robust"]) == {"§5.1.1 integrated", "§5.2.1 integrated", "§5.2.1 Case B coordinated"}
+    assert "promised expected " in flat
+    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "4", "--point",
+                         "--out", str(tmp_path / "point.json")])
+    assert r.exit_code == 0, r.output
+    pt = json.loads((tmp_path / "point.json").read_text())
+    assert all(row["recommendation"] == "point" for row in pt["promised_vs_delivered"]) and "robust" not in pt["vehicles"][0]
+    assert pt["promised_vs_delivered"][0]["promised_saving_percent"] == pytest.approx(
+        pt["vehicles"][0]["integrated"]["result"]["total_saving_percent"], abs=1e-12)
     assert mc["n"] == 4 and len(mc["draws"]["draw"]) == 4 and mc["thesis"]["integrated_mean_total_saving_percent"] == 3.0
     inp = ReportInputs(results=tmp_path, lake=tmp_path, extra={rc5.OPTIMIZE_JSON: opt, rc5.MONTECARLO_JSON: mc})
     sec = rc5.section(inp)
@@ -524,3 +537,61 @@ def test_report_says_whether_a_flagged_gap_is_within_the_fit_uncertainty(tmp_pat
         "ok: the gap 0.0 pp <= 2 pp; no fit covariance recorded, so the promise has no band")
     assert sec["promise_fits"] == [{"vehicle": "V01", "n": 32, "seed": 0, "drawn": "cabin.json, coolant.json V01",
                                     "held": "heater.json V01: P1_degC (no covariance)"}]
+
+
+# ----------------------------------------------------------------------------- robust recommendation
+def test_robust_recommendation_maximises_the_expected_saving():
+    from thermid.sim.calibration import (
+        FitUncertainty,
+        fresh_seed,
+        optimise_grid_robust,
+        promise_band,
+    )
+
+    truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
+    fit = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+    cond = TripConditions()
+    point = optimise_grid(cond, model=fit, n=4)
+    # no uncertainty: every draw is the estimate, the robust choice is the point optimum
+    zero = FitUncertainty((_coolant_family(fit, 0.0, 0.0),))
+    r0 = optimise_grid_robust(cond, model=fit, uncertainty=zero, n=4, n_draws=4)
+    assert r0.best_P == point.best_P and r0.method == "grid_robust"
+    assert r0.expected.saving_percent == pytest.approx(point.total_saving_percent, abs=1e-9)
+    assert r0.promised_saving_percent == r0.expected.saving_percent and r0.expected.feasible_fraction == 1.0
+    # a wide one: the choice has the largest mean saving over its draws among the sets kept
+    # comfortable on 95 % of them, the point optimum's included
+    wide = FitUncertainty((_coolant_family(fit, 0.2, 0.05, rho=0.5),))
+    r = optimise_grid_robust(cond, model=fit, uncertainty=wide, n=4, n_draws=12, seed=3)
+    tab = r.grid
+    kept = tab[tab["feasible_fraction"] >= 0.95]
+    assert r.expected.selection_saving_percent == pytest.approx(kept["expected_saving_percent"].max(), abs=1e-12)
+    i = tab.index[(tab[list(r.best_P)] == pd.Series(r.best_P)).all(axis=1)][0]
+    assert tab.loc[i, "expected_saving_percent"] == pytest.approx(r.expected.selection_saving_percent, abs=1e-12)
+    # the promise is measured on fresh draws, the choosing ones' best mean being biased up
+    fresh = promise_band(r, cond, fit, wide, n_draws=12, seed=fresh_seed(3))
+    assert r.expected.saving_percent == pytest.approx(np.mean(fresh.promised_percent), abs=1e-12)
+    pb = promise_band(point, cond, fit, wide, n_draws=12, seed=fresh_seed(3))
+    assert r.expected.point_expected_saving_percent == pytest.approx(np.mean(pb.promised_percent), abs=1e-12)
+    assert r.expected.point_P == point.best_P and fresh_seed(3) != 3
+    # the promise's check promises the expected saving
+    chk = promised_vs_delivered(r, cond, truth, case="robust")
+    assert chk.recommendation == "expected" and chk.promised_saving_percent == r.expected.saving_percent
+    assert chk.as_dict()["expected"]["point_P"] == point.best_P
+    again = optimise_grid_robust(cond, model=fit, uncertainty=wide, n=4, n_draws=12, seed=3)
+    assert json.dumps(again.as_dict(), sort_keys=True) == json.dumps(r.as_dict(), sort_keys=True)
+    with pytest.raises(ConfigError, match="a robust recommendation needs fits with a covariance"):
+        optimise_grid_robust(cond, model=fit, uncertainty=FitUncertainty(), n=4)
+    with pytest.raises(ConfigError, match="n_draws >= 2"):
+        optimise_grid_robust(cond, model=fit, uncertainty=wide, n=4, n_draws=1)
+
+
+def test_report_notes_the_point_optimum_under_a_robust_promise():
+    from thermid.reports import chapter5 as rc5
+
+    assert rc5._point_note(_promise_row()) == ""
+    row = _promise_row(recommendation="expected", point_P1_degC=60.0, point_P2_degC=55.0, point_P3_degC=41.1,
+                       expected_point_saving_percent=14.26)
+    row.update(recommended_P1_degC=60.0, recommended_P2_degC=55.0, recommended_P3_degC=41.1)
+    assert rc5._point_note(row) == "expected over the draws; the point optimum (the same thresholds) promised 14.3"
+    row.update(recommended_P2_degC=57.2)
+    assert rc5._point_note(row) == "expected over the draws; the point optimum (60.0/55.0/41.1 °C) promised 14.3"

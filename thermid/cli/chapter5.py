@@ -60,10 +60,15 @@ def _promise_line(row: dict) -> str:
                 f"delivered {row['delivered_saving_percent']:.1f} % (gap {row['gap_pp']:+.1f} pp){flag}")
     ev = row["baseline_engine_on_events_draws"]
     inside = "inside" if row["within_fit_uncertainty"] else "outside"
+    kind = "expected " if row.get("recommendation") == "expected" else ""
+    point = ("" if not kind else f"; the point optimum {row['point_P1_degC']:.1f}/{row['point_P2_degC']:.1f}/"
+             f"{row['point_P3_degC']:.1f} degC promised {row['expected_point_saving_percent']:.1f} %, expected "
+             f"{row['expected_point_expected_saving_percent']:.1f} %")
     chance = row["promise_driver_chance_correlation"]
     drivers = ", ".join([d["name"] for d in row["promise_drivers"] if d["quadratic_correlation"] > chance][:2])
-    return (f"  {row['vehicle']} {row['case']}: promised {row['promised_saving_percent']:.1f} % "
-            f"(95 % band {band[0]:.1f} .. {band[1]:.1f} % over {row['promise_n_draws']} fit draws; baseline "
+    return (f"  {row['vehicle']} {row['case']}: promised {kind}{row['promised_saving_percent']:.1f} % "
+            f"at {row['recommended_P1_degC']:.1f}/{row['recommended_P2_degC']:.1f}/{row['recommended_P3_degC']:.1f}"
+            f" degC{point} (95 % band {band[0]:.1f} .. {band[1]:.1f} % over {row['promise_n_draws']} fit draws; baseline "
             f"engine-on events {min(ev)}..{max(ev)}; moved most by: {drivers or 'none beyond chance'}), delivered "
             f"{row['delivered_saving_percent']:.1f} % ({inside} the band; gap {row['gap_pp']:+.1f} pp){flag}")
 
@@ -96,6 +101,9 @@ def register(app: typer.Typer) -> None:
         promise_draws: int = typer.Option(32, "--promise-draws", help="parameter sets drawn from the fits' "
                                           "covariances for the promise's 95 % band (0: no band)"),
         promise_seed: int = typer.Option(0, "--promise-seed", help="seed of those draws (SeedSequence)"),
+        robust: bool = typer.Option(True, "--robust/--point", help="recommend the thresholds of the largest "
+                                    "expected saving over those draws (kept comfortable on 95 % of them) "
+                                    "and promise that, or the fitted model's own optimum and its saving"),
         out: Path = typer.Option(Path("results/chapter5/optimize.json"), help="output JSON"),
     ) -> None:
         """§5.1 P1/P2/P3 optimum (Table 5.2), the §5.2 keep-warm example (Table 5.3, Fig. 5.6) and
@@ -113,10 +121,11 @@ def register(app: typer.Typer) -> None:
             raise typer.BadParameter(f"--promise-draws must be >= 0, got {promise_draws}")
         docs = []
         for vid, model, src, tm in _models(fits, vehicle or None, truth, fleet_seed, vehicles_dir):
-            unc = _uncertainty(fits, vid, vehicles_dir) if tm is not None else None
+            unc = _uncertainty(fits, vid, vehicles_dir) if tm is not None or robust else None
             d = optimize_document(model, vehicle=vid, model_source=src, truth_model=tm, cond_integrated=c51,
                                   cond_coordinated=c52, optimiser=optimiser, grid_n=grid_n, seed=seed,
-                                  uncertainty=unc, promise_draws=promise_draws, promise_seed=promise_seed)
+                                  uncertainty=unc, promise_draws=promise_draws, promise_seed=promise_seed,
+                                  robust=robust)
             docs.append(d)
             r = d["integrated"]["result"]
             console.print(

@@ -232,6 +232,18 @@ def _event_counts(events: Any) -> str:
     return ", ".join(f"{v} ×{c}" for v, c in zip(vals.tolist(), counts.tolist(), strict=True))
 
 
+def _point_note(row: Mapping[str, Any]) -> str:
+    """Under a robust recommendation's expected promise: the point optimum and its own
+    promise ("" for a point recommendation)."""
+    if row.get("recommendation") != "expected":
+        return ""
+    same = all(abs(row[f"point_P{i}_degC"] - row[f"recommended_P{i}_degC"]) < 1e-9 for i in (1, 2, 3))
+    where = "the same thresholds" if same else (f"{row['point_P1_degC']:.1f}/{row['point_P2_degC']:.1f}/"
+                                                f"{row['point_P3_degC']:.1f} °C")
+    return (f"expected over the draws; the point optimum ({where}) promised "
+            f"{row['expected_point_saving_percent']:.1f}")
+
+
 def _promise_fits(rows: Any) -> list[dict]:
     """Per vehicle: the fits drawn for the promise's band and the fitted values held."""
     seen: dict[str, dict] = {}
@@ -286,6 +298,7 @@ def section(inp: ReportInputs) -> dict[str, Any]:
                 "vehicle": r["vehicle"], "case": r["case"],
                 "P": f"{r['recommended_P1_degC']:.1f}/{r['recommended_P2_degC']:.1f}/{r['recommended_P3_degC']:.1f}",
                 "promised": _f(r["promised_saving_percent"], ".1f"), "delivered": _f(r["delivered_saving_percent"], ".1f"),
+                "promise_note": _point_note(r),
                 "gap": _f(r["gap_pp"], "+.1f"), "flagged": bool(r["flagged"]),
                 "band": f"{band[0]:.1f} .. {band[1]:.1f}" if band else "n/a",
                 "within": r.get("within_fit_uncertainty"),

@@ -135,6 +135,14 @@ class CalibrationResult:
     n_evaluated: int
     grid: pd.DataFrame = field(default_factory=pd.DataFrame)
     comfort_degC: tuple[float, float] = ASHRAE55_DEGC
+    expected: ExpectedSaving | None = None
+
+    @property
+    def promised_saving_percent(self) -> float:
+        """The saving this recommendation promises [%]: the expected one over the fits'
+        uncertainty for a robust choice (:func:`optimise_grid_robust`), else the point
+        model's :attr:`total_saving_percent`."""
+        return self.expected.saving_percent if self.expected is not None else self.total_saving_percent
 
     @property
     def hvac_saving_percent(self) -> float:
@@ -157,12 +165,48 @@ class CalibrationResult:
 
     def as_dict(self) -> dict:
         """JSON-ready summary (the grid as columns of lists)."""
-        return {
+        d = {
             "method": self.method, "best_P_degC": dict(self.best_P), "feasible": self.feasible,
             "n_evaluated": self.n_evaluated, "comfort_degC": list(self.comfort_degC),
             "best": self.best.as_dict(), "baseline": self.baseline.as_dict(),
             "hvac_saving_percent": self.hvac_saving_percent, "total_saving_percent": self.total_saving_percent,
         }
+        if self.expected is not None:
+            d["expected"] = self.expected.as_dict()
+        return d
+
+
+@dataclass(frozen=True)
+class ExpectedSaving:
+    """A recommendation chosen for the saving it is expected to make over the fits' own
+    uncertainty (:func:`optimise_grid_robust`).
+
+    Attributes
+    ----------
+    saving_percent : the recommendation's mean saving over ``n_draws`` parameter sets drawn
+        afresh (not those that chose it, whose best mean is biased upwards by the choice) [%]
+    selection_saving_percent : its mean saving over the draws that chose it [%]
+    feasible_fraction : share of the choosing draws on which it keeps the comfort band [-]
+    min_feasible_fraction : the share a set needed to be chosen [-]
+    point_P : the point model's own optimum (:func:`optimise_grid`) [degC]
+    point_saving_percent : the saving the point model promises for ``point_P`` [%]
+    point_expected_saving_percent : ``point_P``'s mean saving over the fresh draws [%]
+    n_draws, seed : the draws (selection: ``draw_parameter_sets(seed)``, fresh: its
+        :func:`fresh_seed`)
+    """
+
+    saving_percent: float
+    selection_saving_percent: float
+    feasible_fraction: float
+    min_feasible_fraction: float
+    point_P: dict[str, float]
+    point_saving_percent: float
+    point_expected_saving_percent: float
+    n_draws: int
+    seed: int
+
+    def as_dict(self) -> dict:
+        return {**self.__dict__, "point_P": dict(self.point_P)}
 
 
 def _summaries(model: VehicleModel, cond: TripConditions, params: Mapping[str, np.ndarray],
@@ -234,6 +278,113 @@ def optimise_grid(
     tab["cabin_max_degC"] = yy[:, YIDX["cabin_max_after_warmup_degC"]]
     tab["feasible"] = ok
     return CalibrationResult("grid", best_P, best, base, best_i >= 0, int(y.shape[0]), tab, tuple(comfort_degC))
+
+
+ROBUST_FEASIBLE_FRACTION = 0.95
+"""Share of the drawn parameter sets on which a robust recommendation must keep the
+comfort band [-]."""
+
+
+def fresh_seed(seed: int) -> int:
+    """The seed of the draws that measure a robust choice, independent of ``seed``'s that
+    made it (``SeedSequence([seed, 1])``)."""
+    return int(np.random.SeedSequence([int(seed), 1]).generate_state(1)[0])
+
+
+def optimise_grid_robust(
+    cond: TripConditions | None = None,
+    *,
+    model: VehicleModel,
+    uncertainty: FitUncertainty,
+    n: int = 10,
+    domain: Mapping[str, tuple[float, float]] = INTEGRATED_DOMAIN,
+    n_draws: int = 32,
+    seed: int = 0,
+    min_feasible_fraction: float = ROBUST_FEASIBLE_FRACTION,
+    baseline: Mapping[str, float] = BASELINE_P,
+    comfort_degC: tuple[float, float] = ASHRAE55_DEGC,
+    t_warmup_s: float = 900.0,
+) -> CalibrationResult:
+    """The grid search of :func:`optimise_grid` on the fits' uncertainty: every grid set and
+    the baseline on ``n_draws`` parameter sets drawn from the fits' covariances
+    (:func:`draw_parameter_sets`), and the set of the largest *mean* saving among those that
+    keep the comfort band on at least ``min_feasible_fraction`` of the draws wins.
+
+    The point optimum exploits the fitted values: where the saving steps with the
+    parameters (an engine start more or less), a set on the edge of a step promises the
+    step's good side, which the car delivers only if the fit is right to within that
+    edge. The expected saving weighs the step by how likely the fit's own uncertainty puts
+    the car on either side. The chosen set is then measured on as many fresh draws
+    (:func:`fresh_seed`): its :class:`ExpectedSaving` is the promise. ``best`` holds the
+    point model's energies for the chosen set (tables and series read as for the grid).
+
+    Parameters
+    ----------
+    model : the fitted model (the draws replace its parameters of each family)
+    uncertainty : the fits' covariances (:func:`thermid.ident.vehicle_model.fitted_uncertainty`)
+    n_draws : parameter sets drawn [-]
+    seed : seed of the choosing draws [-]
+    min_feasible_fraction : share of draws a set must keep the comfort band on [-]
+    cond, n, domain, baseline, comfort_degC, t_warmup_s : as :func:`optimise_grid`
+
+    Raises
+    ------
+    ConfigError
+        ``uncertainty`` has no family (nothing to draw: use :func:`optimise_grid`),
+        ``n_draws < 2`` or ``min_feasible_fraction`` outside (0, 1].
+    """
+    if not uncertainty.families:
+        raise ConfigError("a robust recommendation needs fits with a covariance: none was given "
+                          "(optimise_grid gives the point optimum)")
+    if n_draws < 2:
+        raise ConfigError(f"a robust recommendation needs n_draws >= 2, got {n_draws}")
+    if not 0.0 < min_feasible_fraction <= 1.0:
+        raise ConfigError(f"min_feasible_fraction must lie in (0, 1], got {min_feasible_fraction}")
+    cond = cond or TripConditions()
+    point = optimise_grid(cond, model=model, n=n, domain=domain, baseline=baseline, comfort_degC=comfort_degC,
+                          t_warmup_s=t_warmup_s)
+    g = grid_params(n, domain)
+    G = len(g["P1_degC"])
+    draws = draw_parameter_sets(uncertainty, n_draws, seed)
+    _check_batched(draws)
+    P = {k: np.tile(np.concatenate([[float(baseline[k])], g[k]]), n_draws) for k in P_NAMES}
+    y = _summaries(model, cond, {**P, **{k: np.repeat(v, G + 1) for k, v in draws.items()}},
+                   t_warmup_s).reshape(n_draws, G + 1, -1)
+    e = total_vehicle_energy_J(y)
+    saving = 100.0 * (e[:, :1] - e[:, 1:]) / e[:, :1]
+    ok = feasible(y[:, 1:], g["P1_degC"][None], g["P2_degC"][None], g["P3_degC"][None], comfort_degC)
+    frac = ok.mean(axis=0)
+    mean = saving.mean(axis=0)
+    score = np.where(frac >= min_feasible_fraction - 1e-12, mean, -np.inf)
+    i = int(np.argmax(score))
+    if not np.isfinite(score[i]):
+        return point
+    best_P = {k: float(g[k][i]) for k in P_NAMES}
+    fs = fresh_seed(seed)
+    fresh = {"chosen": best_P, "point": point.best_P}
+    measured = {}
+    for key, sets in fresh.items():
+        b = promise_band(CalibrationResult("grid", sets, point.best, point.baseline, True, 0),
+                         cond, model, uncertainty, n_draws=n_draws, seed=fs, baseline=baseline,
+                         comfort_degC=comfort_degC, t_warmup_s=t_warmup_s)
+        measured[key] = float(np.mean(b.promised_percent))
+    grid = point.grid
+    tab = grid.copy()
+    tab["expected_saving_percent"] = mean
+    tab["feasible_fraction"] = frac
+    best = TripEnergy.from_summary(_summaries(model, cond, {k: np.array([v]) for k, v in best_P.items()},
+                                              t_warmup_s)[0])
+    exp = ExpectedSaving(measured["chosen"], float(mean[i]), float(frac[i]), float(min_feasible_fraction),
+                         dict(point.best_P), point.total_saving_percent, measured["point"], int(n_draws), int(seed))
+    return CalibrationResult("grid_robust", best_P, best, point.baseline, True,
+                             point.n_evaluated + int(y.shape[0] * y.shape[1]) + 4 * n_draws + 1, tab,
+                             tuple(comfort_degC), exp)
+
+
+def _check_batched(draws: Mapping[str, np.ndarray]) -> None:
+    unbatched = sorted(set(draws) - set(PIDX))
+    if unbatched:
+        raise ConfigError(f"parameters {unbatched} are not kernel parameters and cannot be drawn in the batch")
 
 
 def optimise_continuous(
@@ -335,6 +486,25 @@ def coordinated_cases(cond: TripConditions | None = None, *, model: VehicleModel
     if coord.best.total_MJ > integ.best.total_MJ:
         coord = CalibrationResult(coord.method, integ.best_P, integ.best, coord.baseline, integ.feasible,
                                   coord.n_evaluated + integ.n_evaluated, coord.grid, coord.comfort_degC)
+    return CoordinatedCases(integ.baseline, integ, coord)
+
+
+def coordinated_cases_robust(cond: TripConditions | None = None, *, model: VehicleModel,
+                             uncertainty: FitUncertainty, n: int = 10, n_draws: int = 32, seed: int = 0,
+                             comfort_degC: tuple[float, float] = ASHRAE55_DEGC, t_warmup_s: float = 900.0
+                             ) -> CoordinatedCases:
+    """:func:`coordinated_cases` with robust recommendations (:func:`optimise_grid_robust`):
+    Case A's thresholds on the integrated domain, Case B's on the coordinated one, Case B
+    falling back to Case A's when that is expected to save more."""
+    cond = cond or TripConditions(warm_start=True, warm_powertrain=False)
+    kw = {"model": model, "uncertainty": uncertainty, "n": n, "n_draws": n_draws, "seed": seed,
+          "comfort_degC": comfort_degC, "t_warmup_s": t_warmup_s}
+    integ = optimise_grid_robust(cond, **kw)
+    coord = optimise_grid_robust(cond, domain=COORDINATED_DOMAIN, **kw)
+    if integ.promised_saving_percent > coord.promised_saving_percent:
+        coord = CalibrationResult(coord.method, integ.best_P, integ.best, coord.baseline, integ.feasible,
+                                  coord.n_evaluated + integ.n_evaluated, coord.grid, coord.comfort_degC,
+                                  integ.expected)
     return CoordinatedCases(integ.baseline, integ, coord)
 
 
@@ -537,9 +707,7 @@ def promise_band(
     the trip ``cond``, re-made on ``n_draws`` parameter sets of the fits' own uncertainty:
     baseline and recommendation of every draw in one batched simulator call."""
     draws = draw_parameter_sets(uncertainty, n_draws, seed)
-    unbatched = sorted(set(draws) - set(PIDX))
-    if unbatched:
-        raise ConfigError(f"parameters {unbatched} are not kernel parameters and cannot be drawn in the batch")
+    _check_batched(draws)
     P = {k: np.repeat([float(baseline[k]), float(result.best_P[k])], n_draws) for k in P_NAMES}
     y = _summaries(model, cond, {**P, **{k: np.tile(v, 2) for k, v in draws.items()}}, t_warmup_s)
     yb, yr = y[:n_draws], y[n_draws:]
@@ -576,6 +744,9 @@ class PromiseCheck:
         uncertainty [%] (:func:`promise_band`), ``None`` without covariances
     within_fit_uncertainty : the delivered saving lies inside that band (``None`` without it)
     band : the draws behind the band (``None`` without it)
+    recommendation : ``"point"`` (the fitted model's optimum, promising its own saving) or
+        ``"expected"`` (:func:`optimise_grid_robust`: promising the expected saving)
+    expected : the robust choice's :meth:`ExpectedSaving.as_dict` (``None`` for a point one)
     """
 
     case: str
@@ -590,6 +761,8 @@ class PromiseCheck:
     promised_band_percent: tuple[float, float] | None = None
     within_fit_uncertainty: bool | None = None
     band: PromiseBand | None = None
+    recommendation: str = "point"
+    expected: dict | None = None
 
     def as_dict(self) -> dict:
         """JSON-ready, the band's draws flat beside the check (module :mod:`thermid.sim.chapter5`
@@ -637,7 +810,7 @@ def promised_vs_delivered(
     y = _summaries(truth_model, cond, P, t_warmup_s)
     tb, tr = TripEnergy.from_summary(y[0]), TripEnergy.from_summary(y[1])
     delivered = 100.0 * (tb.total_MJ - tr.total_MJ) / tb.total_MJ
-    promised = result.total_saving_percent
+    promised = result.promised_saving_percent
     gap = promised - delivered
     band = within = b = None
     if uncertainty is not None and uncertainty.families and n_draws > 0:
@@ -647,12 +820,15 @@ def promised_vs_delivered(
                          comfort_degC=result.comfort_degC, t_warmup_s=t_warmup_s)
         band = b.band_percent
         within = bool(band[0] <= delivered <= band[1])
+    exp = result.expected
     return PromiseCheck(case, dict(result.best_P), promised, delivered, gap, bool(abs(gap) > tolerance_pp),
-                        float(tolerance_pp), tb, tr, band, within, b)
+                        float(tolerance_pp), tb, tr, band, within, b, "point" if exp is None else "expected",
+                        None if exp is None else exp.as_dict())
 
 
 __all__ = [
-    "ASHRAE55_DEGC", "BASELINE_P", "COORDINATED_DOMAIN", "CalibrationResult", "CoordinatedCases",
+    "ASHRAE55_DEGC", "BASELINE_P", "COORDINATED_DOMAIN", "CalibrationResult", "CoordinatedCases", "ExpectedSaving",
+    "ROBUST_FEASIBLE_FRACTION", "fresh_seed", "optimise_grid_robust", "coordinated_cases_robust",
     "FitUncertainty", "INTEGRATED_DOMAIN", "chance_correlation", "PROMISE_BAND_PERCENTILES", "PROMISE_DRAWS", "PROMISE_TOLERANCE_PP",
     "P_NAMES", "ParameterFamily", "PromiseBand", "PromiseCheck", "SUMMARY_NAMES", "TripEnergy", "coordinated_cases", "draw_family",
     "draw_parameter_sets", "feasible", "grid_params", "hvac_energy_J", "optimise", "optimise_continuous",

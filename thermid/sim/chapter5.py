@@ -46,7 +46,10 @@ from thermid.sim.calibration import (
     CalibrationResult,
     FitUncertainty,
     coordinated_cases,
+    coordinated_cases_robust,
+    fresh_seed,
     optimise,
+    optimise_grid_robust,
     promised_vs_delivered,
 )
 from thermid.sim.layout import (
@@ -199,6 +202,10 @@ def _table_rows(res: CalibrationResult) -> list[dict]:
     return [{k: (v.item() if hasattr(v, "item") else v) for k, v in r.items()} for r in tab.to_dict(orient="records")]
 
 
+PROMISE_CASES: tuple[str, ...] = ("§5.1.1 integrated", "§5.2.1 integrated", "§5.2.1 Case B coordinated")
+"""The recommendations whose promise is replayed on the truth vehicle, in document order."""
+
+
 def optimize_document(
     model: VehicleModel,
     *,
@@ -213,13 +220,17 @@ def optimize_document(
     uncertainty: FitUncertainty | None = None,
     promise_draws: int = PROMISE_DRAWS,
     promise_seed: int = 0,
+    robust: bool = False,
 ) -> dict:
     """§5.1 and §5.2 on one vehicle model: Table 5.2 (§5.1.1 trip), Table 5.3 and Fig. 5.6
     (the §5.2 warm-ambient keep-warm example, :func:`table_5_3`), Table 5.4 (§5.2.1
     Cases A/B), the series of Figs. 5.4/5.5/5.7/5.8, and with ``truth_model`` the
     promised vs delivered savings of each recommendation (module docstring), with
     ``uncertainty`` (the fits' covariances) the promise's 95 % band over
-    ``promise_draws`` draws seeded by ``promise_seed``. JSON-ready."""
+    ``promise_draws`` draws seeded by ``promise_seed``. With ``robust`` (and covariances)
+    the promises are those of the robust recommendations (:func:`optimise_grid_robust`,
+    the same draws' count and seed; ``doc["robust"]``), the tables and series staying the
+    point model's optimum, as the thesis's. JSON-ready."""
     c51 = cond_integrated or TripConditions()
     c52 = cond_coordinated or TripConditions(warm_start=True, warm_powertrain=False)
     kw = {"model": model, **({"n": grid_n} if optimiser == "grid" else {"seed": seed})}
@@ -239,11 +250,19 @@ def optimize_document(
                                    "case_b": trip_series(model, c52, cc.case_b.best_P)}},
     }
     doc["warm_example"] = table_5_3(model)
+    recs = (r51, cc.integrated, cc.case_b)
+    band_seed = promise_seed
+    if robust and uncertainty is not None and uncertainty.families and promise_draws >= 2:
+        rk = {"model": model, "uncertainty": uncertainty, "n": grid_n, "n_draws": promise_draws,
+              "seed": promise_seed}
+        rc = coordinated_cases_robust(c52, **rk)
+        recs = (optimise_grid_robust(c51, **rk), rc.integrated, rc.case_b)
+        doc["robust"] = {name: r.as_dict() for name, r in zip(PROMISE_CASES, recs, strict=True)}
+        band_seed = fresh_seed(promise_seed)  # the draws that measured the choice: the band's mean is the promise
     if truth_model is not None:
-        pk = {"model": model, "uncertainty": uncertainty, "n_draws": promise_draws, "seed": promise_seed}
-        checks = [promised_vs_delivered(r51, c51, truth_model, case="§5.1.1 integrated", **pk),
-                  promised_vs_delivered(cc.integrated, c52, truth_model, case="§5.2.1 integrated", **pk),
-                  promised_vs_delivered(cc.case_b, c52, truth_model, case="§5.2.1 Case B coordinated", **pk)]
+        pk = {"model": model, "uncertainty": uncertainty, "n_draws": promise_draws, "seed": band_seed}
+        checks = [promised_vs_delivered(r, c, truth_model, case=name, **pk)
+                  for name, r, c in zip(PROMISE_CASES, recs, (c51, c52, c52), strict=True)]
         doc["promised_vs_delivered"] = [c.as_dict() for c in checks]
     return doc
 
@@ -263,8 +282,11 @@ def promise_rows(docs: Sequence[Mapping]) -> list[dict]:
     rows = []
     for d in docs:
         for c in d.get("promised_vs_delivered") or []:
+            exp = c.get("expected") or {}
             rows.append({"vehicle": d["vehicle"], **{k: v for k, v in c.items() if not isinstance(v, dict)},
-                         **{f"recommended_{k}": v for k, v in c["recommended_P"].items()}})
+                         **{f"recommended_{k}": v for k, v in c["recommended_P"].items()},
+                         **{f"expected_{k}": v for k, v in exp.items() if not isinstance(v, dict)},
+                         **{f"point_{k}": v for k, v in (exp.get("point_P") or {}).items()}})
     return rows
 
 
