@@ -127,7 +127,7 @@ def coolant_fits(shared_fleet, tmp_path_factory):
     the default day selection and with the catalyst days left out (``--days``); and on a
     copy of its lake with V02's flow-bench day ingested (``"flow_bench"``: the fit takes
     V02's own blower curve; its lake, path and JSON in ``fits["flow_bench_lake"]``,
-    ``["flow_bench_path"]`` and ``["flow_bench_doc"]``; the truth's vehicle record in
+    ``["flow_bench_path"]`` and ``["flow_bench_doc"]``; the shared lake and the default fit's JSON in ``fits["lake"]``, ``["default_path"]``; the truth's vehicle record in
     ``fits["truth_vehicle"]``)."""
     from _fleets import build_testbench_lake
     from test_powertrain_testbench import CATALYST_DAYS, COOLANT_DAYS, SHORT_CATALYST, VEHICLE
@@ -157,6 +157,7 @@ def coolant_fits(shared_fleet, tmp_path_factory):
     assert code == 0, text
     assert f"blower curve of {VEHICLE}: {VEHICLE}/{bench_day.name} (relative stderr" in text
     doc = json.loads((out / "flow_bench.json").read_text())
+    fits.update(lake=entry / "lake", default_path=out / "default.json")
     fits.update(flow_bench=doc["vehicles"][VEHICLE], flow_bench_doc=doc, flow_bench_lake=lake,
                 flow_bench_path=out / "flow_bench.json")
     record = json.loads(next((entry / "raw" / "_truth" / VEHICLE).glob("*cold_mtudc_m10.json"))
@@ -164,6 +165,49 @@ def coolant_fits(shared_fleet, tmp_path_factory):
     fits["truth_vehicle"] = record["vehicle"]
     truth = record["model"]["parameters"]
     return fits, truth, json.loads((out / "default.json").read_text())["split"]["vehicles"][VEHICLE]
+
+
+@pytest.mark.slow  # the shared powertrain fleet, a coolant fit and two optimisations
+def test_a_coolant_fit_on_one_cruise_day_breaks_its_promises_and_is_flagged(coolant_fits, tmp_path):
+    """Issue 16's check of the flag on a fit from too few days: the coolant fitted on the
+    55 mph cruise alone (no heater valve opening, no cold start, no standstill) against
+    the fit of its eight days, each recommending §5.1.1 / §5.2.1 thresholds for V02 that
+    the truth vehicle then drives. The cabin, heater and catalyst stay nominal in both."""
+    from test_powertrain_testbench import VEHICLE
+
+    fits, _truth, split = coolant_fits
+    (one,) = [d for d in split["fit"] if d.endswith("_coolant_cruise_55mph")]
+    gaps = {}
+    for name, extra in (("one_day", ["--days", one, "--holdout", "0"]), ("all_days", [])):
+        d = tmp_path / name
+        d.mkdir()
+        if name == "all_days":
+            (d / "coolant.json").write_text(fits["default_path"].read_text())
+        else:
+            code, text = _run("fit", "coolant", "--lake", fits["lake"], "--out", d / "coolant.json", *extra)
+            assert code == 0, text
+        code, text = _run("optimize", "--fits", d, "--vehicle", VEHICLE, "--grid-n", "5", "--promise-draws", "8",
+                          "--out", d / "optimize.json")
+        assert code == 0, text
+        rows = json.loads((d / "optimize.json").read_text())["promised_vs_delivered"]
+        assert [r["case"] for r in rows] == ["§5.1.1 integrated", "§5.2.1 integrated", "§5.2.1 Case B coordinated"]
+        gaps[name] = rows
+        if name == "one_day":
+            assert "FLAG" in text
+    for few, full in zip(gaps["one_day"], gaps["all_days"], strict=True):
+        assert few["flagged"] == (abs(few["gap_pp"]) > few["tolerance_pp"])
+        # the eight days' fit keeps every promise within 2 pp
+        assert not full["flagged"] and abs(full["gap_pp"]) <= 2.0, full["case"]
+        # nor does the one-day fit know what it does not know: it records no covariance
+        # (hA_cool_3 at its bound, nothing else identified), so no band covers the delivery
+        assert few["within_fit_uncertainty"] is not True and few["recommendation"] == "point"
+    # the one-day fit's §5.1.1 promise (its cold start) is broken and flagged
+    few = gaps["one_day"][0]
+    assert few["flagged"] and few["gap_pp"] > 2.0 and abs(gaps["all_days"][0]["gap_pp"]) < few["gap_pp"] / 3
+    from thermid.reports.chapter5 import promise_verdict
+
+    assert promise_verdict(few) == (f"flagged: the gap {few['gap_pp']:.1f} pp; no fit covariance recorded, "
+                                    "so the promise has no band")
 
 
 def _value_and_ratio(fit: dict) -> tuple[dict, float, float]:
