@@ -14,7 +14,14 @@ list, and the flat top-level list of ``thermid optimize`` with ``vehicle`` and
 key                                 meaning
 =================================== ==========================================================
 case, recommended_P                 the trip, the fitted model's recommendation [degC]
-promised_saving_percent             total vehicle energy saving the fitted model predicts [%]
+promised_saving_percent             total vehicle energy saving the fitted model predicts [%]:
+                                    the point model's, or for a robust recommendation the
+                                    mean over the band's (fresh) draws
+recommendation                      ``"point"`` or ``"expected"`` (robust, ``--robust``)
+expected                            the robust choice (``ExpectedSaving``: its mean saving on
+                                    the choosing and the fresh draws, feasible share, the point
+                                    optimum ``point_P`` and its promise); ``null`` for a point
+                                    one (flat rows: ``expected_*``, ``point_P*_degC``)
 delivered_saving_percent            the saving on the testbench truth vehicle [%]
 gap_pp, flagged, tolerance_pp       promised - delivered [pp]; ``|gap_pp| > tolerance_pp``
 truth_baseline, truth_recommended   the truth's energies [MJ], events, penalties [s]
@@ -22,7 +29,8 @@ promised_band_percent               [low, high]: 2.5 / 97.5 percentiles of the p
                                     re-made on draws of the fits' covariances [%]
                                     (``null`` without covariances or with 0 draws)
 within_fit_uncertainty              delivered inside that band (``null`` without it)
-promise_n_draws, promise_seed       the draws (``SeedSequence(promise_seed)``, one child per fit)
+promise_n_draws, promise_seed       the draws (``SeedSequence(promise_seed)``, one child per fit;
+                                    robust: ``fresh_seed`` of the ``--promise-seed``)
 promised_draws_percent              the promise of each draw [%]
 baseline_engine_on_events_draws     the baseline's engine-on events of each draw [-]
 recommended_engine_on_events_draws  the recommendation's engine-on events of each draw [-]
