@@ -53,5 +53,7 @@ montecarlo:
   grid-n: 10
   strategies: integrated,coordinated
   fleet-seed: 0
+  robust-draws: 32
+  robust-seed: 0
 report:
   max-heldout-days: 6

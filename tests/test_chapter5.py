@@ -278,6 +278,16 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     assert all(" .. " in row["band"] and "95 % band" in row["verdict"] for row in sec["promise"])
     assert sec["promise_fits"][0]["drawn"] == "coolant.json V07"
     assert [m["strategy"] for m in sec["mc"]] == ["integrated", "coordinated"]
+    assert sec["mc_recommendation"] == "each trip's optimum of the fitted model, promising its own saving"
+    r = run.invoke(app, ["montecarlo", "--n", "2", "--grid-n", "3", "--fits", str(fits), "--vehicle", "V07",
+                         "--robust-draws", "2", "--out", str(tmp_path / "c5" / "mc_robust.json")])
+    assert r.exit_code == 0, r.output
+    assert "integrated: mean total saving" in r.output and "; expected " in " ".join(r.output.split())
+    mcr = json.loads((tmp_path / "c5" / "mc_robust.json").read_text())
+    assert mcr["recommendation"] == "expected" and "integrated_expected_saving_percent" in mcr["draws"]
+    secr = rc5.section(ReportInputs(results=tmp_path, lake=tmp_path,
+                                    extra={rc5.OPTIMIZE_JSON: opt, rc5.MONTECARLO_JSON: mcr}))
+    assert secr["mc_recommendation"].startswith("each trip's robust recommendation over 2 fit draws (seed 0)")
     figs = rc5.figures(inp)
     assert [f.thesis for f in figs] == ["Fig. 5.4", "Fig. 5.5", "Fig. 5.6", "Fig. 5.7", "Fig. 5.8", "Fig. 5.10",
                                         "Fig. 5.11", "Fig. 5.12"]
@@ -595,3 +605,38 @@ def test_report_notes_the_point_optimum_under_a_robust_promise():
     assert rc5._point_note(row) == "expected over the draws; the point optimum (the same thresholds) promised 14.3"
     row.update(recommended_P2_degC=57.2)
     assert rc5._point_note(row) == "expected over the draws; the point optimum (60.0/55.0/41.1 °C) promised 14.3"
+
+
+def test_mc_robust_recommendation_is_each_trips_optimise_grid_robust():
+    from thermid.sim.calibration import COORDINATED_DOMAIN, FitUncertainty, optimise_grid_robust
+
+    truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
+    fit = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+    wide = FitUncertainty((_coolant_family(fit, 0.2, 0.05, rho=0.5),))
+    spec = MonteCarloSpec(ambient_mean_degC=-6.0, ambient_sd_degC=3.0)
+    kw = {"spec": spec, "model": fit, "truth_model": truth, "grid_n": 3, "seed": 2, "uncertainty": wide,
+          "robust_draws": 4, "robust_seed": 5, "strategies": ("integrated", "coordinated")}
+    r = montecarlo(3, **kw)
+    d = r.draws
+    for j in range(3):
+        row = d.iloc[j]
+        cond = TripConditions(ambient_temp_degC=float(row.ambient_temp_degC))
+        for s, dom in (("integrated", None), ("coordinated", COORDINATED_DOMAIN)):
+            one = optimise_grid_robust(cond, model=fit, uncertainty=wide, n=3, n_draws=4, seed=5,
+                                       **({"domain": dom} if dom else {}))
+            assert {k: row[f"{s}_{k}"] for k in one.best_P} == one.best_P, (j, s)
+            assert row[f"{s}_expected_saving_percent"] == pytest.approx(one.expected.saving_percent, abs=1e-9)
+            assert row[f"{s}_feasible_fraction"] == pytest.approx(one.expected.feasible_fraction, abs=1e-12)
+            assert row[f"{s}_total_MJ"] == pytest.approx(one.best.total_MJ, rel=1e-9)  # the fitted model's
+            # the promise is the expected saving
+            assert row[f"{s}_promise_gap_pp"] == pytest.approx(
+                row[f"{s}_expected_saving_percent"] - row[f"{s}_delivered_total_saving_percent"], abs=1e-12)
+    doc = r.as_dict()
+    assert doc["recommendation"] == "expected" and doc["robust_draws"] == 4 and doc["robust_seed"] == 5
+    assert doc["statistics"]["integrated"]["mean_promised_total_saving_percent"] == pytest.approx(
+        d.integrated_expected_saving_percent.mean(), abs=1e-12)
+    with pytest.raises(ConfigError, match="need optimiser='grid'"):
+        montecarlo(2, **{**kw, "truth_model": None}, optimiser="de")
+    with pytest.raises(ConfigError, match="need fits with a covariance"):
+        montecarlo(2, **{**kw, "uncertainty": FitUncertainty()})
+    assert montecarlo(2, **{**kw, "robust_draws": 0}).as_dict()["recommendation"] == "point"

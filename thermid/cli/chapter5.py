@@ -103,7 +103,8 @@ def register(app: typer.Typer) -> None:
         promise_seed: int = typer.Option(0, "--promise-seed", help="seed of those draws (SeedSequence)"),
         robust: bool = typer.Option(True, "--robust/--point", help="recommend the thresholds of the largest "
                                     "expected saving over those draws (kept comfortable on 95 % of them) "
-                                    "and promise that, or the fitted model's own optimum and its saving"),
+                                    "and promise that, or the fitted model's own optimum and its saving "
+                                    "(robust needs the grid optimiser and fits with a covariance)"),
         out: Path = typer.Option(Path("results/chapter5/optimize.json"), help="output JSON"),
     ) -> None:
         """§5.1 P1/P2/P3 optimum (Table 5.2), the §5.2 keep-warm example (Table 5.3, Fig. 5.6) and
@@ -174,6 +175,11 @@ def register(app: typer.Typer) -> None:
         max_workers: int = typer.Option(None, "--max-workers", help="processes / local Dask workers"),
         truth: bool = typer.Option(True, help="replay each recommendation on the testbench truth vehicle"),
         fleet_seed: int = typer.Option(0, "--fleet-seed", help="fleet seed of the truth vehicle"),
+        robust_draws: int = typer.Option(0, "--robust-draws", help="parameter sets drawn from the fits' "
+                                         "covariances for a robust recommendation per trip (the largest "
+                                         "expected saving, promised; grid only, ~N x the cost); 0: the "
+                                         "fitted model's own optimum"),
+        robust_seed: int = typer.Option(0, "--robust-seed", help="seed of those draws (SeedSequence)"),
         out: Path = typer.Option(Path("results/chapter5/montecarlo.json"), help="output JSON"),
     ) -> None:
         """§5.3 Monte Carlo: random trips, each optimised; savings distributions and their modes."""
@@ -195,13 +201,19 @@ def register(app: typer.Typer) -> None:
             kw["weather"] = MonteCarloSpec.weather_records(w)
             amb = f"{weather.name}: {len(w)} records of months {list(mlist)} ({meta.get('Name', '')})"
         spec = MonteCarloSpec(**kw)
+        if robust_draws < 0:
+            raise typer.BadParameter(f"--robust-draws must be >= 0, got {robust_draws}")
+        unc = _uncertainty(fits, vid, vehicles_dir) if robust_draws else None
         res = run_mc(n, spec=spec, model=model, truth_model=tm, optimiser=optimiser,
                      strategies=tuple(s.strip() for s in strategies.split(",") if s.strip()), grid_n=grid_n,
-                     seed=seed, chunk_size=chunk_size, executor=executor, max_workers=max_workers, address=address)
+                     seed=seed, chunk_size=chunk_size, executor=executor, max_workers=max_workers, address=address,
+                     uncertainty=unc, robust_draws=robust_draws, robust_seed=robust_seed)
         doc = montecarlo_document(res, vehicle=vid, model_source=src, ambient_source=amb)
         for s, st in doc["statistics"].items():
             modes = ", ".join(f"{m['regime']} {m['n']} ({m['mean_total_saving_percent']:.1f} %)" for m in st["modes"])
-            extra = (f"; delivered {st['mean_delivered_total_saving_percent']:.1f} %, {st['n_flagged']} flagged"
+            kind = "expected" if doc.get("recommendation") == "expected" else "promised"
+            extra = (f"; {kind} {st['mean_promised_total_saving_percent']:.1f} %, delivered "
+                     f"{st['mean_delivered_total_saving_percent']:.1f} %, {st['n_flagged']} flagged"
                      if "n_flagged" in st else "")
             console.print(f"[bold]{s}[/bold]: mean total saving {st['mean_total_saving_percent']:.1f} %, "
                           f"max {st['max_total_saving_percent']:.1f} %{extra}; modes: {modes}")

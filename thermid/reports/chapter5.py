@@ -311,6 +311,10 @@ def section(inp: ReportInputs) -> dict[str, Any]:
             if opt.get("vehicles") else "n/a"
     if mc:
         out["mc_n"], out["mc_seed"], out["mc_ambient"] = mc["n"], mc["seed"], mc["ambient_source"]
+        out["mc_recommendation"] = (
+            f"each trip's robust recommendation over {mc['robust_draws']} fit draws (seed {mc['robust_seed']}), "
+            "promising its expected saving" if mc.get("recommendation") == "expected"
+            else "each trip's optimum of the fitted model, promising its own saving")
         out["mc_model"] = f"{mc['vehicle']} ({mc['model_source']})"
         for s in mc.get("strategies") or sorted(mc["statistics"]):
             st = mc["statistics"][s]
@@ -319,6 +323,7 @@ def section(inp: ReportInputs) -> dict[str, Any]:
                 "max": _f(st["max_total_saving_percent"], ".1f"),
                 "mean_hvac": _f(st["mean_hvac_saving_percent"], ".1f"),
                 "thesis_mean": _f(mc["thesis"].get(f"{s}_mean_total_saving_percent"), ".0f"),
+                "promised": _f(st.get("mean_promised_total_saving_percent"), ".1f"),
                 "delivered": _f(st.get("mean_delivered_total_saving_percent"), ".1f"),
                 "flagged": st.get("n_flagged", "n/a"), "max_gap": _f(st.get("max_abs_promise_gap_pp"), ".1f"),
                 "modes": [{"regime": m["regime"], "n": m["n"], "share": _f(100 * m["share"], ".0f"),

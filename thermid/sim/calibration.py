@@ -346,7 +346,7 @@ def optimise_grid_robust(
     g = grid_params(n, domain)
     G = len(g["P1_degC"])
     draws = draw_parameter_sets(uncertainty, n_draws, seed)
-    _check_batched(draws)
+    check_kernel_parameters(draws)
     P = {k: np.tile(np.concatenate([[float(baseline[k])], g[k]]), n_draws) for k in P_NAMES}
     y = _summaries(model, cond, {**P, **{k: np.repeat(v, G + 1) for k, v in draws.items()}},
                    t_warmup_s).reshape(n_draws, G + 1, -1)
@@ -381,7 +381,8 @@ def optimise_grid_robust(
                              tuple(comfort_degC), exp)
 
 
-def _check_batched(draws: Mapping[str, np.ndarray]) -> None:
+def check_kernel_parameters(draws: Mapping[str, np.ndarray]) -> None:
+    """Refuse drawn parameters the batched kernel does not take (numpy-path effects' own)."""
     unbatched = sorted(set(draws) - set(PIDX))
     if unbatched:
         raise ConfigError(f"parameters {unbatched} are not kernel parameters and cannot be drawn in the batch")
@@ -707,7 +708,7 @@ def promise_band(
     the trip ``cond``, re-made on ``n_draws`` parameter sets of the fits' own uncertainty:
     baseline and recommendation of every draw in one batched simulator call."""
     draws = draw_parameter_sets(uncertainty, n_draws, seed)
-    _check_batched(draws)
+    check_kernel_parameters(draws)
     P = {k: np.repeat([float(baseline[k]), float(result.best_P[k])], n_draws) for k in P_NAMES}
     y = _summaries(model, cond, {**P, **{k: np.tile(v, 2) for k, v in draws.items()}}, t_warmup_s)
     yb, yr = y[:n_draws], y[n_draws:]
@@ -828,7 +829,7 @@ def promised_vs_delivered(
 
 __all__ = [
     "ASHRAE55_DEGC", "BASELINE_P", "COORDINATED_DOMAIN", "CalibrationResult", "CoordinatedCases", "ExpectedSaving",
-    "ROBUST_FEASIBLE_FRACTION", "fresh_seed", "optimise_grid_robust", "coordinated_cases_robust",
+    "ROBUST_FEASIBLE_FRACTION", "check_kernel_parameters", "fresh_seed", "optimise_grid_robust", "coordinated_cases_robust",
     "FitUncertainty", "INTEGRATED_DOMAIN", "chance_correlation", "PROMISE_BAND_PERCENTILES", "PROMISE_DRAWS", "PROMISE_TOLERANCE_PP",
     "P_NAMES", "ParameterFamily", "PromiseBand", "PromiseCheck", "SUMMARY_NAMES", "TripEnergy", "coordinated_cases", "draw_family",
     "draw_parameter_sets", "feasible", "grid_params", "hvac_energy_J", "optimise", "optimise_continuous",

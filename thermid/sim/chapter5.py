@@ -235,7 +235,8 @@ def optimize_document(
     Cases A/B), the series of Figs. 5.4/5.5/5.7/5.8, and with ``truth_model`` the
     promised vs delivered savings of each recommendation (module docstring), with
     ``uncertainty`` (the fits' covariances) the promise's 95 % band over
-    ``promise_draws`` draws seeded by ``promise_seed``. With ``robust`` (and covariances)
+    ``promise_draws`` draws seeded by ``promise_seed``. With ``robust`` (the grid optimiser,
+    covariances and at least 2 draws; otherwise the point optimum is promised)
     the promises are those of the robust recommendations (:func:`optimise_grid_robust`,
     the same draws' count and seed; ``doc["robust"]``), the tables and series staying the
     point model's optimum, as the thesis's. JSON-ready."""
@@ -260,7 +261,7 @@ def optimize_document(
     doc["warm_example"] = table_5_3(model)
     recs = (r51, cc.integrated, cc.case_b)
     band_seed = promise_seed
-    if robust and uncertainty is not None and uncertainty.families and promise_draws >= 2:
+    if robust and optimiser == "grid" and uncertainty is not None and uncertainty.families and promise_draws >= 2:
         rk = {"model": model, "uncertainty": uncertainty, "n": grid_n, "n_draws": promise_draws,
               "seed": promise_seed}
         rc = coordinated_cases_robust(c52, **rk)

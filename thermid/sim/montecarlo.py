@@ -16,7 +16,11 @@ vehicle's engine assists the cabin heating only below 35 degF (2 degC, §5.3.2).
   engine-on events of the baseline and of the optimum, so the modes of the savings are
   explained by what the vehicle did (:func:`regime_summary`);
 - optionally each recommendation replayed on a second model (``truth_model=``, e.g. the
-  testbench truth vehicle): the savings it promised against those it delivers.
+  testbench truth vehicle): the savings it promised against those it delivers;
+- optionally robust recommendations (``robust_draws=``, grid only): each trip's grid on
+  parameter sets drawn from the fits' covariances, the set of the largest mean saving
+  among those comfortable on 95 % of them, promising that mean as measured on fresh draws
+  (as :func:`thermid.sim.calibration.optimise_grid_robust` for one trip).
 
 Chunks of draws are independent tasks run serially, in processes
 (:class:`concurrent.futures.ProcessPoolExecutor`) or on Dask (``executor="dask"``,
@@ -42,7 +46,13 @@ from thermid.sim.calibration import (
     INTEGRATED_DOMAIN,
     P_NAMES,
     PROMISE_TOLERANCE_PP,
+    ROBUST_FEASIBLE_FRACTION,
     CalibrationResult,
+    FitUncertainty,
+    check_kernel_parameters,
+    draw_parameter_sets,
+    feasible,
+    fresh_seed,
     grid_params,
     hvac_energy_J,
     optimise_continuous,
@@ -162,6 +172,11 @@ class _Task:
     t_warmup_s: float
     de_maxiter: int
     de_popsize: int
+    robust: tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None = None
+
+
+ROBUST_TRIPS_PER_CALL = 8
+"""Trips per kernel call of the robust grid (members: trips x draws x grid sets) [-]."""
 
 
 def _trip_tables(spec: MonteCarloSpec, draws: pd.DataFrame) -> tuple[list[dict[str, np.ndarray]], list[dict]]:
@@ -216,16 +231,25 @@ def _run_task(task: _Task) -> pd.DataFrame:
             y[idx] = model.simulate_trips([tables[i] for i in idx], dt_s=dt, params=P,
                                           initial=[inits[i] for i in idx], t_warmup_s=task.t_warmup_s)
         yb = y[:, 0]
+        robust = None if task.robust is None else _robust_choice(task, tables, inits, lengths, P, grids)
         off = 1
         for s in task.strategies:
             g = grids[s]
             m = g["P1_degC"].size
             i, _ = select_best(y[:, off:off + m], g, task.comfort_degC)
+            if robust is not None:  # the robust choice where a set is comfortable on enough draws
+                i = np.where(robust[s][0] >= 0, robust[s][0], i)
             ys = np.where((i >= 0)[:, None], y[np.arange(task.n), off + np.maximum(i, 0)], yb)
             for k in P_NAMES:
                 best_P[f"{s}_{k}"] = np.where(i >= 0, g[k][np.maximum(i, 0)], base_P[k])
             _fill(out, s, yb, ys, i >= 0)
+            if robust is not None:
+                out[f"{s}_feasible_fraction"] = robust[s][1]
             off += m
+        if robust is not None:
+            for s in task.strategies:
+                out[f"{s}_expected_saving_percent"] = _fresh_saving(
+                    task, tables, inits, base_P, {k: best_P[f"{s}_{k}"] for k in P_NAMES})
     else:
         yb_rows, ys_rows = {s: [] for s in task.strategies}, {s: [] for s in task.strategies}
         kids = task.seed.spawn(task.n)
@@ -252,6 +276,58 @@ def _run_task(task: _Task) -> pd.DataFrame:
             out.ambient_temp_degC, out[f"{s}_feasible"], out["baseline_events"], out[f"{s}_events"], strict=True)]
     if task.truth_model is not None:
         _replay(out, task, tables, inits, base_P)
+    return out
+
+
+def _robust_choice(task: _Task, tables, inits, lengths: np.ndarray, P: Mapping[str, np.ndarray],
+                   grids: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per strategy: each trip's grid index of the largest mean saving over the choosing
+    parameter draws among the sets comfortable on ``ROBUST_FEASIBLE_FRACTION`` of them (-1
+    where none is), and the chosen set's comfortable share [-] (as
+    :func:`~thermid.sim.calibration.optimise_grid_robust`)."""
+    draws = task.robust[0]
+    nd = len(next(iter(draws.values())))
+    S = P["P1_degC"].size
+    params = {**{k: np.tile(v, nd) for k, v in P.items()}, **{k: np.repeat(v, S) for k, v in draws.items()}}
+    saving = np.empty((task.n, nd, S - 1))
+    ok = np.empty((task.n, nd, S - 1), dtype=bool)
+    for L in np.unique(lengths):
+        idx = np.flatnonzero(lengths == L)
+        for lo in range(0, idx.size, ROBUST_TRIPS_PER_CALL):
+            sub = idx[lo:lo + ROBUST_TRIPS_PER_CALL]
+            y = task.model.simulate_trips([tables[i] for i in sub], dt_s=task.spec.base.dt_s, params=params,
+                                          initial=[inits[i] for i in sub], t_warmup_s=task.t_warmup_s)
+            y = y.reshape(sub.size, nd, S, -1)
+            e = total_vehicle_energy_J(y)
+            saving[sub] = 100.0 * (e[..., :1] - e[..., 1:]) / e[..., :1]
+            ok[sub] = feasible(y[..., 1:, :], P["P1_degC"][1:], P["P2_degC"][1:], P["P3_degC"][1:],
+                               task.comfort_degC)
+    out, off = {}, 0
+    for s in task.strategies:
+        m = grids[s]["P1_degC"].size
+        frac = ok[..., off:off + m].mean(axis=1)
+        score = np.where(frac >= ROBUST_FEASIBLE_FRACTION - 1e-12, saving[..., off:off + m].mean(axis=1), -np.inf)
+        i = np.argmax(score, axis=1)
+        good = np.isfinite(score[np.arange(task.n), i])
+        out[s] = (np.where(good, i, -1), np.where(good, frac[np.arange(task.n), i], np.nan))
+        off += m
+    return out
+
+
+def _fresh_saving(task: _Task, tables, inits, base_P: Mapping[str, float],
+                  chosen: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Each trip's mean saving of its chosen set over the fresh parameter draws [%]: the
+    robust promise (the choosing draws' best mean is biased up by the choice)."""
+    draws = task.robust[1]
+    nd = len(next(iter(draws.values())))
+    out = np.empty(task.n)
+    for j in range(task.n):
+        P = {k: np.repeat([base_P[k], float(chosen[k][j])], nd) for k in P_NAMES}
+        y = task.model.simulate_trips([tables[j]], dt_s=task.spec.base.dt_s,
+                                      params={**P, **{k: np.tile(v, 2) for k, v in draws.items()}},
+                                      initial=[inits[j]], t_warmup_s=task.t_warmup_s)[0]
+        e = total_vehicle_energy_J(y)
+        out[j] = float(np.mean(100.0 * (e[:nd] - e[nd:]) / e[:nd]))
     return out
 
 
@@ -294,7 +370,9 @@ def _replay(out: pd.DataFrame, task: _Task, tables, inits, base_P) -> None:
             e = total_vehicle_energy_J(y)
             delivered[j] = 100.0 * (e[0] - e[1]) / e[0]
         out[f"{s}_delivered_total_saving_percent"] = delivered
-        gap = out[f"{s}_total_saving_percent"] - delivered
+        promised = out.get(f"{s}_expected_saving_percent", out[f"{s}_total_saving_percent"])
+        out[f"{s}_promised_saving_percent"] = promised
+        gap = promised - delivered
         out[f"{s}_promise_gap_pp"] = gap
         out[f"{s}_promise_flag"] = np.abs(gap) > PROMISE_TOLERANCE_PP
 
@@ -374,6 +452,8 @@ class MonteCarloResult:
     seed: int
     optimiser: str
     n: int
+    robust_draws: int = 0
+    robust_seed: int = 0
 
     def savings(self, strategy: str = "integrated", kind: str = "total") -> np.ndarray:
         """Savings per draw [%] (``kind``: ``"total"`` vehicle or ``"hvac"``)."""
@@ -394,11 +474,14 @@ class MonteCarloResult:
                   "modes": regime_summary(self.draws, s).reset_index().to_dict(orient="records")}
             gap = f"{s}_promise_gap_pp"
             if gap in self.draws:
+                st["mean_promised_total_saving_percent"] = float(self.draws[f"{s}_promised_saving_percent"].mean())
                 st["mean_delivered_total_saving_percent"] = float(self.draws[f"{s}_delivered_total_saving_percent"].mean())
                 st["n_flagged"] = int(self.draws[f"{s}_promise_flag"].sum())
                 st["max_abs_promise_gap_pp"] = float(self.draws[gap].abs().max())
             stats[s] = st
         return {"n": self.n, "seed": self.seed, "optimiser": self.optimiser, "strategies": list(self.strategies),
+                "recommendation": "expected" if self.robust_draws else "point",
+                "robust_draws": self.robust_draws, "robust_seed": self.robust_seed,
                 "statistics": stats, "draws": {c: self.draws[c].tolist() for c in self.draws.columns}}
 
 
@@ -437,6 +520,9 @@ def montecarlo(
     t_warmup_s: float = 900.0,
     de_maxiter: int = 20,
     de_popsize: int = 10,
+    uncertainty: FitUncertainty | None = None,
+    robust_draws: int = 0,
+    robust_seed: int = 0,
 ) -> MonteCarloResult:
     """The §5.3 Monte Carlo: ``n`` random trips, each optimised.
 
@@ -454,6 +540,14 @@ def montecarlo(
     executor, max_workers, address : see :func:`run_tasks`
     baseline : the thresholds savings are measured against [degC]
     comfort_degC : ASHRAE 55 band [degC]
+    uncertainty, robust_draws, robust_seed : with ``robust_draws > 0`` (grid only) each
+        trip's recommendation is robust, as :func:`~thermid.sim.calibration.optimise_grid_robust`:
+        the grid on ``robust_draws`` parameter sets drawn from the fits' covariances
+        (``draw_parameter_sets(uncertainty, robust_draws, robust_seed)``, the same sets for
+        every trip and chunk), the set of the largest mean saving among those comfortable on
+        95 % of them; its promise (``<strategy>_expected_saving_percent``) is its mean saving
+        on as many fresh draws (``fresh_seed(robust_seed)``); the savings columns stay the
+        fitted model's own at that set. 32 draws cost ~32x the point grid.
     """
     if not 1 <= int(n) <= 100_000:
         raise ConfigError(f"n must be between 1 and 100,000 draws, got {n}")
@@ -466,17 +560,29 @@ def montecarlo(
         raise ConfigError(f"chunk_size must be >= 1, got {chunk_size}")
     spec = spec or MonteCarloSpec()
     model = model or VehicleModel()
+    robust = None
+    if robust_draws:
+        if optimiser != "grid":
+            raise ConfigError("robust recommendations (robust_draws > 0) need optimiser='grid'")
+        if robust_draws < 2:
+            raise ConfigError(f"robust_draws must be 0 (point recommendations) or >= 2, got {robust_draws}")
+        if uncertainty is None or not uncertainty.families:
+            raise ConfigError("robust recommendations need fits with a covariance (uncertainty=): none was given")
+        robust = (draw_parameter_sets(uncertainty, int(robust_draws), int(robust_seed)),
+                  draw_parameter_sets(uncertainty, int(robust_draws), fresh_seed(int(robust_seed))))
+        check_kernel_parameters(robust[0])
     n_chunks = math.ceil(int(n) / int(chunk_size))
     kids = np.random.SeedSequence(int(seed)).spawn(n_chunks)
     tasks = [
         _Task(c * chunk_size, min(chunk_size, int(n) - c * chunk_size), kids[c], spec, model, truth_model,
               optimiser, tuple(strategies), int(grid_n), tuple(float(baseline[k]) for k in P_NAMES),
-              tuple(comfort_degC), float(t_warmup_s), int(de_maxiter), int(de_popsize))
+              tuple(comfort_degC), float(t_warmup_s), int(de_maxiter), int(de_popsize), robust)
         for c in range(n_chunks)
     ]
     parts = run_tasks(_run_task, tasks, executor, max_workers=max_workers, address=address)
     draws = pd.concat(parts, ignore_index=True)
-    return MonteCarloResult(draws, tuple(strategies), int(seed), optimiser, int(n))
+    return MonteCarloResult(draws, tuple(strategies), int(seed), optimiser, int(n), int(robust_draws),
+                            int(robust_seed))
 
 
 __all__ = [
