@@ -197,13 +197,18 @@ def test_run_tasks_rejects_unknown_executor():
         montecarlo(0)
 
 
-def test_promised_equals_delivered_on_the_same_model_and_flags_a_bad_fit():
+def _truth_and_bad_fit() -> tuple[VehicleModel, VehicleModel]:
+    """The testbench's V01 and a fit on too little data: coolant capacity 40 % low, fuel-heat
+    fraction 25 % high."""
     truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
+    return truth, truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+
+
+def test_promised_equals_delivered_on_the_same_model_and_flags_a_bad_fit():
+    truth, bad = _truth_and_bad_fit()
     cond = TripConditions()
     same = promised_vs_delivered(optimise_grid(cond, model=truth, n=5), cond, truth, case="exact")
     assert same.gap_pp == pytest.approx(0.0, abs=1e-9) and not same.flagged
-    # a fit on too little data: coolant capacity 40 % low, fuel-heat fraction 25 % high
-    bad = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
     chk = promised_vs_delivered(optimise_grid(cond, model=bad, n=10), cond, truth, case="bad fit")
     assert chk.flagged and abs(chk.gap_pp) > 2.0
     assert chk.delivered_saving_percent == pytest.approx(
@@ -211,8 +216,7 @@ def test_promised_equals_delivered_on_the_same_model_and_flags_a_bad_fit():
 
 
 def test_mc_promised_vs_delivered_columns():
-    truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
-    bad = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+    truth, bad = _truth_and_bad_fit()
     spec = MonteCarloSpec(ambient_mean_degC=-8.0, ambient_sd_degC=2.0)
     r = montecarlo(3, spec=spec, model=bad, truth_model=truth, seed=0, **SMALL)
     d = r.draws
@@ -413,8 +417,7 @@ def test_promise_band_from_the_fit_covariance():
         total_vehicle_energy_J,
     )
 
-    truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
-    fit = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+    truth, fit = _truth_and_bad_fit()
     cond = TripConditions()
     res = optimise_grid(cond, model=fit, n=4)
     plain = promised_vs_delivered(res, cond, truth)
@@ -558,8 +561,7 @@ def test_robust_recommendation_maximises_the_expected_saving():
         promise_band,
     )
 
-    truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
-    fit = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+    truth, fit = _truth_and_bad_fit()
     cond = TripConditions()
     point = optimise_grid(cond, model=fit, n=4)
     # no uncertainty: every draw is the estimate, the robust choice is the point optimum
@@ -610,8 +612,7 @@ def test_report_notes_the_point_optimum_under_a_robust_promise():
 def test_mc_robust_recommendation_is_each_trips_optimise_grid_robust():
     from thermid.sim.calibration import COORDINATED_DOMAIN, FitUncertainty, optimise_grid_robust
 
-    truth = FleetVehicle("V01", 0).model(DEFAULT_EFFECTS)
-    fit = truth.with_parameters(C_cool=truth.parameters["C_cool"].value * 0.6, alpha_fuel=0.5)
+    truth, fit = _truth_and_bad_fit()
     wide = FitUncertainty((_coolant_family(fit, 0.2, 0.05, rho=0.5),))
     spec = MonteCarloSpec(ambient_mean_degC=-6.0, ambient_sd_degC=3.0)
     kw = {"spec": spec, "model": fit, "truth_model": truth, "grid_n": 3, "seed": 2, "uncertainty": wide,
