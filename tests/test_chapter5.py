@@ -548,8 +548,10 @@ def test_report_says_whether_a_flagged_gap_is_within_the_fit_uncertainty(tmp_pat
     assert second["band"] == "n/a" and second["events"] == "n/a" and second["gap"] == "-0.0"
     assert second["comfort"] == "n/a" and second["verdict"] == (
         "ok: the gap 0.0 pp <= 2 pp; no fit covariance recorded, so the promise has no band")
-    assert sec["promise_fits"] == [{"vehicle": "V01", "n": 32, "seed": 0, "drawn": "cabin.json, coolant.json V01",
+    assert sec["promise_fits"] == [{"vehicle": "V01", "n": 32, "seed": "seed 0", "drawn": "cabin.json, coolant.json V01",
                                     "held": "heater.json V01: P1_degC (no covariance)"}]
+    robust = rc5._promise_fits([_promise_row(recommendation="expected", expected_seed=0, promise_seed=3964924996)])
+    assert robust[0]["seed"] == "fresh draws of the choice's seed 0"
 
 
 # ----------------------------------------------------------------------------- robust recommendation

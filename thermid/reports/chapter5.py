@@ -250,7 +250,9 @@ def _promise_fits(rows: Any) -> list[dict]:
     for r in rows:
         if r.get("promised_band_percent") and r["vehicle"] not in seen:
             seen[r["vehicle"]] = {"vehicle": r["vehicle"], "n": r.get("promise_n_draws"),
-                                  "seed": r.get("promise_seed"),
+                                  "seed": (f"fresh draws of the choice's seed {r['expected_seed']}"
+                                           if r.get("recommendation") == "expected" and "expected_seed" in r
+                                           else f"seed {r.get('promise_seed')}"),
                                   "drawn": ", ".join(r.get("promise_drawn_fits") or []) or "none",
                                   "held": "; ".join(r.get("promise_held_fits") or []) or "none"}
     return list(seen.values())
