@@ -270,6 +270,11 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "4", "--point",
                          "--out", str(tmp_path / "point.json")])
     assert r.exit_code == 0, r.output
+    assert "point optima recommended" not in r.output
+    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "0",
+                         "--out", str(tmp_path / "nodraws.json")])
+    assert r.exit_code == 0, r.output
+    assert "V07: point optima recommended (--promise-draws < 2)" in " ".join(r.output.split())
     pt = json.loads((tmp_path / "point.json").read_text())
     assert all(row["recommendation"] == "point" for row in pt["promised_vs_delivered"]) and "robust" not in pt["vehicles"][0]
     assert pt["promised_vs_delivered"][0]["promised_saving_percent"] == pytest.approx(

@@ -128,6 +128,11 @@ def register(app: typer.Typer) -> None:
                                   uncertainty=unc, promise_draws=promise_draws, promise_seed=promise_seed,
                                   robust=robust)
             docs.append(d)
+            if robust and "robust" not in d:
+                why = ("the optimiser is 'de'" if optimiser != "grid" else
+                       "--promise-draws < 2" if promise_draws < 2 else "no fit recorded a covariance")
+                console.print(f"[yellow]{vid}: point optima recommended ({why}); a robust recommendation "
+                              "needs the grid optimiser, fits with a covariance and --promise-draws >= 2[/yellow]")
             r = d["integrated"]["result"]
             console.print(
                 f"[bold]{vid}[/bold] §5.1.1: P1/P2/P3 = {r['best_P_degC']['P1_degC']:.1f}/"
