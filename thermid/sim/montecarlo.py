@@ -175,8 +175,11 @@ class _Task:
     robust: tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None = None
 
 
-ROBUST_TRIPS_PER_CALL = 8
-"""Trips per kernel call of the robust grid (members: trips x draws x grid sets) [-]."""
+ROBUST_TRIPS_PER_CALL = 4
+"""Trips per kernel call of the robust grid [-]: its members are trips x draws x grid sets,
+and the kernel's parameter matrix of 4 trips x 32 draws x 2001 sets is ~0.25 GB (the
+demo's 8 trips took 0.98 GB of memory at the peak with 8 per call, 0.75 GB with 4, the
+same results and time)."""
 
 
 def _trip_tables(spec: MonteCarloSpec, draws: pd.DataFrame) -> tuple[list[dict[str, np.ndarray]], list[dict]]:
