@@ -31,12 +31,19 @@ figure that rests on a special case says so on its line. Measured in one run:
 - ``mc1000_grid_s``: §5.3 with N = 1,000 Monte Carlo ambients, each optimised on the
   1,000-point P1/P2/P3 grid (a million trips: 20 ``simulate_trips`` calls of 50 draws x
   1000 sets, argmin of the vehicle energy, fuel + battery, under the 19-27 degC comfort
-  band), input building included; rests on trajectory sharing (the grid).
+  band), input building included; rests on trajectory sharing (the grid);
+- ``robust_grid_s``: the robust recommendation ``thermid optimize`` makes by default
+  (``calibration.optimise_grid_robust``: the §5.2.1 trip's 1000-point grid and baseline on
+  32 parameter sets drawn from a coolant fit's covariance, one batched call, then its
+  fresh-draw promise), against the peer a user writes without it: the fitted model re-made
+  per draw (``with_parameters``) and ``optimise_grid`` on each, its per-draw savings checked
+  against the batch's first; ``robust_vs_loop=`` is the peer's time over it.
 
 Run from the checkout whose ``thermid`` is measured (``PYTHONPATH=.`` in a worktree; the
 header prints which one); ``--only mc50k`` (or sweep50k, trip_api, vs_solve_ivp, mc1000_grid,
-comma-separated) runs just those lines. The machine is shared: the header and footer print ``uptime``.
-Ends with ``mc50k_s=``, ``sweep50k_s=``, ``trip_api_ms=``, ``vs_solve_ivp=``, ``mc1000_grid_s=``.
+robust_grid, comma-separated) runs just those lines. The machine is shared: the header and footer print ``uptime``.
+Ends with ``mc50k_s=``, ``sweep50k_s=``, ``trip_api_ms=``, ``vs_solve_ivp=``, ``mc1000_grid_s=``,
+``robust_grid_s=``, ``robust_vs_loop=``.
 """
 
 from __future__ import annotations
@@ -308,12 +315,16 @@ def main(argv: list[str] | None = None) -> None:
         out["vs_solve_ivp"] = f"{ivp_lines(model, cols, init, n, t_member):.1f}"
     if "mc1000_grid" in only:
         out["mc1000_grid_s"] = f"{grid_line(model):.2f}"
+    if "robust_grid" in only:
+        t_rb, ratio = robust_lines(model)
+        out["robust_grid_s"] = f"{t_rb:.3f}"
+        out["robust_vs_loop"] = f"{ratio:.1f}"
     print(f"end: {load()}")
     for k, v in out.items():
         print(f"{k}={v}")
 
 
-LINES = ("mc50k", "sweep50k", "trip_api", "vs_solve_ivp", "mc1000_grid")
+LINES = ("mc50k", "sweep50k", "trip_api", "vs_solve_ivp", "mc1000_grid", "robust_grid")
 """The benchmark's lines (``--only``)."""
 
 
@@ -367,6 +378,59 @@ def grid_line(model: VehicleModel) -> float:
          note="  [shared trajectories; one run]")
     print(f"{'  mean integrated saving [%]':<58}{float(np.mean(res.savings())):>10.2f}")
     return t_g
+
+
+def robust_lines(model: VehicleModel, n_draws: int = 32) -> tuple[float, float]:
+    """``robust_grid_s`` (best of 2 [s]) and ``robust_vs_loop`` (the per-draw loop's time over it)."""
+    from thermid.sim.calibration import (
+        BASELINE_P,
+        P_NAMES,
+        FitUncertainty,
+        ParameterFamily,
+        _summaries,
+        draw_parameter_sets,
+        grid_params,
+        optimise_grid,
+        optimise_grid_robust,
+        total_vehicle_energy_J,
+    )
+
+    cond = TripConditions(warm_start=True, warm_powertrain=False)
+    names = ("C_cool", "alpha_fuel", "k_heater_loss")
+    v = np.array([model.parameters[k].value for k in names])
+    sd = v * np.array([0.02, 0.02, 0.15])
+    unc = FitUncertainty((ParameterFamily("coolant (bench)", names, v, np.diag(sd ** 2), v * 0.5, v * 1.5),))
+    draws = draw_parameter_sets(unc, n_draws, 0)
+    # the peer's answer: each draw's own grid savings, against the batch's (its choosing draws)
+    g = grid_params(10)
+    P = {k: np.tile(np.concatenate([[BASELINE_P[k]], g[k]]), n_draws) for k in P_NAMES}
+    y = _summaries(model, cond, {**P, **{k: np.repeat(x, g["P1_degC"].size + 1) for k, x in draws.items()}},
+                   900.0).reshape(n_draws, g["P1_degC"].size + 1, -1)
+    e = total_vehicle_energy_J(y)
+    batch = 100.0 * (e[:, :1] - e[:, 1:]) / e[:, :1]
+
+    def loop():
+        out = []
+        for j in range(n_draws):
+            m = model.with_parameters(**{k: float(x[j]) for k, x in draws.items()})
+            r = optimise_grid(cond, model=m, n=10)
+            out.append(100.0 * (r.baseline.total_MJ - r.grid["total_MJ"].to_numpy()) / r.baseline.total_MJ)
+        return np.array(out)
+
+    peer = loop()
+    worst = float(np.max(np.abs(peer - batch)))
+    if worst > 1e-9:
+        raise SystemExit(f"bench/sim.py: robust_grid peer disagrees with the batch by {worst:.3g} pp")
+    print(f"robust_grid peer check: {n_draws} draws x 1000 sets, savings within {worst:.1e} pp")
+    optimise_grid_robust(cond, model=model, uncertainty=unc, n=10, n_draws=4)  # compile outside the timing
+    t_rb, c_rb, w_rb, _ = timed(lambda: optimise_grid_robust(cond, model=model, uncertainty=unc, n=10,
+                                                             n_draws=n_draws), 2)
+    line(f"robust grid: {n_draws} draws x 1001 sets + fresh promise", t_rb, c_rb, w_rb,
+         note="  [optimise_grid_robust; shared trajectories within a draw]")
+    t_lp, c_lp, w_lp, _ = timed(loop, 2)
+    line(f"peer: optimise_grid per drawn model, {n_draws} calls", t_lp, c_lp, w_lp,
+         note=f"  -> {t_lp / t_rb:.1f}x wall, {c_lp / c_rb:.1f}x cpu")
+    return t_rb, t_lp / t_rb
 
 
 if __name__ == "__main__":
