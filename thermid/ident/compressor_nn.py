@@ -358,8 +358,7 @@ class CompressorFit:
             "best_epoch": int(self.best_epoch),
             "stop_reason": self.stop_reason,
             "options": asdict(self.options),
-            "wall_time_s": float(self.wall_time_s),
-        }
+        }  # no wall time: the same data and seed give the same bytes (it is printed instead)
         if not math.isfinite(d["options"]["max_time_s"]):
             d["options"]["max_time_s"] = None
         if include_history:
@@ -385,7 +384,6 @@ class CompressorFit:
         npz_path : the ``.npz`` written
         """
         meta = self.to_json_dict(include_history=False)
-        meta.pop("wall_time_s")
         meta["training"] = {k: meta.pop(k) for k in [
             "kind", "method", "seed", "split", "n_points", "mse_W2", "rmse_W", "regression",
             "epochs", "best_epoch", "stop_reason", "options", "n_parameters", "model",
