@@ -360,16 +360,13 @@ def optimise_grid_robust(
     if not np.isfinite(score[i]):
         return point
     best_P = {k: float(g[k][i]) for k in P_NAMES}
-    fs = fresh_seed(seed)
-    fresh = {"chosen": best_P, "point": point.best_P}
-    measured = {}
-    for key, sets in fresh.items():
+    measured = {}  # the chosen set's and the point optimum's mean saving on the fresh draws [%]
+    for key, sets in (("chosen", best_P), ("point", point.best_P)):
         b = promise_band(CalibrationResult("grid", sets, point.best, point.baseline, True, 0),
-                         cond, model, uncertainty, n_draws=n_draws, seed=fs, baseline=baseline,
+                         cond, model, uncertainty, n_draws=n_draws, seed=fresh_seed(seed), baseline=baseline,
                          comfort_degC=comfort_degC, t_warmup_s=t_warmup_s)
         measured[key] = float(np.mean(b.promised_percent))
-    grid = point.grid
-    tab = grid.copy()
+    tab = point.grid.copy()
     tab["expected_saving_percent"] = mean
     tab["feasible_fraction"] = frac
     best = TripEnergy.from_summary(_summaries(model, cond, {k: np.array([v]) for k, v in best_P.items()},
