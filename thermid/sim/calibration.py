@@ -353,11 +353,9 @@ def optimise_grid_robust(
     e = total_vehicle_energy_J(y)
     saving = 100.0 * (e[:, :1] - e[:, 1:]) / e[:, :1]
     ok = feasible(y[:, 1:], g["P1_degC"][None], g["P2_degC"][None], g["P3_degC"][None], comfort_degC)
-    frac = ok.mean(axis=0)
-    mean = saving.mean(axis=0)
-    score = np.where(frac >= min_feasible_fraction - 1e-12, mean, -np.inf)
-    i = int(np.argmax(score))
-    if not np.isfinite(score[i]):
+    i, frac, mean = robust_pick(saving, ok, min_feasible_fraction)
+    i = int(i)
+    if i < 0:
         return point
     best_P = {k: float(g[k][i]) for k in P_NAMES}
     measured = {}  # the chosen set's and the point optimum's mean saving on the fresh draws [%]
@@ -376,6 +374,29 @@ def optimise_grid_robust(
     return CalibrationResult("grid_robust", best_P, best, point.baseline, True,
                              point.n_evaluated + int(y.shape[0] * y.shape[1]) + 4 * n_draws + 1, tab,
                              tuple(comfort_degC), exp)
+
+
+def robust_pick(saving_percent: np.ndarray, ok: np.ndarray, min_feasible_fraction: float = ROBUST_FEASIBLE_FRACTION
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The robust choice among grid sets from their savings on drawn parameter sets.
+
+    Parameters
+    ----------
+    saving_percent : (..., n_draws, n_sets) saving of each set on each draw [%]
+    ok : (..., n_draws, n_sets) the set keeps the comfort band on that draw [bool]
+    min_feasible_fraction : share of draws a set must be comfortable on [-]
+
+    Returns
+    -------
+    (index (...,) of the set of the largest mean saving among those comfortable on enough
+    draws, -1 where none is; comfortable share (..., n_sets) [-]; mean saving (..., n_sets) [%])
+    """
+    frac = ok.mean(axis=-2)
+    mean = saving_percent.mean(axis=-2)
+    score = np.where(frac >= min_feasible_fraction - 1e-12, mean, -np.inf)
+    i = np.argmax(score, axis=-1)
+    good = np.isfinite(np.take_along_axis(score, i[..., None], axis=-1)[..., 0])
+    return np.where(good, i, -1), frac, mean
 
 
 def check_kernel_parameters(draws: Mapping[str, np.ndarray]) -> None:
@@ -826,7 +847,7 @@ def promised_vs_delivered(
 
 __all__ = [
     "ASHRAE55_DEGC", "BASELINE_P", "COORDINATED_DOMAIN", "CalibrationResult", "CoordinatedCases", "ExpectedSaving",
-    "ROBUST_FEASIBLE_FRACTION", "check_kernel_parameters", "fresh_seed", "optimise_grid_robust", "coordinated_cases_robust",
+    "ROBUST_FEASIBLE_FRACTION", "check_kernel_parameters", "robust_pick", "fresh_seed", "optimise_grid_robust", "coordinated_cases_robust",
     "FitUncertainty", "INTEGRATED_DOMAIN", "chance_correlation", "PROMISE_BAND_PERCENTILES", "PROMISE_DRAWS", "PROMISE_TOLERANCE_PP",
     "P_NAMES", "ParameterFamily", "PromiseBand", "PromiseCheck", "SUMMARY_NAMES", "TripEnergy", "coordinated_cases", "draw_family",
     "draw_parameter_sets", "feasible", "grid_params", "hvac_energy_J", "optimise", "optimise_continuous",

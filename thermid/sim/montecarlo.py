@@ -57,6 +57,7 @@ from thermid.sim.calibration import (
     hvac_energy_J,
     optimise_continuous,
     optimise_grid,
+    robust_pick,
     select_best,
     total_vehicle_energy_J,
 )
@@ -308,11 +309,8 @@ def _robust_choice(task: _Task, tables, inits, lengths: np.ndarray, P: Mapping[s
     out, off = {}, 0
     for s in task.strategies:
         m = grids[s]["P1_degC"].size
-        frac = ok[..., off:off + m].mean(axis=1)
-        score = np.where(frac >= ROBUST_FEASIBLE_FRACTION - 1e-12, saving[..., off:off + m].mean(axis=1), -np.inf)
-        i = np.argmax(score, axis=1)
-        good = np.isfinite(score[np.arange(task.n), i])
-        out[s] = (np.where(good, i, -1), np.where(good, frac[np.arange(task.n), i], np.nan))
+        i, frac, _ = robust_pick(saving[..., off:off + m], ok[..., off:off + m], ROBUST_FEASIBLE_FRACTION)
+        out[s] = (i, np.where(i >= 0, frac[np.arange(task.n), np.maximum(i, 0)], np.nan))
         off += m
     return out
 
