@@ -105,7 +105,7 @@ def test_rich_effects_are_registered_outside_the_library():
     for h in rich:
         assert h.name not in CANDIDATES and not h.sim_effects
     applied = apply_hidden_effects(["powertrain_heat", "ram_air_leak"])
-    assert dict(applied.rich) == {"powertrain_W_K": 6.0, "ram_air_W": 0.04, "ram_air_threshold_m_s": 22.0,
+    assert dict(applied.rich) == {"powertrain_W_K": 20.0, "ram_air_W": 0.04, "ram_air_threshold_m_s": 22.0,
                                   "ram_air_power": 2.0}
     assert applied.sim_effects == apply_hidden_effects([]).sim_effects
 

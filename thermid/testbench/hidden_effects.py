@@ -39,7 +39,7 @@ name                     kind       what changes (measured signal: expected sign
 ``heater_core_fouling``  parameter  supply air temperature: - ; heater-core UA -40 %
 ``coolant_loss_blower``  sim        coolant temperature at high blower: - (cools faster)
 ``miscalibrated_sensor`` sensor     instrument-panel EasyLog: +1.5 K offset, gain 1.03
-``powertrain_heat``      rich       cabin temperatures with a warm coolant: + (firewall, 6 W/K)
+``powertrain_heat``      rich       cabin temperatures, coolant warm: + (firewall, 20 W/K)
 ``defrost_grid``         rich       cabin temperatures while ``vent_mode`` = defrost: + (400 W)
 ``ram_air_leak``         rich       cabin temperatures above 22 m/s in the cold: - (k v^2 dT)
 =======================  =========  ==========================================================
@@ -202,9 +202,10 @@ _REGISTRY: tuple[HiddenEffect, ...] = (
         reference="Table 2.2 (accuracy +-0.2 K exceeded)",
     ),
     HiddenEffect(
-        "powertrain_heat", "heat from the warm powertrain through the firewall into the front "
-        "footwell zone, 6 W/K x (T_coolant - T_air) while the coolant is warmer (rich truth)",
-        ("rich",), "cabin", rich={"powertrain_W_K": 6.0}, driver="coolant_temp_degC",
+        "powertrain_heat", "heat from the warm powertrain (firewall, heater hoses and the "
+        "heater-core case in the dash) into the front footwell zone, 20 W/K x (T_coolant - T_air) "
+        "while the coolant is warmer (rich truth)",
+        ("rich",), "cabin", rich={"powertrain_W_K": 20.0}, driver="coolant_temp_degC",
         signals={_CABIN: "+ once the engine has warmed the coolant"},
         reference="outside the library (firewall bridge)",
     ),

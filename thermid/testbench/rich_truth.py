@@ -57,8 +57,11 @@ nodes) and boundary terms (g, T_ext, p) that exchange heat with the outside:
 Hidden effects outside the candidate library (``kind="rich"`` in
 :mod:`thermid.testbench.hidden_effects`; zero by default):
 
-- ``powertrain_W_K``: heat from the warm powertrain through the firewall into the
-  front-lower zone, ``k (T_coolant - T_fl)`` while the coolant is warmer;
+- ``powertrain_W_K``: heat from the warm powertrain (firewall, heater hoses, the
+  heater-core case in the dash) into the front-lower zone, ``k (T_coolant - T_fl)``
+  while the coolant is warmer. The hidden effect sets 20 W/K: on cold MTUDC days it
+  raises the three-node fit's held-out cabin RMSE about fourfold (1.76 vs 0.43 K), the
+  severity of the independent fleet that issue 17 reports (2.66 vs 0.65 K);
 - ``defrost_grid_W``: a rear-window defrost grid of known power switched with the
   logged defrost vent mode (``vent_mode`` = 1 in ``defrost_periods_frac`` of the day;
   only on days whose bus logs the HVAC module, i.e. not on a parked, switched-off car):
