@@ -89,11 +89,14 @@ stages:
             cache: false
   optimize:
     # §5.1 / §5.2 on every vehicle's fitted model (Tables 5.2, 5.3, 5.4; Figs. 5.4-5.8);
-    # recommendations replayed on the truth vehicle
-    cmd: thermid optimize --fits results/fits --out results/chapter5/optimize.json ${optimize}
+    # recommendations replayed on the truth vehicle the days' testbench truth records name
+    # (none for real days: the promises and their bands alone)
+    cmd: thermid optimize --fits results/fits --lake lake --out results/chapter5/optimize.json ${optimize}
     deps:
       - results/fits
+      - lake
       - thermid/sim
+      - thermid/testbench
       - thermid/ident/vehicle_model.py
     params:
       - optimize
@@ -102,10 +105,12 @@ stages:
           cache: false
   montecarlo:
     # §5.3 with the demo's small N (params.yaml); the executor stays on the command line
-    cmd: thermid montecarlo --fits results/fits --out results/chapter5/montecarlo.json ${montecarlo}
+    cmd: thermid montecarlo --fits results/fits --lake lake --out results/chapter5/montecarlo.json ${montecarlo}
     deps:
       - results/fits
+      - lake
       - thermid/sim
+      - thermid/testbench
       - thermid/ident/vehicle_model.py
     params:
       - montecarlo

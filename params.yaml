@@ -41,18 +41,18 @@ diagnose:
   coolant: {}
 # Chapter 5 (thesis §5.1-§5.3): the 10x10x10 grid; a small Monte Carlo so `make demo`
 # stays a few minutes (the thesis used n: 50; up to 100,000 on a cluster:
-#   thermid montecarlo --n 100000 --executor dask --address tcp://host:8786)
+#   thermid montecarlo --n 100000 --executor dask --address tcp://host:8786).
+# Promises are delivered on the truth vehicle the days' testbench truth records name
+# (its fleet seed and hidden effects); real days get the promises and their bands alone.
 optimize:
   optimiser: grid
   grid-n: 10
-  fleet-seed: 0
 montecarlo:
   n: 50
   seed: 0
   vehicle: V01
   grid-n: 10
   strategies: integrated,coordinated
-  fleet-seed: 0
   robust-draws: 32
   robust-seed: 0
 report:

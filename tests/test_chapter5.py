@@ -239,14 +239,15 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     cool["vehicles"]["V07"]["covariance"] = {"names": ["C_cool", "alpha_fuel"], "matrix": [[1e8, 0.0], [0.0, 1e-4]]}
     (fits / "coolant.json").write_text(json.dumps(cool))
     run = CliRunner()
-    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "4",
-                         "--out", str(tmp_path / "c5" / "optimize.json")])
+    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "4", "--truth",
+                         "--lake", str(tmp_path / "no_lake"), "--out", str(tmp_path / "c5" / "optimize.json")])
     assert r.exit_code == 0, r.output
     assert "V07 §5.1.1: P1/P2/P3" in r.output and "(thesis -14 %)" in r.output
+    assert "V07: truth vehicle = the demo fleet's testbench vehicle V07 (fleet seed 0" in " ".join(r.output.split())
     flat = " ".join(r.output.split())  # rich wraps the console lines
     assert "(95 % band " in flat and " % over 4 fit draws; baseline engine-on events " in flat
     out_opt = r.output
-    r = run.invoke(app, ["montecarlo", "--n", "4", "--grid-n", "3", "--fits", str(fits), "--vehicle", "V07",
+    r = run.invoke(app, ["montecarlo", "--n", "4", "--grid-n", "3", "--truth", "--lake", str(tmp_path / "no_lake"), "--fits", str(fits), "--vehicle", "V07",
                          "--chunk-size", "2", "--out", str(tmp_path / "c5" / "montecarlo.json")])
     assert r.exit_code == 0, r.output
     assert "integrated: mean total saving" in r.output and "flagged" in r.output
@@ -267,11 +268,11 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
         assert {"point_P1_degC", "expected_point_saving_percent", "expected_feasible_fraction"} <= set(row)
     assert set(v["robust"]) == {"§5.1.1 integrated", "§5.2.1 integrated", "§5.2.1 Case B coordinated"}
     assert "promised expected " in flat
-    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "4", "--point",
+    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--truth", "--lake", str(tmp_path / "no_lake"), "--promise-draws", "4", "--point",
                          "--out", str(tmp_path / "point.json")])
     assert r.exit_code == 0, r.output
     assert "point optima recommended" not in r.output
-    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--promise-draws", "0",
+    r = run.invoke(app, ["optimize", "--fits", str(fits), "--grid-n", "3", "--truth", "--lake", str(tmp_path / "no_lake"), "--promise-draws", "0",
                          "--out", str(tmp_path / "nodraws.json")])
     assert r.exit_code == 0, r.output
     assert "V07: point optima recommended (--promise-draws < 2)" in " ".join(r.output.split())
@@ -288,7 +289,7 @@ def test_cli_optimize_montecarlo_and_report_section(tmp_path):
     assert sec["promise_fits"][0]["drawn"] == "coolant.json V07"
     assert [m["strategy"] for m in sec["mc"]] == ["integrated", "coordinated"]
     assert sec["mc_recommendation"] == "each trip's optimum of the fitted model, promising its own saving"
-    r = run.invoke(app, ["montecarlo", "--n", "2", "--grid-n", "3", "--fits", str(fits), "--vehicle", "V07",
+    r = run.invoke(app, ["montecarlo", "--n", "2", "--grid-n", "3", "--truth", "--lake", str(tmp_path / "no_lake"), "--fits", str(fits), "--vehicle", "V07",
                          "--robust-draws", "2", "--out", str(tmp_path / "c5" / "mc_robust.json")])
     assert r.exit_code == 0, r.output
     assert "integrated: mean total saving" in r.output and "; expected " in " ".join(r.output.split())

@@ -186,8 +186,8 @@ def test_a_coolant_fit_on_one_cruise_day_breaks_its_promises_and_is_flagged(cool
         else:
             code, text = _run("fit", "coolant", "--lake", fits["lake"], "--out", d / "coolant.json", *extra)
             assert code == 0, text
-        code, text = _run("optimize", "--fits", d, "--vehicle", VEHICLE, "--grid-n", "5", "--promise-draws", "8",
-                          "--out", d / "optimize.json")
+        code, text = _run("optimize", "--fits", d, "--lake", fits["lake"], "--vehicle", VEHICLE, "--grid-n", "5",
+                          "--promise-draws", "8", "--out", d / "optimize.json")
         assert code == 0, text
         rows = json.loads((d / "optimize.json").read_text())["promised_vs_delivered"]
         assert [r["case"] for r in rows] == ["§5.1.1 integrated", "§5.2.1 integrated", "§5.2.1 Case B coordinated"]

@@ -9,36 +9,59 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
-from thermid.cli._options import VehiclesDir
+from thermid.cli._options import Lake, VehiclesDir
 
 console = Console()
 
+TRUTH_HELP = ("replay each recommendation on the truth vehicle: default only for days the testbench "
+              "wrote (their truth records, found through the lake's day reports); --truth also "
+              "for others, on the demo fleet's vehicle of that id; --no-truth never")
+FLEET_SEED_HELP = "fleet seed of the demo fleet's vehicle (--truth without truth records)"
 
-def _truth(vehicle: str, fleet_seed: int):
-    """The testbench truth vehicle of the demo fleet (its hidden effects on)."""
+
+def _truth(vehicle: str, fleet_seed: int, lake: Path, truth: bool | None):
+    """``(truth model or None, its source)`` to replay ``vehicle``'s recommendations on.
+
+    ``truth`` ``None`` (the default): the testbench vehicle that the lake's truth records
+    of ``vehicle``'s days describe, none for real days. ``True``: those records' vehicle
+    if there are any, else the demo fleet's vehicle of that id (``fleet_seed``, the demo's
+    hidden effects). ``False``: none."""
     from thermid.testbench.fleet import DEMO_EFFECTS
-    from thermid.testbench.hidden_effects import apply_hidden_effects
-    from thermid.testbench.truth import FleetVehicle
+    from thermid.testbench.truth_records import TruthVehicle, lake_truth_vehicle
 
-    a = apply_hidden_effects(DEMO_EFFECTS)
-    return FleetVehicle(vehicle, fleet_seed).model(a.sim_effects, parameters=a.parameters,
-                                                   parameter_scale=a.parameter_scale)
+    if truth is False:
+        return None, "none (--no-truth)"
+    tv, why = lake_truth_vehicle(lake, vehicle)
+    if tv is not None:
+        return tv.model(), tv.describe()
+    if truth is None:
+        return None, (f"none: {why}; the promises stand alone (--truth replays on the demo fleet's "
+                      "vehicle of that id)")
+    tv = TruthVehicle(vehicle, fleet_seed, tuple(DEMO_EFFECTS), 0, 0, 0, "")
+    return tv.model(), (f"the demo fleet's testbench vehicle {vehicle} (fleet seed {fleet_seed}; hidden "
+                        f"effects {', '.join(DEMO_EFFECTS)}), as --truth asks; {why}")
 
 
-def _models(fits: Path | None, vehicle: str | None, truth: bool, fleet_seed: int,
+def _models(fits: Path | None, vehicle: str | None, truth: bool | None, fleet_seed: int, lake: Path,
             vehicles_dir: Path | None = None):
-    """[(vehicle, model, source, truth model or None)] from the fit folder (every vehicle
+    """[(vehicle, model, source, truth model or None, truth source)] from the fit folder (every vehicle
     of it unless ``vehicle``; a fit whose vehicle file changed is refused), or the nominal
-    model when there are no fits."""
+    model when there are no fits; each truth's console line is printed (:func:`_truth`)."""
     from thermid.ident.vehicle_model import fitted_vehicle_model, vehicle_ids
     from thermid.sim.model import VehicleModel
 
+    def truth_of(v: str):
+        tm, source = _truth(v, fleet_seed, lake, truth)
+        if truth is not False:
+            console.print(f"{v}: truth vehicle = {source}")
+        return tm, source
+
     if fits is None or not fits.is_dir():
         v = vehicle or "V01"
-        return [(v, VehicleModel(), "nominal parameters", _truth(v, fleet_seed) if truth else None)]
+        return [(v, VehicleModel(), "nominal parameters", *truth_of(v))]
     vids = [vehicle] if vehicle else (vehicle_ids(fits) or ["V01"])
     return [(v, fitted_vehicle_model(fits, v, vehicles_dir=vehicles_dir), f"fits in {fits.as_posix()}",
-             _truth(v, fleet_seed) if truth else None) for v in vids]
+             *truth_of(v)) for v in vids]
 
 
 def _uncertainty(fits: Path | None, vehicle: str, vehicles_dir: Path | None = None):
@@ -55,11 +78,13 @@ def _promise_line(row: dict) -> str:
     """One console line of a promised-vs-delivered row, the promise's band beside it."""
     flag = " [red]FLAG[/red]" if row["flagged"] else ""
     band = row.get("promised_band_percent")
+    delivered = ("not delivered: no truth vehicle (real data)" if row["delivered_saving_percent"] is None else
+                 f"delivered {row['delivered_saving_percent']:.1f} % "
+                 f"({'inside' if row['within_fit_uncertainty'] else 'outside'} the band; gap {row['gap_pp']:+.1f} pp){flag}")
     if band is None:
         return (f"  {row['vehicle']} {row['case']}: promised {row['promised_saving_percent']:.1f} %, "
                 f"delivered {row['delivered_saving_percent']:.1f} % (gap {row['gap_pp']:+.1f} pp){flag}")
     ev = row["baseline_engine_on_events_draws"]
-    inside = "inside" if row["within_fit_uncertainty"] else "outside"
     kind = "expected " if row.get("recommendation") == "expected" else ""
     point = ("" if not kind else f"; the point optimum {row['point_P1_degC']:.1f}/{row['point_P2_degC']:.1f}/"
              f"{row['point_P3_degC']:.1f} degC promised {row['expected_point_saving_percent']:.1f} %, expected "
@@ -69,8 +94,7 @@ def _promise_line(row: dict) -> str:
     return (f"  {row['vehicle']} {row['case']}: promised {kind}{row['promised_saving_percent']:.1f} % "
             f"at {row['recommended_P1_degC']:.1f}/{row['recommended_P2_degC']:.1f}/{row['recommended_P3_degC']:.1f}"
             f" degC{point} (95 % band {band[0]:.1f} .. {band[1]:.1f} % over {row['promise_n_draws']} fit draws; baseline "
-            f"engine-on events {min(ev)}..{max(ev)}; moved most by: {drivers or 'none beyond chance'}), delivered "
-            f"{row['delivered_saving_percent']:.1f} % ({inside} the band; gap {row['gap_pp']:+.1f} pp){flag}")
+            f"engine-on events {min(ev)}..{max(ev)}; moved most by: {drivers or 'none beyond chance'}), {delivered}")
 
 
 def _range(lo: float | None, hi: float | None, name: str) -> tuple[float, float] | None:
@@ -96,8 +120,9 @@ def register(app: typer.Typer) -> None:
         soc: float = typer.Option(0.91, help="initial state of charge [-]"),
         setpoint_c: float = typer.Option(22.0, "--setpoint-c", help="cabin set-point [degC]"),
         duration_s: float = typer.Option(0.0, "--duration-s", help="trip length [s]; 0 = 45-min MTUDC"),
-        truth: bool = typer.Option(True, help="replay each recommendation on the testbench truth vehicle"),
-        fleet_seed: int = typer.Option(0, "--fleet-seed", help="fleet seed of the truth vehicles"),
+        lake: Lake = Path("lake"),
+        truth: bool = typer.Option(None, "--truth/--no-truth", help=TRUTH_HELP),
+        fleet_seed: int = typer.Option(0, "--fleet-seed", help=FLEET_SEED_HELP),
         promise_draws: int = typer.Option(32, "--promise-draws", help="parameter sets drawn from the fits' "
                                           "covariances for the promise's 95 % band (0: no band)"),
         promise_seed: int = typer.Option(0, "--promise-seed", help="seed of those draws (SeedSequence)"),
@@ -121,12 +146,13 @@ def register(app: typer.Typer) -> None:
         if promise_draws < 0:
             raise typer.BadParameter(f"--promise-draws must be >= 0, got {promise_draws}")
         docs = []
-        for vid, model, src, tm in _models(fits, vehicle or None, truth, fleet_seed, vehicles_dir):
+        for vid, model, src, tm, tsrc in _models(fits, vehicle or None, truth, fleet_seed, lake, vehicles_dir):
             unc = _uncertainty(fits, vid, vehicles_dir) if tm is not None or robust else None
             d = optimize_document(model, vehicle=vid, model_source=src, truth_model=tm, cond_integrated=c51,
                                   cond_coordinated=c52, optimiser=optimiser, grid_n=grid_n, seed=seed,
                                   uncertainty=unc, promise_draws=promise_draws, promise_seed=promise_seed,
                                   robust=robust)
+            d["truth_source"] = tsrc
             docs.append(d)
             if robust and "robust" not in d:
                 why = ("the optimiser is 'de'" if optimiser != "grid" else
@@ -178,8 +204,9 @@ def register(app: typer.Typer) -> None:
         executor: str = typer.Option("serial", help="serial, process or dask"),
         address: str = typer.Option(None, help="Dask scheduler address (executor dask)"),
         max_workers: int = typer.Option(None, "--max-workers", help="processes / local Dask workers"),
-        truth: bool = typer.Option(True, help="replay each recommendation on the testbench truth vehicle"),
-        fleet_seed: int = typer.Option(0, "--fleet-seed", help="fleet seed of the truth vehicle"),
+        lake: Lake = Path("lake"),
+        truth: bool = typer.Option(None, "--truth/--no-truth", help=TRUTH_HELP),
+        fleet_seed: int = typer.Option(0, "--fleet-seed", help=FLEET_SEED_HELP),
         robust_draws: int = typer.Option(0, "--robust-draws", help="parameter sets drawn from the fits' "
                                          "covariances for a robust recommendation per trip (the largest "
                                          "expected saving, promised; grid only, ~N x the cost); 0: the "
@@ -194,7 +221,7 @@ def register(app: typer.Typer) -> None:
         from thermid.sim.montecarlo import MonteCarloSpec
         from thermid.sim.montecarlo import montecarlo as run_mc
 
-        (vid, model, src, tm), = _models(fits, vehicle, truth, fleet_seed, vehicles_dir)
+        (vid, model, src, tm, tsrc), = _models(fits, vehicle, truth, fleet_seed, lake, vehicles_dir)
         kw = {"duration_s": _range(duration_min_s, duration_max_s, "duration"),
               "initial_soc": _range(soc_min, soc_max, "soc"),
               "setpoint_degC": _range(setpoint_min_c, setpoint_max_c, "setpoint"),
@@ -214,6 +241,7 @@ def register(app: typer.Typer) -> None:
                      seed=seed, chunk_size=chunk_size, executor=executor, max_workers=max_workers, address=address,
                      uncertainty=unc, robust_draws=robust_draws, robust_seed=robust_seed)
         doc = montecarlo_document(res, vehicle=vid, model_source=src, ambient_source=amb)
+        doc["truth_source"] = tsrc
         for s, st in doc["statistics"].items():
             modes = ", ".join(f"{m['regime']} {m['n']} ({m['mean_total_saving_percent']:.1f} %)" for m in st["modes"])
             kind = "expected" if doc.get("recommendation") == "expected" else "promised"

@@ -202,9 +202,16 @@ def promise_drivers_text(row: Mapping[str, Any], most: int = 3) -> str:
 def promise_verdict(row: Mapping[str, Any]) -> str:
     """The sentence of one promised-vs-delivered row: the flag (|gap| > tolerance, kept as
     it is) and, with the promise's band, whether the delivered saving lies within the
-    fitted model's own uncertainty and which parameters move the promise most."""
-    gap, tol = float(row["gap_pp"]), float(row.get("tolerance_pp", 2.0))
+    fitted model's own uncertainty and which parameters move the promise most; without
+    a truth vehicle (real data) the promise's band alone."""
     band = row.get("promised_band_percent")
+    if row.get("delivered_saving_percent") is None:
+        drivers = promise_drivers_text(row)
+        moved = f"; it moves most with {drivers}" if drivers else ""
+        return ("not replayed: no truth vehicle for real data; the promise's 95 % band over the fit's own "
+                f"uncertainty is {band[0]:.1f} .. {band[1]:.1f} %{moved}" if band else
+                "not replayed: no truth vehicle for real data, and no fit covariance for a band")
+    gap, tol = float(row["gap_pp"]), float(row.get("tolerance_pp", 2.0))
     head = f"flagged: the gap {abs(gap):.1f} pp" if row["flagged"] else f"ok: the gap {abs(gap):.1f} pp <= {tol:g} pp"
     if not band:
         return f"{head}; no fit covariance recorded, so the promise has no band"
@@ -263,7 +270,7 @@ def section(inp: ReportInputs) -> dict[str, Any]:
     opt = inp.extra.get(OPTIMIZE_JSON)
     mc = inp.extra.get(MONTECARLO_JSON)
     out: dict[str, Any] = {"present": bool(opt or mc), "table52": [], "table53": [], "table54": [], "promise": [],
-                           "mc": [], "promise_fits": []}
+                           "mc": [], "promise_fits": [], "truth_sources": [], "mc_truth": ""}
     if opt:
         for v in opt.get("vehicles", []):
             ref = v["thesis"]["table_5_2"]
@@ -302,6 +309,7 @@ def section(inp: ReportInputs) -> dict[str, Any]:
                 "promised": _f(r["promised_saving_percent"], ".1f"), "delivered": _f(r["delivered_saving_percent"], ".1f"),
                 "promise_note": _point_note(r),
                 "gap": _f(r["gap_pp"], "+.1f"), "flagged": bool(r["flagged"]),
+                "replayed": r["delivered_saving_percent"] is not None,
                 "band": f"{band[0]:.1f} .. {band[1]:.1f}" if band else "n/a",
                 "within": r.get("within_fit_uncertainty"),
                 "events": _event_counts(r.get("baseline_engine_on_events_draws")),
@@ -309,6 +317,8 @@ def section(inp: ReportInputs) -> dict[str, Any]:
                             if r.get("recommended_feasible_draws") is not None else "n/a"),
                 "verdict": promise_verdict(r)})
         out["promise_fits"] = _promise_fits(opt.get("promised_vs_delivered", []))
+        out["truth_sources"] = [{"vehicle": v["vehicle"], "source": v["truth_source"]}
+                                for v in opt.get("vehicles", []) if v.get("truth_source")]
         out["table54_thesis"] = _f(opt["vehicles"][0]["thesis"]["table_5_4"]["delta_total_percent"], ".1f") \
             if opt.get("vehicles") else "n/a"
     if mc:
@@ -318,6 +328,7 @@ def section(inp: ReportInputs) -> dict[str, Any]:
             "promising its expected saving" if mc.get("recommendation") == "expected"
             else "each trip's optimum of the fitted model, promising its own saving")
         out["mc_model"] = f"{mc['vehicle']} ({mc['model_source']})"
+        out["mc_truth"] = mc.get("truth_source", "")
         for s in mc.get("strategies") or sorted(mc["statistics"]):
             st = mc["statistics"][s]
             out["mc"].append({

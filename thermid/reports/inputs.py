@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from thermid.errors import ConfigError, ResultsError
+from thermid.testbench.truth_records import truth_path
 
 MODELS = ("cabin", "blower", "heater-core", "coolant", "catalyst", "heater", "compressor")
 """Fit result files the pipeline writes: ``results/fits/<model>.json``."""
@@ -315,10 +316,6 @@ def _rejected(lake: Path) -> list[dict[str, Any]]:
     return out
 
 
-TRUTH_FOLDER = "_truth"
-"""Folder beside the vehicles' raw data where the testbench writes each day's truth."""
-
-
 def truth_files(days: list[DayInfo], truth_dir: str | Path | None = None) -> dict[str, Path]:
     """Day id -> testbench truth file ``<truth>/<vehicle>/<test_day>.json`` that exists.
 
@@ -328,12 +325,11 @@ def truth_files(days: list[DayInfo], truth_dir: str | Path | None = None) -> dic
     out = {}
     for d in days:
         if truth_dir is not None:
-            root = Path(truth_dir)
+            p = Path(truth_dir) / d.vehicle / f"{d.test_day}.json"
         elif d.day_dir:
-            root = Path(d.day_dir).parent.parent / TRUTH_FOLDER
+            p = truth_path(Path(d.day_dir).parent.parent, d.vehicle, d.test_day)
         else:
             continue
-        p = root / d.vehicle / f"{d.test_day}.json"
         if p.is_file():
             out[d.day_id] = p
     return out

@@ -756,9 +756,12 @@ class PromiseCheck:
     recommended_P : the recommendation [degC]
     promised_saving_percent : total vehicle energy saving the recommending model predicts [%]
     delivered_saving_percent : the saving on the truth model, same trip and sets [%]
-    gap_pp : promised minus delivered [percentage points]
-    flagged : ``|gap_pp| > tolerance_pp`` (the band does not change it)
-    truth_baseline, truth_recommended : truth-model energies of both sets
+        (``None`` without a truth model: real data, the promise alone)
+    gap_pp : promised minus delivered [percentage points] (``None`` without a truth)
+    flagged : ``|gap_pp| > tolerance_pp`` (the band does not change it; ``False`` without
+        a truth)
+    truth_baseline, truth_recommended : truth-model energies of both sets (``None``
+        without a truth)
     promised_band_percent : (low, high) 95 % band of the promise over the fits' own
         uncertainty [%] (:func:`promise_band`), ``None`` without covariances
     within_fit_uncertainty : the delivered saving lies inside that band (``None`` without it)
@@ -771,12 +774,12 @@ class PromiseCheck:
     case: str
     recommended_P: dict[str, float]
     promised_saving_percent: float
-    delivered_saving_percent: float
-    gap_pp: float
+    delivered_saving_percent: float | None
+    gap_pp: float | None
     flagged: bool
     tolerance_pp: float
-    truth_baseline: TripEnergy
-    truth_recommended: TripEnergy
+    truth_baseline: TripEnergy | None
+    truth_recommended: TripEnergy | None
     promised_band_percent: tuple[float, float] | None = None
     within_fit_uncertainty: bool | None = None
     band: PromiseBand | None = None
@@ -787,8 +790,8 @@ class PromiseCheck:
         """JSON-ready, the band's draws flat beside the check (module :mod:`thermid.sim.chapter5`
         documents the keys)."""
         d = {k: v for k, v in self.__dict__.items() if k != "band"}
-        d["truth_baseline"] = self.truth_baseline.as_dict()
-        d["truth_recommended"] = self.truth_recommended.as_dict()
+        d["truth_baseline"] = None if self.truth_baseline is None else self.truth_baseline.as_dict()
+        d["truth_recommended"] = None if self.truth_recommended is None else self.truth_recommended.as_dict()
         d["promised_band_percent"] = list(self.promised_band_percent) if self.promised_band_percent else None
         b = self.band
         if b is not None:
@@ -806,7 +809,7 @@ class PromiseCheck:
 def promised_vs_delivered(
     result: CalibrationResult,
     cond: TripConditions,
-    truth_model: VehicleModel,
+    truth_model: VehicleModel | None,
     *,
     case: str = "",
     model: VehicleModel | None = None,
@@ -824,13 +827,19 @@ def promised_vs_delivered(
     and ``n_draws > 0`` the promise is re-made on ``n_draws`` draws of the recommending
     ``model`` (:func:`promise_band`, seeded by ``seed``): its 95 % band [%] and whether the
     delivered saving lies inside. Fits without any covariance give no band (``None``), not
-    a zero-width one. ``flagged`` stays ``|gap| > tolerance_pp`` either way."""
-    P = {k: np.array([float(baseline[k]), float(result.best_P[k])]) for k in P_NAMES}
-    y = _summaries(truth_model, cond, P, t_warmup_s)
-    tb, tr = TripEnergy.from_summary(y[0]), TripEnergy.from_summary(y[1])
-    delivered = 100.0 * (tb.total_MJ - tr.total_MJ) / tb.total_MJ
+    a zero-width one. ``flagged`` stays ``|gap| > tolerance_pp`` either way.
+
+    ``truth_model=None`` (real data: no vehicle to deliver on) gives the promise and its
+    band alone: delivered, gap, truth energies and ``within_fit_uncertainty`` are ``None``,
+    ``flagged`` is ``False``."""
     promised = result.promised_saving_percent
-    gap = promised - delivered
+    tb = tr = delivered = gap = None
+    if truth_model is not None:
+        P = {k: np.array([float(baseline[k]), float(result.best_P[k])]) for k in P_NAMES}
+        y = _summaries(truth_model, cond, P, t_warmup_s)
+        tb, tr = TripEnergy.from_summary(y[0]), TripEnergy.from_summary(y[1])
+        delivered = 100.0 * (tb.total_MJ - tr.total_MJ) / tb.total_MJ
+        gap = promised - delivered
     band = within = b = None
     if uncertainty is not None and uncertainty.families and n_draws > 0:
         if model is None:
@@ -838,9 +847,10 @@ def promised_vs_delivered(
         b = promise_band(result, cond, model, uncertainty, n_draws=n_draws, seed=seed, baseline=baseline,
                          comfort_degC=result.comfort_degC, t_warmup_s=t_warmup_s)
         band = b.band_percent
-        within = bool(band[0] <= delivered <= band[1])
+        within = None if delivered is None else bool(band[0] <= delivered <= band[1])
     exp = result.expected
-    return PromiseCheck(case, dict(result.best_P), promised, delivered, gap, bool(abs(gap) > tolerance_pp),
+    return PromiseCheck(case, dict(result.best_P), promised, delivered, gap,
+                        gap is not None and bool(abs(gap) > tolerance_pp),
                         float(tolerance_pp), tb, tr, band, within, b, "point" if exp is None else "expected",
                         None if exp is None else exp.as_dict())
 

@@ -22,9 +22,11 @@ expected                            the robust choice (``ExpectedSaving``: its m
                                     the choosing and the fresh draws, feasible share, the point
                                     optimum ``point_P`` and its promise); ``null`` for a point
                                     one (flat rows: ``expected_*``, ``point_P*_degC``)
-delivered_saving_percent            the saving on the testbench truth vehicle [%]
+delivered_saving_percent            the saving on the testbench truth vehicle [%] (``null``
+                                    without one: real data, the promise and its band alone)
 gap_pp, flagged, tolerance_pp       promised - delivered [pp]; ``|gap_pp| > tolerance_pp``
-truth_baseline, truth_recommended   the truth's energies [MJ], events, penalties [s]
+                                    (``null`` / ``false`` without a truth vehicle)
+truth_baseline, truth_recommended   the truth's energies [MJ], events, penalties [s] (``null``)
 promised_band_percent               [low, high]: 2.5 / 97.5 percentiles of the promise
                                     re-made on draws of the fits' covariances [%]
                                     (``null`` without covariances or with 0 draws)
@@ -233,8 +235,9 @@ def optimize_document(
     """§5.1 and §5.2 on one vehicle model: Table 5.2 (§5.1.1 trip), Table 5.3 and Fig. 5.6
     (the §5.2 warm-ambient keep-warm example, :func:`table_5_3`), Table 5.4 (§5.2.1
     Cases A/B), the series of Figs. 5.4/5.5/5.7/5.8, and with ``truth_model`` the
-    promised vs delivered savings of each recommendation (module docstring), with
-    ``uncertainty`` (the fits' covariances) the promise's 95 % band over
+    promised vs delivered savings of each recommendation (module docstring; without a
+    truth model but with ``uncertainty``, real data, the promises and their bands alone,
+    delivered ``null``), with ``uncertainty`` (the fits' covariances) the promise's 95 % band over
     ``promise_draws`` draws seeded by ``promise_seed``. With ``robust`` (the grid optimiser,
     covariances and at least 2 draws; otherwise the point optimum is promised)
     the promises are those of the robust recommendations (:func:`optimise_grid_robust`,
@@ -268,7 +271,7 @@ def optimize_document(
         recs = (optimise_grid_robust(c51, **rk), rc.integrated, rc.case_b)
         doc["robust"] = {name: r.as_dict() for name, r in zip(PROMISE_CASES, recs, strict=True)}
         band_seed = fresh_seed(promise_seed)  # the draws that measured the choice: the band's mean is the promise
-    if truth_model is not None:
+    if truth_model is not None or (uncertainty is not None and uncertainty.families and promise_draws > 0):
         pk = {"model": model, "uncertainty": uncertainty, "n_draws": promise_draws, "seed": band_seed}
         checks = [promised_vs_delivered(r, c, truth_model, case=name, **pk)
                   for name, r, c in zip(PROMISE_CASES, recs, (c51, c52, c52), strict=True)]

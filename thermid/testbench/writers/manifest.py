@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from thermid.errors import ConfigError, ManifestError
+from thermid.testbench.truth_records import truth_path
 
 __all__ = ["MANIFEST_FIELDS", "manifest_yaml", "write_manifest", "write_truth", "validate_manifest"]
 
@@ -186,7 +187,7 @@ def write_truth(out_root: Path, vehicle_id: str, test_day: str, truth: dict[str,
     for name, value in (("vehicle_id", vehicle_id), ("test_day", test_day)):
         if not value or "/" in value or "\\" in value or value.startswith("."):
             raise ConfigError(f"write_truth: invalid {name} {value!r}")
-    path = Path(out_root) / "_truth" / vehicle_id / f"{test_day}.json"
+    path = truth_path(out_root, vehicle_id, test_day)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(_finite(_plain(truth)), sort_keys=True, indent=2, default=_json_default,
                       allow_nan=False)
