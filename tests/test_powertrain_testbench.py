@@ -53,6 +53,7 @@ def fitted(shared_fleet, tmp_path_factory):
                                 *extra])
         assert r.exit_code == 0, r.output
         out[model] = (json.loads((res / f"{model}.json").read_text()), r.output)
+    out["lake"] = lake
     return out
 
 
@@ -109,10 +110,12 @@ def test_heater_loss_interval_holds_the_testbench_truth(fitted):
     # inlet probe settled, had pulled it to 0.09-0.10 on the demo fleet (truth 0.15). A
     # ratio, it does not take the scale of the default blower curve this lake (no
     # flow-bench day) gives the draw, which moves alpha, the table and C_cool together
-    from thermid.cli.chapter5 import _truth
+    from thermid.testbench.truth_records import lake_truth_vehicle
 
     d, _ = fitted["coolant"]
-    truth = _truth(VEHICLE, 0).parameters["k_heater_loss"].value
+    tv, why = lake_truth_vehicle(fitted["lake"], VEHICLE)  # the vehicle the days' records name
+    assert tv is not None, why
+    truth = tv.model().parameters["k_heater_loss"].value
     k = {p["name"]: p for p in d["vehicles"][VEHICLE]["parameters"]}["k_heater_loss"]
     lo, hi = k["ci95"]
     assert lo <= truth <= hi, (k["value"], (lo, hi), truth)

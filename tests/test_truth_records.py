@@ -18,7 +18,8 @@ from thermid.errors import ConfigError
 from thermid.reports import chapter5 as rc5
 from thermid.reports.inputs import ReportInputs
 from thermid.testbench.truth import FleetVehicle
-from thermid.testbench.truth_records import lake_truth_records, lake_truth_vehicle, truth_path
+from thermid.testbench.truth_layout import truth_path
+from thermid.testbench.truth_records import lake_truth_records, lake_truth_vehicle
 
 
 def _lake(root, days: dict[str, dict | None]):

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from thermid.errors import ConfigError, ResultsError
-from thermid.testbench.truth_records import truth_path
+from thermid.testbench.truth_layout import truth_path
 
 MODELS = ("cabin", "blower", "heater-core", "coolant", "catalyst", "heater", "compressor")
 """Fit result files the pipeline writes: ``results/fits/<model>.json``."""

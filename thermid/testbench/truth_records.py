@@ -19,17 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from thermid.errors import ConfigError
+from thermid.testbench.truth_layout import truth_path
 
-__all__ = ["TRUTH_FOLDER", "truth_path", "TruthRecord", "TruthVehicle", "lake_truth_records", "lake_truth_vehicle"]
-
-
-TRUTH_FOLDER = "_truth"
-"""Folder beside the vehicles' raw data where the testbench writes each day's truth."""
-
-
-def truth_path(out_root: str | Path, vehicle_id: str, test_day: str) -> Path:
-    """Where a day's testbench truth lives: ``<out_root>/_truth/<vehicle_id>/<test_day>.json``."""
-    return Path(out_root) / TRUTH_FOLDER / vehicle_id / f"{test_day}.json"
+__all__ = ["TruthRecord", "TruthVehicle", "lake_truth_records", "lake_truth_vehicle"]
 
 
 @dataclass(frozen=True)

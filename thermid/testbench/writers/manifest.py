@@ -19,7 +19,7 @@ import numpy as np
 import yaml
 
 from thermid.errors import ConfigError, ManifestError
-from thermid.testbench.truth_records import truth_path
+from thermid.testbench.truth_layout import truth_path
 
 __all__ = ["MANIFEST_FIELDS", "manifest_yaml", "write_manifest", "write_truth", "validate_manifest"]
 
