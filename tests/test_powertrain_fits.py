@@ -221,3 +221,36 @@ def test_split_days_per_vehicle_rules_and_errors():
         split_days(days, scen, holdout_days=["2026-09-09_nope"])
     with pytest.raises(ConfigError, match="V01: every selected day is held out"):
         split_days(days[:1], scen, holdout_days=[days[0]])
+
+
+def test_heater_rules_refuse_a_car_without_an_engine_and_spare_the_others(cd_drives):
+    """A car whose drives log no engine speed (a BEV, or a bus that does not publish it)
+    has no §3.4 rules: its fit is refused with the reason, and in a per-vehicle fit that
+    vehicle alone is left out (``skipped``), the other fitted as if it were not there."""
+    from thermid.errors import FitError
+    from thermid.ident.vehicle_fits import fit_per_vehicle, split_days
+
+    ids = list(cd_drives)[:3]
+    frames = {f"V01/{d.split('/')[-1]}": cd_drives[d] for d in ids}
+    for d in ids:
+        f = cd_drives[d].copy()
+        f["engine_speed_rpm"] = np.nan
+        frames[f"E01/{d.split('/')[-1]}"] = f
+    days = frame_days(frames)
+    bev = [d for d in days if d.day_id.startswith("E01/")]
+    with pytest.raises(FitError, match=r"no engine speed in any of the 3 drive\(s\) \(E01/.*plug-in hybrid's engine"):
+        HeaterRulesFitter().fit(bev)
+    groups = split_days(list(frames), {d: "cold_mtudc" for d in frames}, holdout=1,
+                        holdout_scenarios=("cold_mtudc",))
+    fits = fit_per_vehicle(HeaterRulesFitter(), {d.day_id: d for d in days}, groups, model="heater",
+                           reference="§3.4", rule="test", channel="heater_power_W")
+    assert list(fits.document["vehicles"]) == ["V01"]
+    assert fits.document["skipped"]["E01"].startswith("no engine speed in any of the 2 drive(s)")
+    assert fits.texts["E01"].startswith("==== E01: not fitted: no engine speed")
+    alone = fit_per_vehicle(HeaterRulesFitter(), {d.day_id: d for d in days if d.day_id.startswith("V01/")},
+                            [g for g in groups if g.group == "V01"], model="heater", reference="§3.4",
+                            rule="test", channel="heater_power_W")
+    assert fits.document["vehicles"]["V01"] == alone.document["vehicles"]["V01"]
+    with pytest.raises(FitError, match=r"^no engine speed in any of the 2 drive"):
+        fit_per_vehicle(HeaterRulesFitter(), {d.day_id: d for d in bev}, [g for g in groups if g.group == "E01"],
+                        model="heater", reference="§3.4", rule="test", channel="heater_power_W")

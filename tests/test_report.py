@@ -235,6 +235,12 @@ def test_per_vehicle_fits_in_the_report(tmp_path):
     html = out.read_text(encoding="utf-8")
     assert "catalyst (V01)" in html
     assert "<td>catalyst</td><td>pooled</td><td class=\"mono small\">MAE catalyst_temp_degC</td>" in html
+    # a vehicle the fit left out is listed with its reason
+    d["skipped"] = {"E01": "no catalyst temperature in any of its days"}
+    (results / "fits" / "catalyst.json").write_text(json.dumps(d))
+    rows = vehicle_heldout_rows(load_inputs(results, lake))
+    assert rows[0] == {"model": "catalyst", "vehicle": "E01", "what": "not fitted",
+                       "value": "no catalyst temperature in any of its days", "days": "0"}
 
 
 # ----------------------------------------------------------------------------- issue 17

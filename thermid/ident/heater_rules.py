@@ -517,6 +517,14 @@ class HeaterRulesFitter(Fitter):
         days = list(problems)
         if not days:
             raise FitError("HeaterRulesFitter.fit needs at least one drive")
+        if not any("engine_speed_rpm" in d.frame.columns
+                   and pd.to_numeric(d.frame["engine_speed_rpm"], errors="coerce").notna().any() for d in days):
+            # a car without an engine (or whose bus does not publish it) has no §3.4 rules:
+            # fitting them would only write the Volt's defaults as if they were its own
+            raise FitError(f"no engine speed in any of the {len(days)} drive(s) ({', '.join(d.day_id for d in days)}):"
+                           " the §3.4 heater rules switch the cabin heater with a plug-in hybrid's engine;"
+                           " a car without one has none to fit (its heater power is a logged input of"
+                           " `thermid fit cabin`)")
         rules = recover_heater_rules({d.day_id: d.frame for d in days}, seed=self.seed,
                                      soc_cs=self.soc_cs)
         if self.coolant_source is not None and self.coolant_parameters is None:

@@ -32,8 +32,13 @@ JSON layout (``kind = "thermid.vehicle_fits"``, :func:`vehicle_fits_dict`)::
                   "heldout_baselines": {day: {channel: {hold_first_mae, setpoint_mae, skill, ...}}},
                   "heldout_baselines_by_vehicle": {"V01": {channel: <pooled baselines>}},
                   "heldout_baselines_pooled": {channel: <pooled baselines>}},
-      "series": {day: {"time_s", "output_names", "predicted", "residual"}}  # fit + held-out
+      "series": {day: {"time_s", "output_names", "predicted", "residual"}},  # fit + held-out
+      "skipped": {"E01": "why it could not be fitted"}  # only when a vehicle was skipped
     }
+
+A vehicle whose fit raises :class:`~thermid.errors.FitError` (e.g. a car without an engine
+in the heater-rule fit) is left out with its reason under ``skipped``; the others are
+fitted as if it were not there. If no vehicle can be fitted, the error names each reason.
 
 The baselines (:mod:`thermid.ident.baselines`: the first measured value held, the
 set-point) are those each family's ``validate`` scores beside its held-out metrics
@@ -417,15 +422,25 @@ def fit_per_vehicle(
     texts: dict[str, str] = {}
     if progress is not None:
         progress(0, len(groups))
+    skipped: dict[str, str] = {}
     for i, g in enumerate(groups, 1):
         f = clone(fitter)
         if configure is not None:
             f = configure(f, g)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # they are in the report and the JSON
-            f.fit([days[d] for d in g.fit])
-            if g.heldout:
-                f.validate([days[d] for d in g.heldout])
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # they are in the report and the JSON
+                f.fit([days[d] for d in g.fit])
+                if g.heldout:
+                    f.validate([days[d] for d in g.heldout])
+        except FitError as exc:  # one vehicle that cannot be fitted does not stop the others
+            if len(groups) == 1:
+                raise
+            skipped[g.group] = str(exc)
+            texts[g.group] = f"==== {g.group}: not fitted: {exc}"
+            if progress is not None:
+                progress(i, len(groups))
+            continue
         res = f.result_
         results[g.group] = f.result_dict()
         fit_m.update(res.metrics)
@@ -440,8 +455,13 @@ def fit_per_vehicle(
         texts[g.group] = f"==== {g.group}: fit on {', '.join(g.fit)}\n{f.report()}"
         if progress is not None:
             progress(i, len(groups))
-    doc = vehicle_fits_dict(model, reference, groups, results, rule=rule, fit_metrics=fit_m,
+    if len(skipped) == len(groups):
+        raise FitError("no vehicle could be fitted: " + "; ".join(f"{k}: {v}" for k, v in skipped.items()))
+    kept = [g for g in groups if g.group not in skipped]
+    doc = vehicle_fits_dict(model, reference, kept, results, rule=rule, fit_metrics=fit_m,
                             heldout_metrics=held_m, series=series, heldout_baselines=base)
+    if skipped:
+        doc["skipped"] = dict(sorted(skipped.items()))
     return VehicleFits(doc, fitters, texts)
 
 

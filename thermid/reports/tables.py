@@ -180,12 +180,15 @@ def compute_metrics(inp: ReportInputs) -> dict[str, float]:
 def vehicle_heldout_rows(inp: ReportInputs) -> list[dict[str, str]]:
     """Held-out errors of the per-vehicle fits, one row per model and vehicle plus a
     ``pooled`` row: MAE of the main channel [degC] (coolant, catalyst) or the worst
-    cumulative energy error [%] (heater), with the number of held-out days."""
+    cumulative energy error [%] (heater), with the number of held-out days; a vehicle the
+    fit left out (``skipped``) gets a row saying why."""
     rows = []
     for model in sorted(inp.fits):
         d = inp.fits[model]
         if d.get("kind") != "thermid.vehicle_fits":
             continue
+        rows.extend({"model": model, "vehicle": g, "what": "not fitted", "value": why, "days": "0"}
+                    for g, why in sorted((d.get("skipped") or {}).items()))
         m = d.get("metrics") or {}
         ch = MODEL_CHANNEL.get(model)
         if model == "heater":
