@@ -710,6 +710,24 @@ class PromiseBand:
     seed: int
 
 
+def paired_draw_params(baseline: Mapping[str, float], chosen: Mapping[str, float],
+                       draws: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Kernel parameters of the baseline and one chosen threshold set [degC] on each of the
+    ``n`` parameter draws: the ``n`` baseline runs first, then the ``n`` chosen ones (the
+    draws tiled twice), as :func:`paired_saving_percent` reads them."""
+    n = len(next(iter(draws.values())))
+    P = {k: np.repeat([float(baseline[k]), float(chosen[k])], n) for k in P_NAMES}
+    return {**P, **{k: np.tile(v, 2) for k, v in draws.items()}}
+
+
+def paired_saving_percent(energy_J: np.ndarray) -> np.ndarray:
+    """The chosen set's total energy saving against the baseline on each draw [%], from the
+    ``2 n`` total energies [J] of :func:`paired_draw_params`' runs."""
+    n = energy_J.shape[0] // 2
+    eb, er = energy_J[:n], energy_J[n:]
+    return 100.0 * (eb - er) / eb
+
+
 def promise_band(
     result: CalibrationResult,
     cond: TripConditions,
@@ -727,11 +745,10 @@ def promise_band(
     baseline and recommendation of every draw in one batched simulator call."""
     draws = draw_parameter_sets(uncertainty, n_draws, seed)
     check_kernel_parameters(draws)
-    P = {k: np.repeat([float(baseline[k]), float(result.best_P[k])], n_draws) for k in P_NAMES}
-    y = _summaries(model, cond, {**P, **{k: np.tile(v, 2) for k, v in draws.items()}}, t_warmup_s)
+    P = paired_draw_params(baseline, result.best_P, draws)
+    y = _summaries(model, cond, P, t_warmup_s)
     yb, yr = y[:n_draws], y[n_draws:]
-    eb, er = total_vehicle_energy_J(yb), total_vehicle_energy_J(yr)
-    promised = 100.0 * (eb - er) / eb
+    promised = paired_saving_percent(total_vehicle_energy_J(y))
     ok = feasible(yr, P["P1_degC"][n_draws:], P["P2_degC"][n_draws:], P["P3_degC"][n_draws:], comfort_degC)
     lo, hi = np.percentile(promised, PROMISE_BAND_PERCENTILES)
     sources = {name: fam.source for fam in uncertainty.families for name in fam.names}
@@ -861,5 +878,5 @@ __all__ = [
     "FitUncertainty", "INTEGRATED_DOMAIN", "chance_correlation", "PROMISE_BAND_PERCENTILES", "PROMISE_DRAWS", "PROMISE_TOLERANCE_PP",
     "P_NAMES", "ParameterFamily", "PromiseBand", "PromiseCheck", "SUMMARY_NAMES", "TripEnergy", "coordinated_cases", "draw_family",
     "draw_parameter_sets", "feasible", "grid_params", "hvac_energy_J", "optimise", "optimise_continuous",
-    "optimise_grid", "promise_band", "promise_drivers", "promised_vs_delivered", "quadratic_correlation", "select_best", "total_vehicle_energy_J",
+    "optimise_grid", "paired_draw_params", "paired_saving_percent", "promise_band", "promise_drivers", "promised_vs_delivered", "quadratic_correlation", "select_best", "total_vehicle_energy_J",
 ]

@@ -57,6 +57,8 @@ from thermid.sim.calibration import (
     hvac_energy_J,
     optimise_continuous,
     optimise_grid,
+    paired_draw_params,
+    paired_saving_percent,
     robust_pick,
     select_best,
     total_vehicle_energy_J,
@@ -320,15 +322,12 @@ def _fresh_saving(task: _Task, tables, inits, base_P: Mapping[str, float],
     """Each trip's mean saving of its chosen set over the fresh parameter draws [%]: the
     robust promise (the choosing draws' best mean is biased up by the choice)."""
     draws = task.robust[1]
-    nd = len(next(iter(draws.values())))
     out = np.empty(task.n)
     for j in range(task.n):
-        P = {k: np.repeat([base_P[k], float(chosen[k][j])], nd) for k in P_NAMES}
-        y = task.model.simulate_trips([tables[j]], dt_s=task.spec.base.dt_s,
-                                      params={**P, **{k: np.tile(v, 2) for k, v in draws.items()}},
+        P = paired_draw_params(base_P, {k: chosen[k][j] for k in P_NAMES}, draws)
+        y = task.model.simulate_trips([tables[j]], dt_s=task.spec.base.dt_s, params=P,
                                       initial=[inits[j]], t_warmup_s=task.t_warmup_s)[0]
-        e = total_vehicle_energy_J(y)
-        out[j] = float(np.mean(100.0 * (e[:nd] - e[nd:]) / e[:nd]))
+        out[j] = float(np.mean(paired_saving_percent(total_vehicle_energy_J(y))))
     return out
 
 
