@@ -6,6 +6,7 @@ delivery."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -32,6 +33,7 @@ def _lake(root, days: dict[str, dict | None]):
         part.mkdir(parents=True)
         pd.DataFrame({"time_s": np.arange(3.0)}).to_parquet(part / "part-0.parquet")
         (lake / "days" / v).mkdir(parents=True, exist_ok=True)
+        (raw / v / d).mkdir(parents=True)  # the raw day folder the ingest read
         (lake / "days" / v / f"{d}.json").write_text(json.dumps({"day_dir": str(raw / v / d), "manifest": {}}))
         if rec is not None:
             p = truth_path(raw, v, d)
@@ -62,6 +64,25 @@ def test_truth_vehicle_from_the_lake_records(tmp_path):
     tv, why = lake_truth_vehicle(lake, "E01")
     assert tv is None and "another testbench car than the Volt fleet" in why
     assert lake_truth_vehicle(tmp_path / "absent", "V07")[0] is None
+
+
+def test_records_found_after_the_project_moved(tmp_path, monkeypatch):
+    """The day reports keep the raw folder's absolute path as it was at ingest; after the
+    project moved, the same folder is found under the working directory."""
+    old = tmp_path / "old" / "proj"
+    lake = _lake(old / "data", {"V07/d1": _rec(), "V07/d2": _rec()})
+    new = tmp_path / "new" / "proj"
+    shutil.copytree(old, new)
+    shutil.rmtree(old)
+    monkeypatch.chdir(new)
+    tv, why = lake_truth_vehicle(new / "data" / "lake", "V07")
+    assert why == "" and tv.n_records == 2 and tv.folder == "data/raw/_truth/V07"
+    # moved somewhere the raw folder cannot be found from: said so, not "real data" alone
+    monkeypatch.chdir(tmp_path)
+    tv, why = lake_truth_vehicle(new / "data" / "lake", "V07")
+    assert tv is None and "their day reports name raw folders that are gone" in why, why
+    assert f"{old / 'data' / 'raw' / 'V07' / 'd1'} and 1 more" in why
+    del lake
 
 
 def test_one_id_two_cars_and_a_broken_record_are_refused(tmp_path):

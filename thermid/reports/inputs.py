@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from thermid.errors import ConfigError, ResultsError
-from thermid.testbench.truth_layout import truth_path
+from thermid.testbench.truth_layout import day_truth_path
 
 MODELS = ("cabin", "blower", "heater-core", "coolant", "catalyst", "heater", "compressor")
 """Fit result files the pipeline writes: ``results/fits/<model>.json``."""
@@ -327,10 +327,10 @@ def truth_files(days: list[DayInfo], truth_dir: str | Path | None = None) -> dic
         if truth_dir is not None:
             p = Path(truth_dir) / d.vehicle / f"{d.test_day}.json"
         elif d.day_dir:
-            p = truth_path(Path(d.day_dir).parent.parent, d.vehicle, d.test_day)
+            p = day_truth_path(d.day_dir, d.vehicle, d.test_day)
         else:
             continue
-        if p.is_file():
+        if p is not None and p.is_file():
             out[d.day_id] = p
     return out
 

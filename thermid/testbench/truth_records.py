@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from thermid.errors import ConfigError
-from thermid.testbench.truth_layout import truth_path
+from thermid.testbench.truth_layout import day_truth_path
 
 __all__ = ["TruthRecord", "TruthVehicle", "lake_truth_records", "lake_truth_vehicle"]
 
@@ -42,8 +42,10 @@ class TruthRecord:
 
 def lake_truth_records(lake: str | Path, vehicle: str | None = None) -> list[TruthRecord]:
     """The truth records of the lake's days (of ``vehicle`` only, when given), found
-    beside each day's raw data (``<day_dir>/../../_truth``); days without one are left
-    out, so a lake of real days gives ``[]``. A missing lake gives ``[]``.
+    beside each day's raw data (``<day_dir>/../../_truth``, also under the working
+    directory when the project has moved: :func:`~thermid.testbench.truth_layout.day_truth_path`);
+    days without one are left out, so a lake of real days gives ``[]``. A missing lake
+    gives ``[]``.
 
     Raises
     ------
@@ -65,8 +67,8 @@ def lake_truth_records(lake: str | Path, vehicle: str | None = None) -> list[Tru
             continue
         if not day_dir:
             continue
-        p = truth_path(Path(day_dir).parent.parent, key.vehicle, key.test_day)
-        if not p.is_file():
+        p = day_truth_path(day_dir, key.vehicle, key.test_day)
+        if p is None:
             continue
         try:
             rec = json.loads(p.read_text(encoding="utf-8"))
@@ -123,6 +125,25 @@ class TruthVehicle:
                 f"from {self.n_records} truth records in {self.folder}{extra}")
 
 
+def _missing_raw_folders(lake: str | Path, vehicle: str) -> list[str]:
+    """The raw day folders ``vehicle``'s day reports name that do not exist (sorted)."""
+    from thermid.pipelines.lake import list_days, read_day_report
+
+    root = Path(lake)
+    if not root.is_dir():
+        return []
+    out = []
+    for key in list_days(root):
+        if key.vehicle == vehicle:
+            try:
+                d = read_day_report(root, key.vehicle, key.test_day).get("day_dir")
+            except (FileNotFoundError, json.JSONDecodeError):
+                continue
+            if d and not Path(d).is_dir():
+                out.append(str(d))
+    return sorted(out)
+
+
 def _vehicle_of(rec: TruthRecord) -> tuple[str, int] | None:
     v = rec.record.get("vehicle")
     if not isinstance(v, dict) or "fleet_seed" not in v or rec.record.get("vehicle_model"):
@@ -141,7 +162,11 @@ def lake_truth_vehicle(lake: str | Path, vehicle: str) -> tuple[TruthVehicle | N
     """
     recs = lake_truth_records(lake, vehicle)
     if not recs:
-        return None, f"no testbench truth records for {vehicle}'s days in {Path(lake).as_posix()} (real data)"
+        gone = _missing_raw_folders(lake, vehicle)
+        where = (f"; their day reports name raw folders that are gone ({gone[0]}"
+                 f"{f' and {len(gone) - 1} more' if len(gone) > 1 else ''}): if the project moved, "
+                 "re-ingest the days" if gone else "")
+        return None, f"no testbench truth records for {vehicle}'s days in {Path(lake).as_posix()} (real data{where})"
     cars = {_vehicle_of(r) for r in recs}
     if None in cars:
         return None, (f"{vehicle}'s truth records describe another testbench car than the Volt fleet "
