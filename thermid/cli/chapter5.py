@@ -19,39 +19,18 @@ TRUTH_HELP = ("replay each recommendation on the truth vehicle: default only for
 FLEET_SEED_HELP = "fleet seed of the demo fleet's vehicle (--truth without truth records)"
 
 
-def _truth(vehicle: str, fleet_seed: int, lake: Path, truth: bool | None):
-    """``(truth model or None, its source)`` to replay ``vehicle``'s recommendations on.
-
-    ``truth`` ``None`` (the default): the testbench vehicle that the lake's truth records
-    of ``vehicle``'s days describe, none for real days. ``True``: those records' vehicle
-    if there are any, else the demo fleet's vehicle of that id (``fleet_seed``, the demo's
-    hidden effects). ``False``: none."""
-    from thermid.testbench.fleet import DEMO_EFFECTS
-    from thermid.testbench.truth_records import TruthVehicle, lake_truth_vehicle
-
-    if truth is False:
-        return None, "none (--no-truth)"
-    tv, why = lake_truth_vehicle(lake, vehicle)
-    if tv is not None:
-        return tv.model(), tv.describe()
-    if truth is None:
-        return None, (f"none: {why}; the promises stand alone (--truth replays on the demo fleet's "
-                      "vehicle of that id)")
-    tv = TruthVehicle(vehicle, fleet_seed, tuple(DEMO_EFFECTS), 0, 0, 0, "")
-    return tv.model(), (f"the demo fleet's testbench vehicle {vehicle} (fleet seed {fleet_seed}; hidden "
-                        f"effects {', '.join(DEMO_EFFECTS)}), as --truth asks; {why}")
-
-
 def _models(fits: Path | None, vehicle: str | None, truth: bool | None, fleet_seed: int, lake: Path,
             vehicles_dir: Path | None = None):
     """[(vehicle, model, source, truth model or None, truth source)] from the fit folder (every vehicle
     of it unless ``vehicle``; a fit whose vehicle file changed is refused), or the nominal
-    model when there are no fits; each truth's console line is printed (:func:`_truth`)."""
+    model when there are no fits; each truth's console line is printed
+    (:func:`~thermid.testbench.truth_records.replay_truth`)."""
     from thermid.ident.vehicle_model import fitted_vehicle_model, vehicle_ids
     from thermid.sim.model import VehicleModel
+    from thermid.testbench.truth_records import replay_truth
 
     def truth_of(v: str):
-        tm, source = _truth(v, fleet_seed, lake, truth)
+        tm, source = replay_truth(lake, v, truth, fleet_seed=fleet_seed)
         if truth is not False:
             console.print(f"{v}: truth vehicle = {source}")
         return tm, source

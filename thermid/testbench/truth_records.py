@@ -21,7 +21,7 @@ from typing import Any
 from thermid.errors import ConfigError
 from thermid.testbench.truth_layout import day_truth_path
 
-__all__ = ["TruthRecord", "TruthVehicle", "lake_truth_records", "lake_truth_vehicle"]
+__all__ = ["TruthRecord", "TruthVehicle", "lake_truth_records", "lake_truth_vehicle", "replay_truth"]
 
 
 @dataclass(frozen=True)
@@ -190,3 +190,26 @@ def _shown(folder: Path) -> str:
             if folder.resolve().is_relative_to(Path.cwd().resolve()) else folder.as_posix()
     except ValueError:
         return folder.as_posix()
+
+
+def replay_truth(lake: str | Path, vehicle: str, truth: bool | None = None, *, fleet_seed: int = 0):
+    """``(truth model or None, where it comes from)`` to replay ``vehicle``'s Chapter 5
+    recommendations on (``thermid optimize`` / ``montecarlo --truth/--no-truth``).
+
+    ``truth`` ``None`` (the default): the testbench vehicle the lake's truth records of
+    ``vehicle``'s days describe (:func:`lake_truth_vehicle`), none for real days. ``True``:
+    those records' vehicle if there are any, else the demo fleet's vehicle of that id
+    (``fleet_seed``, the demo's hidden effects). ``False``: none."""
+    from thermid.testbench.fleet import DEMO_EFFECTS
+
+    if truth is False:
+        return None, "none (--no-truth)"
+    tv, why = lake_truth_vehicle(lake, vehicle)
+    if tv is not None:
+        return tv.model(), tv.describe()
+    if truth is None:
+        return None, (f"none: {why}; the promises stand alone (--truth replays on the demo fleet's "
+                      "vehicle of that id)")
+    tv = TruthVehicle(vehicle, fleet_seed, tuple(DEMO_EFFECTS), 0, 0, 0, "")
+    return tv.model(), (f"the demo fleet's testbench vehicle {vehicle} (fleet seed {fleet_seed}; hidden "
+                        f"effects {', '.join(DEMO_EFFECTS)}), as --truth asks; {why}")
