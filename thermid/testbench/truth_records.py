@@ -12,14 +12,16 @@ only for days that have records (:func:`lake_truth_vehicle`).
 from __future__ import annotations
 
 import json
-import os
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from thermid.errors import ConfigError
 from thermid.testbench.truth_layout import day_truth_path
+
+if TYPE_CHECKING:
+    from thermid.pipelines.lake import DayKey
 
 __all__ = ["TruthRecord", "TruthVehicle", "lake_truth_records", "lake_truth_vehicle", "replay_truth"]
 
@@ -52,21 +54,8 @@ def lake_truth_records(lake: str | Path, vehicle: str | None = None) -> list[Tru
     ConfigError
         A record that is not valid JSON (names the file).
     """
-    from thermid.pipelines.lake import list_days, read_day_report
-
-    root = Path(lake)
-    if not root.is_dir():
-        return []
     out = []
-    for key in list_days(root):
-        if vehicle is not None and key.vehicle != vehicle:
-            continue
-        try:
-            day_dir = read_day_report(root, key.vehicle, key.test_day).get("day_dir")
-        except (FileNotFoundError, json.JSONDecodeError):
-            continue
-        if not day_dir:
-            continue
+    for key, day_dir in _day_dirs(lake, vehicle):
         p = day_truth_path(day_dir, key.vehicle, key.test_day)
         if p is None:
             continue
@@ -125,8 +114,9 @@ class TruthVehicle:
                 f"from {self.n_records} truth records in {self.folder}{extra}")
 
 
-def _missing_raw_folders(lake: str | Path, vehicle: str) -> list[str]:
-    """The raw day folders ``vehicle``'s day reports name that do not exist (sorted)."""
+def _day_dirs(lake: str | Path, vehicle: str | None) -> list[tuple[DayKey, str]]:
+    """``(day key, raw day folder)`` of the lake's committed days (of ``vehicle`` only, when
+    given) whose day report names the folder it was ingested from."""
     from thermid.pipelines.lake import list_days, read_day_report
 
     root = Path(lake)
@@ -134,14 +124,15 @@ def _missing_raw_folders(lake: str | Path, vehicle: str) -> list[str]:
         return []
     out = []
     for key in list_days(root):
-        if key.vehicle == vehicle:
-            try:
-                d = read_day_report(root, key.vehicle, key.test_day).get("day_dir")
-            except (FileNotFoundError, json.JSONDecodeError):
-                continue
-            if d and not Path(d).is_dir():
-                out.append(str(d))
-    return sorted(out)
+        if vehicle is not None and key.vehicle != vehicle:
+            continue
+        try:
+            day_dir = read_day_report(root, key.vehicle, key.test_day).get("day_dir")
+        except (FileNotFoundError, json.JSONDecodeError):
+            continue
+        if day_dir:
+            out.append((key, str(day_dir)))
+    return out
 
 
 def _vehicle_of(rec: TruthRecord) -> tuple[str, int] | None:
@@ -162,7 +153,7 @@ def lake_truth_vehicle(lake: str | Path, vehicle: str) -> tuple[TruthVehicle | N
     """
     recs = lake_truth_records(lake, vehicle)
     if not recs:
-        gone = _missing_raw_folders(lake, vehicle)
+        gone = sorted(d for _, d in _day_dirs(lake, vehicle) if not Path(d).is_dir())
         where = (f"; their day reports name raw folders that are gone ({gone[0]}"
                  f"{f' and {len(gone) - 1} more' if len(gone) > 1 else ''}): if the project moved, "
                  "re-ingest the days" if gone else "")
@@ -186,8 +177,7 @@ def _shown(folder: Path) -> str:
     """``folder`` relative to the working directory when inside it (outputs that name it
     stay the same bytes wherever the project is cloned), else absolute."""
     try:
-        return Path(os.path.relpath(folder.resolve(), Path.cwd().resolve())).as_posix() \
-            if folder.resolve().is_relative_to(Path.cwd().resolve()) else folder.as_posix()
+        return folder.resolve().relative_to(Path.cwd().resolve()).as_posix()
     except ValueError:
         return folder.as_posix()
 
